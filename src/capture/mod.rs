@@ -1,0 +1,397 @@
+//! The session recorder: device threads -> bounded channel -> one writer thread.
+//!
+//! [`start`] opens every configured device (starting emulators where configured), creates
+//! the catalog rows and the MCAP file, then runs one named thread per device and one
+//! writer thread. [`ActiveSession::stop`] stops the devices, lets the writer drain and
+//! finish the file, and closes the catalog row with counts, size and SHA-256.
+
+pub mod liberty;
+pub mod streams;
+pub mod writer;
+
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use serde::Serialize;
+
+use crate::archive;
+use crate::catalog::{Catalog, CatalogError, NewSession, SessionState, StreamStats};
+use crate::clock::SessionClock;
+use crate::config::{Config, DeviceKind};
+use crate::encoding::MessageType;
+use crate::paths::DataDir;
+use streams::{SampleSender, StreamCounters, StreamSpec};
+use writer::{SessionWriter, SharedMetadata, WriterReport, WriterTiming};
+
+/// Errors of the capture boundary.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    #[error("device {device}: {message}")]
+    Device { device: String, message: String },
+    #[error("no devices configured")]
+    NoDevices,
+    #[error(transparent)]
+    Catalog(#[from] CatalogError),
+    #[error(transparent)]
+    Writer(#[from] writer::WriterError),
+    #[error("cannot create {path}: {source}")]
+    Create { path: PathBuf, source: std::io::Error },
+    #[error("cannot start thread {name}: {source}")]
+    Thread { name: String, source: std::io::Error },
+    #[error("the {0} thread panicked")]
+    Panicked(String),
+}
+
+/// What a user asks to record.
+#[derive(Debug, Clone, Default)]
+pub struct SessionRequest {
+    pub scenario: String,
+    pub subject: String,
+    pub labels: BTreeMap<String, String>,
+}
+
+/// The outcome of a session, as `record` prints it.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionReport {
+    pub session: String,
+    pub state: SessionState,
+    pub file: PathBuf,
+    pub started_ns: u64,
+    pub stopped_ns: u64,
+    pub duration_secs: f64,
+    pub bytes: u64,
+    pub sha256: String,
+    pub streams: Vec<StreamStats>,
+    pub error: Option<String>,
+}
+
+struct RunningDevice {
+    name: String,
+    thread: JoinHandle<liberty::DeviceReport>,
+    /// Dropped after the device thread has stopped the stream.
+    emulator: Option<Box<dyn Send>>,
+}
+
+/// A session being recorded.
+pub struct ActiveSession {
+    pub id: String,
+    pub mcap_path: PathBuf,
+    pub started_ns: u64,
+    data_dir: DataDir,
+    clock: SessionClock,
+    stop: Arc<AtomicBool>,
+    devices: Vec<RunningDevice>,
+    writer: Option<JoinHandle<WriterReport>>,
+    /// The supervisor's own handle on the writer queue: the writer finishes only after
+    /// this is dropped, so final metadata written at stop cannot race the finish.
+    writer_tx: Option<crossbeam_channel::Sender<streams::Sample>>,
+    live: Arc<Mutex<Vec<StreamStats>>>,
+    final_metadata: SharedMetadata,
+}
+
+/// Opens the devices and starts recording.
+pub fn start(
+    data_dir: &DataDir,
+    config: &Config,
+    request: &SessionRequest,
+) -> Result<ActiveSession, CaptureError> {
+    if config.devices.is_empty() {
+        return Err(CaptureError::NoDevices);
+    }
+    // Devices first: a device that fails to open leaves no session behind.
+    let mut opened = Vec::new();
+    for d in &config.devices {
+        match &d.kind {
+            DeviceKind::Liberty(cfg) => {
+                opened.push((
+                    d.name.clone(),
+                    cfg.raw,
+                    liberty::open(&d.name, cfg, &request.subject, &request.labels)?,
+                ));
+            }
+        }
+    }
+
+    let catalog = Catalog::open(&data_dir.catalog())?;
+    let scenario = catalog.ensure_scenario(&request.scenario)?;
+    let subject = catalog.ensure_subject(&request.subject)?;
+    let clock = SessionClock::start();
+    let started_ns = clock.anchor_utc_ns();
+    let id = uuid::Uuid::now_v7().to_string();
+    let rel_path = DataDir::session_rel_path(&id, started_ns);
+    let mcap_path = data_dir.root().join(&rel_path);
+
+    let mut specs = Vec::new();
+    let mut stream_ids = Vec::new();
+    let mut metadata = vec![("session".to_string(), session_metadata(&id, request, started_ns))];
+    for (name, raw, dev) in &opened {
+        let mut add = |topic: &str, ty| {
+            specs.push(StreamSpec {
+                topic: format!("/{name}/{topic}"),
+                device: name.clone(),
+                message_type: ty,
+            });
+            specs.len() - 1
+        };
+        let tf = add("tf", MessageType::TfMessage);
+        let raw = raw.then(|| add("raw", MessageType::RawBytes));
+        let clock_stream = add("clock", MessageType::ClockModel);
+        stream_ids.push(liberty::LibertyStreams { tf, raw, clock: clock_stream });
+        metadata.push((
+            format!("device.{name}"),
+            device_metadata(name, "liberty", &dev.meta.who_am_i, &dev.meta.info),
+        ));
+    }
+
+    if let Some(parent) = mcap_path.parent() {
+        std::fs::create_dir_all(parent)
+            .map_err(|source| CaptureError::Create { path: parent.to_path_buf(), source })?;
+    }
+    let file = create_locked(&mcap_path)?;
+    let sync_handle =
+        file.try_clone().map_err(|source| CaptureError::Create { path: mcap_path.clone(), source })?;
+
+    catalog.create_session(&NewSession {
+        id: &id,
+        scenario_id: scenario.id,
+        subject_id: subject.id,
+        labels: &request.labels,
+        started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
+        mcap_path: &rel_path.to_string_lossy(),
+    })?;
+    for (name, _, dev) in &opened {
+        let (model, serial) = liberty::model_and_serial(&dev.meta.who_am_i);
+        let device_id = catalog.upsert_device(name, "liberty", &model, &serial, &dev.meta.info)?;
+        catalog.add_session_device(&id, device_id, &dev.meta.info)?;
+    }
+
+    let (writer, channel_ids) = match writer::open_mcap(&mcap_path, file, &specs, &metadata) {
+        Ok(w) => w,
+        Err(e) => {
+            catalog.fail_session(&id, catalog_now(&clock), &e.to_string())?;
+            return Err(e.into());
+        }
+    };
+    let specs = Arc::new(specs);
+    let counters: Arc<Vec<StreamCounters>> =
+        Arc::new(specs.iter().map(|_| StreamCounters::default()).collect());
+    let live = Arc::new(Mutex::new(Vec::new()));
+    let final_metadata = Arc::new(Mutex::new(Vec::new()));
+    let (tx, rx) = crossbeam_channel::bounded(config.recorder.queue_capacity);
+    let session_writer = SessionWriter {
+        path: mcap_path.clone(),
+        session_id: id.clone(),
+        writer,
+        sync_handle,
+        channel_ids,
+        streams: specs.clone(),
+        counters: counters.clone(),
+        live: live.clone(),
+        catalog: Catalog::open(&data_dir.catalog())?,
+        clock,
+        timing: WriterTiming {
+            flush_interval: Duration::from_millis(config.recorder.flush_interval_ms),
+            checkpoint_interval: Duration::from_millis(config.recorder.checkpoint_interval_ms),
+        },
+        final_metadata: final_metadata.clone(),
+    };
+    let writer = spawn("writer", move || session_writer.run(rx))?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut devices = Vec::new();
+    for ((name, _, dev), ids) in opened.into_iter().zip(stream_ids) {
+        let sender = SampleSender::new(tx.clone(), counters.clone(), specs.clone());
+        let stop = stop.clone();
+        let liberty::OpenLiberty { driver, emulator, meta } = dev;
+        let thread =
+            spawn(&format!("dev-{name}"), move || liberty::run(driver, meta, ids, clock, sender, stop))?;
+        let emulator = emulator.map(|e| Box::new(e) as Box<dyn Send>);
+        devices.push(RunningDevice { name, thread, emulator });
+    }
+    tracing::info!(session = %id, file = %mcap_path.display(), "recording");
+    Ok(ActiveSession {
+        id,
+        mcap_path,
+        started_ns,
+        data_dir: data_dir.clone(),
+        clock,
+        stop,
+        devices,
+        writer: Some(writer),
+        writer_tx: Some(tx),
+        live,
+        final_metadata,
+    })
+}
+
+fn spawn<T: Send + 'static>(
+    name: &str,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<JoinHandle<T>, CaptureError> {
+    std::thread::Builder::new()
+        .name(name.to_string())
+        .spawn(f)
+        .map_err(|source| CaptureError::Thread { name: name.to_string(), source })
+}
+
+/// Creates the session file and takes an exclusive lock on it for the recorder's lifetime,
+/// so recovery can tell a live session from an abandoned one.
+fn create_locked(path: &Path) -> Result<File, CaptureError> {
+    let err = |source| CaptureError::Create { path: path.to_path_buf(), source };
+    let file = OpenOptions::new().read(true).write(true).create_new(true).open(path).map_err(err)?;
+    file.try_lock().map_err(|e| err(std::io::Error::other(e.to_string())))?;
+    Ok(file)
+}
+
+fn catalog_now(clock: &SessionClock) -> i64 {
+    i64::try_from(clock.now_ns()).unwrap_or(i64::MAX)
+}
+
+fn session_metadata(id: &str, req: &SessionRequest, started_ns: u64) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::from([
+        ("session_id".to_string(), id.to_string()),
+        ("scenario".to_string(), req.scenario.clone()),
+        ("subject".to_string(), req.subject.clone()),
+        ("started_ns".to_string(), started_ns.to_string()),
+        ("graspdb_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+        ("labels".to_string(), serde_json::to_string(&req.labels).unwrap_or_default()),
+    ]);
+    for (k, v) in &req.labels {
+        m.insert(format!("label.{k}"), v.clone());
+    }
+    m
+}
+
+fn device_metadata(
+    name: &str,
+    kind: &str,
+    who_am_i: &str,
+    info: &serde_json::Value,
+) -> BTreeMap<String, String> {
+    let (model, serial) = liberty::model_and_serial(who_am_i);
+    BTreeMap::from([
+        ("name".to_string(), name.to_string()),
+        ("kind".to_string(), kind.to_string()),
+        ("model".to_string(), model),
+        ("serial".to_string(), serial),
+        ("spec".to_string(), info.to_string()),
+    ])
+}
+
+impl ActiveSession {
+    /// Live per-stream counters (refreshed by the writer about once a second).
+    pub fn live(&self) -> Vec<StreamStats> {
+        self.live.lock().map(|l| l.clone()).unwrap_or_default()
+    }
+
+    /// True when the writer thread has ended on its own (a write error).
+    pub fn writer_ended(&self) -> bool {
+        self.writer.as_ref().is_none_or(|w| w.is_finished())
+    }
+
+    /// True when every device thread has ended on its own (all devices failed).
+    pub fn devices_ended(&self) -> bool {
+        self.devices.iter().all(|d| d.thread.is_finished())
+    }
+
+    /// Stops the devices, finishes the file and closes the catalog row.
+    pub fn stop(mut self) -> Result<SessionReport, CaptureError> {
+        self.stop.store(true, Ordering::Relaxed);
+        let mut device_errors = Vec::new();
+        for dev in std::mem::take(&mut self.devices) {
+            let report =
+                dev.thread.join().map_err(|_| CaptureError::Panicked(format!("dev-{}", dev.name)))?;
+            drop(dev.emulator);
+            if let Some(e) = &report.error {
+                device_errors.push(format!("{}: {e}", dev.name));
+            }
+            if let Some(map) = report.final_clock {
+                let entries = BTreeMap::from([
+                    ("device".to_string(), dev.name.clone()),
+                    ("source".to_string(), "frame_count".to_string()),
+                    ("device_ref_ns".to_string(), map.device_ref_ns.to_string()),
+                    ("host_ref_ns".to_string(), map.host_ref_ns.to_string()),
+                    ("rate".to_string(), format!("{:.12}", map.rate)),
+                    ("residual_rms_ns".to_string(), format!("{:.0}", map.residual_rms_ns)),
+                    ("latency_floor_ns".to_string(), format!("{:.0}", map.latency_floor_ns)),
+                ]);
+                if let Ok(mut m) = self.final_metadata.lock() {
+                    m.push((format!("clock.{}", dev.name), entries));
+                }
+            }
+        }
+        drop(self.writer_tx.take());
+        let writer = self.writer.take().ok_or_else(|| CaptureError::Panicked("writer".into()))?;
+        let report = writer.join().map_err(|_| CaptureError::Panicked("writer".into()))?;
+        let stopped_ns = self.clock.now_ns();
+        let mut catalog = Catalog::open(&self.data_dir.catalog())?;
+        if let Some(e) = report.error {
+            // The file is intact up to its last flush: recover it like a crashed session.
+            tracing::error!(session = %self.id, "writer failed, recovering the file: {e}");
+            let recovered =
+                archive::recover_session(&self.data_dir, &mut catalog, &self.id, Some(&e.to_string()));
+            let session = catalog.session(&self.id)?;
+            let streams = catalog.session_streams(&self.id)?;
+            if let Err(re) = recovered {
+                tracing::error!(session = %self.id, "recovery failed, retried at next start: {re}");
+            }
+            return Ok(SessionReport {
+                session: self.id.clone(),
+                state: session.state,
+                file: self.mcap_path.clone(),
+                started_ns: self.started_ns,
+                stopped_ns,
+                duration_secs: (stopped_ns.saturating_sub(self.started_ns)) as f64 / 1e9,
+                bytes: u64::try_from(session.bytes).unwrap_or(0),
+                sha256: session.sha256.unwrap_or_default(),
+                streams,
+                error: Some(e.to_string()),
+            });
+        }
+        let sha256 = archive::sha256_file(&self.mcap_path)
+            .map_err(|source| CaptureError::Create { path: self.mcap_path.clone(), source })?;
+        let error = (!device_errors.is_empty()).then(|| device_errors.join("; "));
+        catalog.finish_session(
+            &self.id,
+            SessionState::Complete,
+            i64::try_from(stopped_ns).unwrap_or(i64::MAX),
+            report.bytes,
+            &sha256,
+            &report.streams,
+            error.as_deref(),
+        )?;
+        tracing::info!(session = %self.id, "complete");
+        Ok(SessionReport {
+            session: self.id.clone(),
+            state: SessionState::Complete,
+            file: self.mcap_path.clone(),
+            started_ns: self.started_ns,
+            stopped_ns,
+            duration_secs: (stopped_ns.saturating_sub(self.started_ns)) as f64 / 1e9,
+            bytes: report.bytes,
+            sha256,
+            streams: report.streams,
+            error,
+        })
+    }
+}
+
+impl Drop for ActiveSession {
+    /// Best effort: a session dropped without `stop()` still stops its threads; the file is
+    /// then finished by the writer but the catalog row is left to recovery.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for dev in std::mem::take(&mut self.devices) {
+            let _ = dev.thread.join();
+        }
+        drop(self.writer_tx.take());
+        if let Some(w) = self.writer.take() {
+            let _ = w.join();
+        }
+    }
+}

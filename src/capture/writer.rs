@@ -1,0 +1,264 @@
+//! The session writer thread: samples -> CDR -> MCAP (zstd chunks), flushed and synced.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Receiver, RecvTimeoutError};
+use mcap::records::MessageHeader;
+
+use super::streams::{Payload, Sample, StreamCounters, StreamSpec};
+use crate::catalog::{Catalog, StreamStats};
+use crate::clock::SessionClock;
+use crate::encoding::{CdrWriter, RawBytes, MESSAGE_ENCODING, SCHEMA_ENCODING};
+
+/// Errors of the writer boundary.
+#[derive(Debug, thiserror::Error)]
+pub enum WriterError {
+    #[error("MCAP write to {path} failed: {source}")]
+    Mcap { path: PathBuf, source: mcap::McapError },
+    #[error("I/O on {path} failed: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+/// What the writer hands back when the session ends.
+#[derive(Debug)]
+pub struct WriterReport {
+    pub streams: Vec<StreamStats>,
+    pub bytes: u64,
+    /// The first write error; the file is intact up to the last flush before it.
+    pub error: Option<WriterError>,
+}
+
+/// Timing of the writer.
+#[derive(Debug, Clone, Copy)]
+pub struct WriterTiming {
+    pub flush_interval: Duration,
+    pub checkpoint_interval: Duration,
+}
+
+pub type McapFile = mcap::Writer<BufWriter<File>>;
+
+/// Named metadata records (MCAP `Metadata`): name and string map.
+pub type MetadataRecords = Vec<(String, BTreeMap<String, String>)>;
+
+/// Metadata the supervisor hands the writer for the end of the file.
+pub type SharedMetadata = Arc<Mutex<MetadataRecords>>;
+
+/// Opens the MCAP file and registers every stream; returns the writer and channel ids.
+pub fn open_mcap(
+    path: &std::path::Path,
+    file: File,
+    streams: &[StreamSpec],
+    metadata: &[(String, BTreeMap<String, String>)],
+) -> Result<(McapFile, Vec<u16>), WriterError> {
+    let mcap_err = |source| WriterError::Mcap { path: path.to_path_buf(), source };
+    let options = mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(concat!("graspdb ", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(1 << 20));
+    let mut writer = options.create(BufWriter::with_capacity(1 << 16, file)).map_err(mcap_err)?;
+    let mut schema_ids = BTreeMap::new();
+    let mut channel_ids = Vec::with_capacity(streams.len());
+    for s in streams {
+        let ty = s.message_type;
+        let schema_id = match schema_ids.get(ty.name()) {
+            Some(&id) => id,
+            None => {
+                let id = writer
+                    .add_schema(ty.name(), SCHEMA_ENCODING, ty.schema_text().as_bytes())
+                    .map_err(mcap_err)?;
+                schema_ids.insert(ty.name(), id);
+                id
+            }
+        };
+        let meta = BTreeMap::from([("device".to_string(), s.device.clone())]);
+        channel_ids.push(writer.add_channel(schema_id, &s.topic, MESSAGE_ENCODING, &meta).map_err(mcap_err)?);
+    }
+    for (name, entries) in metadata {
+        writer
+            .write_metadata(&mcap::records::Metadata { name: name.clone(), metadata: entries.clone() })
+            .map_err(mcap_err)?;
+    }
+    // Make the header, schemas, channels and metadata durable before any data.
+    writer.flush().map_err(mcap_err)?;
+    Ok((writer, channel_ids))
+}
+
+/// Everything the writer thread owns.
+pub struct SessionWriter {
+    pub path: PathBuf,
+    pub session_id: String,
+    pub writer: McapFile,
+    /// A second handle on the file for `sync_data` (shares the lock and the description).
+    pub sync_handle: File,
+    pub channel_ids: Vec<u16>,
+    pub streams: Arc<Vec<StreamSpec>>,
+    pub counters: Arc<Vec<StreamCounters>>,
+    pub live: Arc<Mutex<Vec<StreamStats>>>,
+    pub catalog: Catalog,
+    pub clock: SessionClock,
+    pub timing: WriterTiming,
+    /// Metadata written at finish (e.g. final clock models), by the supervisor.
+    pub final_metadata: SharedMetadata,
+}
+
+struct Tally {
+    stats: Vec<StreamStats>,
+    sequences: Vec<u32>,
+}
+
+impl SessionWriter {
+    /// The writer thread's body: runs until every sender is gone and the queue is drained.
+    pub fn run(mut self, rx: Receiver<Sample>) -> WriterReport {
+        let mut tally = Tally {
+            stats: self
+                .streams
+                .iter()
+                .map(|s| StreamStats {
+                    topic: s.topic.clone(),
+                    device: s.device.clone(),
+                    message_type: s.message_type.name().to_string(),
+                    ..Default::default()
+                })
+                .collect(),
+            sequences: vec![0; self.streams.len()],
+        };
+        let mut cdr = CdrWriter::with_capacity(4096);
+        let mut error: Option<WriterError> = None;
+        let mut last_flush = Instant::now();
+        let mut last_checkpoint = Instant::now();
+        loop {
+            let sample = match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(s) => Some(s),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => break,
+            };
+            if let Some(sample) = sample {
+                if error.is_none() {
+                    if let Err(e) = self.write(&mut tally, &mut cdr, &sample) {
+                        tracing::error!(session = %self.session_id, "{e}; no further samples are written");
+                        error = Some(e);
+                    }
+                } else if let Some(c) = self.counters.get(sample.stream) {
+                    // A failed sink writes nothing more; what arrives is lost and counted.
+                    c.drops.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            if error.is_none() && last_flush.elapsed() >= self.timing.flush_interval {
+                if let Err(e) = self.flush() {
+                    tracing::error!(session = %self.session_id, "{e}; no further samples are written");
+                    error = Some(e);
+                }
+                last_flush = Instant::now();
+            }
+            if last_checkpoint.elapsed() >= self.timing.checkpoint_interval {
+                self.checkpoint(&tally);
+                last_checkpoint = Instant::now();
+            }
+        }
+        if error.is_none() {
+            error = self.finish().err();
+        }
+        self.publish_live(&tally);
+        let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
+        WriterReport { streams: self.merged(&tally), bytes, error }
+    }
+
+    fn write(&mut self, tally: &mut Tally, cdr: &mut CdrWriter, sample: &Sample) -> Result<(), WriterError> {
+        cdr.reset();
+        match &sample.payload {
+            Payload::Tf(m) => m.encode(cdr),
+            Payload::Raw(m) => RawBytes::encode_parts(&m.header, m.offset, &m.data, cdr),
+            Payload::Clock(m) => m.encode(cdr),
+            Payload::Event(m) => m.encode(cdr),
+        }
+        let Some(&channel_id) = self.channel_ids.get(sample.stream) else {
+            return Ok(());
+        };
+        let seq = &mut tally.sequences[sample.stream];
+        *seq = seq.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id,
+            sequence: *seq,
+            log_time: sample.log_time_ns,
+            publish_time: sample.publish_time_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, cdr.as_bytes())
+            .map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        let st = &mut tally.stats[sample.stream];
+        st.messages += 1;
+        st.bytes += cdr.as_bytes().len() as u64;
+        st.first_log_ns.get_or_insert(sample.log_time_ns);
+        st.last_log_ns = Some(sample.log_time_ns);
+        if let Payload::Clock(m) = &sample.payload {
+            st.clock = Some(clock_json(m));
+        }
+        Ok(())
+    }
+
+    /// Ends the current chunk, writes it out and makes it durable.
+    fn flush(&mut self) -> Result<(), WriterError> {
+        self.writer.flush().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        self.sync_handle.sync_data().map_err(|source| WriterError::Io { path: self.path.clone(), source })
+    }
+
+    fn finish(&mut self) -> Result<(), WriterError> {
+        let metadata = self.final_metadata.lock().map(|m| m.clone()).unwrap_or_default();
+        for (name, entries) in metadata {
+            self.writer
+                .write_metadata(&mcap::records::Metadata { name, metadata: entries })
+                .map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        }
+        self.writer.finish().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        self.sync_handle.sync_all().map_err(|source| WriterError::Io { path: self.path.clone(), source })
+    }
+
+    fn merged(&self, tally: &Tally) -> Vec<StreamStats> {
+        let mut out = tally.stats.clone();
+        for (s, c) in out.iter_mut().zip(self.counters.iter()) {
+            s.drops = c.drops.load(Ordering::Relaxed);
+            s.decode_errors = c.decode_errors.load(Ordering::Relaxed);
+            s.gaps = c.gaps.load(Ordering::Relaxed);
+        }
+        out
+    }
+
+    fn publish_live(&self, tally: &Tally) {
+        if let Ok(mut live) = self.live.lock() {
+            *live = self.merged(tally);
+        }
+    }
+
+    fn checkpoint(&mut self, tally: &Tally) {
+        self.publish_live(tally);
+        let streams = self.merged(tally);
+        let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
+        let now = i64::try_from(self.clock.now_ns()).unwrap_or(i64::MAX);
+        // A failed checkpoint loses no data (the MCAP has it); the final row is written at stop.
+        if let Err(e) = self.catalog.checkpoint_session(&self.session_id, now, bytes, &streams) {
+            tracing::warn!(session = %self.session_id, "catalog checkpoint failed: {e}");
+        }
+    }
+}
+
+/// The stored form of a stream's clock model (catalog `session_streams.clock`).
+pub fn clock_json(m: &crate::encoding::ClockModel) -> serde_json::Value {
+    serde_json::json!({
+        "source": m.source,
+        "device_ref_ns": m.device_ref_ns,
+        "host_ref_ns": m.host_ref_ns,
+        "rate": m.rate,
+        "drift_ppm": (m.rate - 1.0) * 1e6,
+        "residual_rms_ns": m.residual_rms_ns,
+        "latency_floor_ns": m.latency_floor_ns,
+        "samples": m.samples,
+        "outliers": m.outliers,
+    })
+}

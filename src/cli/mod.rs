@@ -1,0 +1,166 @@
+//! Command-line interface: argument types and one function per command.
+//!
+//! Every command accepts `--data-dir DIR` and `--json` (one JSON document on stdout).
+
+mod decode;
+mod record;
+mod sessions;
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+use crate::archive;
+use crate::catalog::{Catalog, CatalogError};
+use crate::paths::{DataDir, DEFAULT_DATA_DIR};
+
+/// graspdb: record grasping sessions from a Polhemus Liberty (and friends) into MCAP + SQLite.
+#[derive(Debug, Parser)]
+#[command(name = "graspdb", version, about)]
+pub struct Cli {
+    /// Data directory (catalog, sessions, models, exports).
+    #[arg(long, global = true, default_value = DEFAULT_DATA_DIR)]
+    pub data_dir: PathBuf,
+    /// Print one JSON document on stdout instead of text.
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// Config file (TOML); the embedded default (emulated devices) when absent.
+    #[arg(long, global = true, env = "GRASPDB_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// More log output on stderr (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Record a session from the configured devices.
+    Record(record::RecordArgs),
+    /// List, show and recover sessions.
+    #[command(subcommand)]
+    Sessions(sessions::SessionsCommand),
+    /// Decode a raw device byte dump (a file or stdin) into JSON lines.
+    Decode(decode::DecodeArgs),
+}
+
+/// Sets up logging to stderr.
+pub fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let out = Output { json: cli.json };
+    match &cli.command {
+        Command::Decode(args) => decode::run(args, &out),
+        Command::Record(args) => {
+            let data = open_data_dir(&cli)?;
+            record::run(args, &cli, &data, &out)
+        }
+        Command::Sessions(cmd) => {
+            let data = open_data_dir(&cli)?;
+            sessions::run(cmd, &data, &out)
+        }
+    }
+}
+
+/// Opens the data directory and recovers sessions a killed recorder left behind.
+fn open_data_dir(cli: &Cli) -> anyhow::Result<DataDir> {
+    let data = DataDir::create(&cli.data_dir).context("data directory")?;
+    let mut catalog = Catalog::open(&data.catalog())?;
+    let recovered = archive::recover_all(&data, &mut catalog)?;
+    for r in recovered {
+        match &r.skipped {
+            None => eprintln!(
+                "recovered unfinished session {} ({} messages) -> interrupted",
+                r.session, r.messages
+            ),
+            Some(why) => eprintln!("session {}: {why}", r.session),
+        }
+    }
+    Ok(data)
+}
+
+/// How results are printed.
+pub struct Output {
+    pub json: bool,
+}
+
+impl Output {
+    /// Prints `value` as JSON, or the text made by `text` otherwise.
+    pub fn emit<T: serde::Serialize>(&self, value: &T, text: impl FnOnce() -> String) -> anyhow::Result<()> {
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(value)?);
+        } else {
+            print!("{}", text());
+        }
+        Ok(())
+    }
+
+    /// Progress bars only on a terminal and never with `--json`.
+    pub fn interactive(&self) -> bool {
+        !self.json && std::io::stderr().is_terminal()
+    }
+}
+
+/// Exit codes: 1 any error, 3 not found, 4 conflict (2 is clap's usage error).
+pub fn exit_code(err: &anyhow::Error) -> u8 {
+    match err.downcast_ref::<CatalogError>() {
+        Some(CatalogError::NotFound { .. }) => 3,
+        Some(CatalogError::Conflict { .. }) => 4,
+        _ => 1,
+    }
+}
+
+/// Human size.
+pub(crate) fn format_bytes(n: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = n as f64;
+    let mut unit = 0;
+    while v >= 1024.0 && unit < UNITS.len() - 1 {
+        v /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{n} B")
+    } else {
+        format!("{v:.1} {}", UNITS[unit])
+    }
+}
+
+/// A per-stream table for people.
+pub(crate) fn streams_table(streams: &[crate::catalog::StreamStats]) -> String {
+    let mut s = format!(
+        "  {:<18} {:<28} {:>9} {:>9} {:>7} {:>8} {:>6} {:>10}\n",
+        "topic", "type", "messages", "rate Hz", "drops", "dec.err", "gaps", "bytes"
+    );
+    for st in streams {
+        s.push_str(&format!(
+            "  {:<18} {:<28} {:>9} {:>9.1} {:>7} {:>8} {:>6} {:>10}\n",
+            st.topic,
+            st.message_type,
+            st.messages,
+            st.rate_hz(),
+            st.drops,
+            st.decode_errors,
+            st.gaps,
+            format_bytes(st.bytes)
+        ));
+    }
+    s
+}

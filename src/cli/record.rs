@@ -1,0 +1,117 @@
+//! `graspdb record`.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use clap::Args;
+
+use super::{streams_table, Cli, Output};
+use crate::capture::{self, SessionRequest};
+use crate::config::Config;
+use crate::paths::DataDir;
+
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// Scenario name (created if new).
+    #[arg(long)]
+    pub scenario: String,
+    /// Subject code (registered if new).
+    #[arg(long)]
+    pub subject: String,
+    /// A session label, KEY=VALUE; repeatable. `grasp=top|side` steers the emulated reach.
+    #[arg(long = "label", value_parser = parse_label)]
+    pub labels: Vec<(String, String)>,
+    /// How long to record, e.g. 10s, 2min; until Ctrl-C when absent.
+    #[arg(long, value_parser = humantime::parse_duration)]
+    pub duration: Option<Duration>,
+}
+
+fn parse_label(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s.split_once('=').ok_or_else(|| format!("label {s:?} is not KEY=VALUE"))?;
+    let valid = |t: &str| !t.is_empty() && t.chars().all(|c| c.is_ascii_alphanumeric() || "_-.:".contains(c));
+    if !valid(k) || !valid(v) {
+        return Err(format!("label {s:?}: key and value need letters, digits or _-.: only"));
+    }
+    Ok((k.to_string(), v.to_string()))
+}
+
+pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let config = Config::load(cli.config.as_deref())?;
+    let labels: BTreeMap<String, String> = args.labels.iter().cloned().collect();
+    if labels.len() != args.labels.len() {
+        bail!("a label key is given twice");
+    }
+    let request = SessionRequest { scenario: args.scenario.clone(), subject: args.subject.clone(), labels };
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupted.clone();
+        // Ctrl-C / SIGTERM end the session cleanly (state `complete`).
+        ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("signal handler")?;
+    }
+    let session = capture::start(data, &config, &request)?;
+    if !out.json {
+        eprintln!("recording session {} -> {}", session.id, session.mcap_path.display());
+    }
+    let bar = progress_bar(out, args.duration);
+    let started = Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(100));
+        let elapsed = started.elapsed();
+        if let Some(bar) = &bar {
+            bar.set_position(elapsed.as_millis() as u64);
+            let messages: u64 = session.live().iter().map(|s| s.messages).sum();
+            bar.set_message(format!("{messages} messages"));
+        }
+        if interrupted.load(Ordering::Relaxed) {
+            break;
+        }
+        if args.duration.is_some_and(|d| elapsed >= d) {
+            break;
+        }
+        if session.writer_ended() {
+            tracing::error!("the writer stopped early; finishing the session");
+            break;
+        }
+        if session.devices_ended() {
+            tracing::error!("every device stopped; finishing the session");
+            break;
+        }
+    }
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let report = session.stop()?;
+    out.emit(&report, || {
+        let mut s = format!(
+            "session  {}\nstate    {}\nfile     {}\nduration {:.2} s, {}\nsha256   {}\n",
+            report.session,
+            report.state.as_str(),
+            report.file.display(),
+            report.duration_secs,
+            super::format_bytes(report.bytes),
+            report.sha256
+        );
+        if let Some(e) = &report.error {
+            s.push_str(&format!("error    {e}\n"));
+        }
+        s.push_str(&streams_table(&report.streams));
+        s
+    })
+}
+
+fn progress_bar(out: &Output, duration: Option<Duration>) -> Option<indicatif::ProgressBar> {
+    if !out.interactive() {
+        return None;
+    }
+    let bar = match duration {
+        Some(d) => indicatif::ProgressBar::new(d.as_millis() as u64),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    let style = indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    Some(bar)
+}

@@ -1,0 +1,136 @@
+//! `graspdb sessions list | show | recover`.
+
+use clap::Subcommand;
+use serde::Serialize;
+
+use super::{format_bytes, streams_table, Output};
+use crate::archive;
+use crate::catalog::{Catalog, Session, SessionFilter, SessionState, StreamStats};
+use crate::paths::{format_utc, DataDir};
+
+#[derive(Debug, Subcommand)]
+pub enum SessionsCommand {
+    /// Sessions, newest first.
+    List {
+        #[arg(long)]
+        scenario: Option<String>,
+        #[arg(long)]
+        subject: Option<String>,
+        /// recording, complete, interrupted or failed.
+        #[arg(long)]
+        state: Option<SessionState>,
+        #[arg(long, default_value_t = 50)]
+        limit: u32,
+    },
+    /// One session with its streams.
+    Show { id: String },
+    /// Recover sessions left in `recording` by a killed or crashed recorder.
+    Recover,
+}
+
+#[derive(Serialize)]
+struct SessionDetail {
+    #[serde(flatten)]
+    session: Session,
+    file: String,
+    streams: Vec<StreamStats>,
+}
+
+pub fn run(cmd: &SessionsCommand, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let mut catalog = Catalog::open(&data.catalog())?;
+    match cmd {
+        SessionsCommand::List { scenario, subject, state, limit } => {
+            let filter = SessionFilter {
+                scenario: scenario.clone(),
+                subject: subject.clone(),
+                state: *state,
+                limit: Some(*limit),
+            };
+            let sessions = catalog.list_sessions(&filter)?;
+            out.emit(&sessions, || list_text(&sessions))
+        }
+        SessionsCommand::Show { id } => {
+            let session = catalog.session(id)?;
+            let streams = catalog.session_streams(id)?;
+            let file = data.resolve(&session.mcap_path).display().to_string();
+            let detail = SessionDetail { session, file, streams };
+            out.emit(&detail, || show_text(&detail))
+        }
+        SessionsCommand::Recover => {
+            // Opening the data directory already recovered what could be; run once more
+            // so the command reports on its own what it did.
+            let reports = archive::recover_all(data, &mut catalog)?;
+            out.emit(&reports, || {
+                if reports.is_empty() {
+                    return "no unfinished sessions\n".to_string();
+                }
+                reports
+                    .iter()
+                    .map(|r| match &r.skipped {
+                        None => format!(
+                            "{}: interrupted, {} messages kept ({} -> {})\n",
+                            r.session,
+                            r.messages,
+                            format_bytes(r.original_bytes),
+                            format_bytes(r.recovered_bytes)
+                        ),
+                        Some(why) => format!("{}: {why}\n", r.session),
+                    })
+                    .collect()
+            })
+        }
+    }
+}
+
+fn duration_text(s: &Session) -> String {
+    match s.stopped_ns {
+        Some(stop) => format!("{:.1} s", (stop - s.started_ns) as f64 / 1e9),
+        None => "-".into(),
+    }
+}
+
+fn list_text(sessions: &[Session]) -> String {
+    if sessions.is_empty() {
+        return "no sessions\n".into();
+    }
+    let mut s = format!(
+        "{:<36}  {:<11}  {:<16}  {:<10}  {:<24}  {:>9}  {:>10}\n",
+        "id", "state", "scenario", "subject", "started (UTC)", "duration", "size"
+    );
+    for x in sessions {
+        s.push_str(&format!(
+            "{:<36}  {:<11}  {:<16}  {:<10}  {:<24}  {:>9}  {:>10}\n",
+            x.id,
+            x.state.as_str(),
+            x.scenario,
+            x.subject,
+            format_utc(u64::try_from(x.started_ns).unwrap_or(0)),
+            duration_text(x),
+            format_bytes(u64::try_from(x.bytes).unwrap_or(0))
+        ));
+    }
+    s
+}
+
+fn show_text(d: &SessionDetail) -> String {
+    let s = &d.session;
+    let labels: Vec<String> = s.labels.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    let mut t = format!(
+        "session   {}\nstate     {}\nscenario  {}\nsubject   {}\nlabels    {}\nstarted   {}\nduration  {}\nfile      {}\nsize      {}\nsha256    {}\n",
+        s.id,
+        s.state.as_str(),
+        s.scenario,
+        s.subject,
+        if labels.is_empty() { "-".into() } else { labels.join(" ") },
+        format_utc(u64::try_from(s.started_ns).unwrap_or(0)),
+        duration_text(s),
+        d.file,
+        format_bytes(u64::try_from(s.bytes).unwrap_or(0)),
+        s.sha256.as_deref().unwrap_or("-"),
+    );
+    if let Some(e) = &s.error {
+        t.push_str(&format!("note      {e}\n"));
+    }
+    t.push_str(&streams_table(&d.streams));
+    t
+}

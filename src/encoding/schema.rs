@@ -1,0 +1,106 @@
+//! `ros2msg` schema text for every message type graspdb writes.
+//!
+//! An MCAP `ros2msg` schema is the root type's definition followed by each dependency,
+//! separated by a line of 80 `=` and a `MSG: package/Type` line.
+
+/// The MCAP schema encoding of every graspdb channel.
+pub const SCHEMA_ENCODING: &str = "ros2msg";
+
+const SEPARATOR: &str = "================================================================================";
+
+const TIME: &str = "int32 sec\nuint32 nanosec\n";
+const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
+const VECTOR3: &str = "float64 x\nfloat64 y\nfloat64 z\n";
+const QUATERNION: &str = "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n";
+const TRANSFORM: &str = "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n";
+const TRANSFORM_STAMPED: &str =
+    "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n";
+const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
+
+/// A message type as written to MCAP: its name and full schema text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MessageType {
+    TfMessage,
+    RawBytes,
+    ClockModel,
+    Event,
+}
+
+impl MessageType {
+    pub const ALL: [MessageType; 4] = [Self::TfMessage, Self::RawBytes, Self::ClockModel, Self::Event];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::TfMessage => "tf2_msgs/msg/TFMessage",
+            Self::RawBytes => "graspdb_msgs/msg/RawBytes",
+            Self::ClockModel => "graspdb_msgs/msg/ClockModel",
+            Self::Event => "graspdb_msgs/msg/Event",
+        }
+    }
+
+    /// The root definition and its dependencies, dependencies as (name, text).
+    fn parts(self) -> (&'static str, Vec<(&'static str, &'static str)>) {
+        let header = [("std_msgs/Header", HEADER), ("builtin_interfaces/Time", TIME)];
+        match self {
+            Self::TfMessage => (
+                TF_MESSAGE,
+                vec![
+                    ("geometry_msgs/TransformStamped", TRANSFORM_STAMPED),
+                    header[0],
+                    header[1],
+                    ("geometry_msgs/Transform", TRANSFORM),
+                    ("geometry_msgs/Vector3", VECTOR3),
+                    ("geometry_msgs/Quaternion", QUATERNION),
+                ],
+            ),
+            Self::RawBytes => (include_str!("../../schema/graspdb_msgs/msg/RawBytes.msg"), header.to_vec()),
+            Self::ClockModel => {
+                (include_str!("../../schema/graspdb_msgs/msg/ClockModel.msg"), header.to_vec())
+            }
+            Self::Event => (include_str!("../../schema/graspdb_msgs/msg/Event.msg"), header.to_vec()),
+        }
+    }
+
+    /// The full `ros2msg` schema text for the MCAP schema record.
+    pub fn schema_text(self) -> String {
+        let (root, deps) = self.parts();
+        let mut text = String::from(root);
+        for (name, body) in deps {
+            if !text.ends_with('\n') {
+                text.push('\n');
+            }
+            text.push_str(SEPARATOR);
+            text.push_str("\nMSG: ");
+            text.push_str(name);
+            text.push('\n');
+            text.push_str(body);
+        }
+        text
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_dependency_is_defined_once() {
+        for ty in MessageType::ALL {
+            let text = ty.schema_text();
+            let defined: Vec<&str> = text.lines().filter_map(|l| l.strip_prefix("MSG: ")).collect();
+            let mut unique = defined.clone();
+            unique.sort_unstable();
+            unique.dedup();
+            assert_eq!(unique.len(), defined.len(), "{}", ty.name());
+            // Every non-primitive field type referenced must be defined.
+            for line in text.lines() {
+                let line = line.split('#').next().unwrap_or("").trim();
+                let Some(field_type) = line.split_whitespace().next() else { continue };
+                let field_type = field_type.trim_end_matches("[]");
+                if field_type.contains('/') && !line.starts_with("MSG:") {
+                    assert!(defined.contains(&field_type), "{field_type} in {}", ty.name());
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""Reads a graspdb session with the off-the-shelf Python readers and checks it.
+
+Uses only `mcap` and `mcap-ros2-support` from PyPI: every message on every channel is
+decoded through its ros2msg schema, in indexed mode (make_reader + iter_decoded_messages,
+which needs the summary and message indexes of a finalised file).
+
+    python3 tests/python/check_session.py FILE.mcap [--seconds S] [--min-rate-fraction 0.98]
+        [--stamp-tolerance-ms 0.5] [--expect-interrupted] [--json]
+
+Exits non-zero with a message when a check fails; prints a JSON report with --json.
+"""
+import argparse
+import json
+import sys
+from collections import defaultdict
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+RATE_HZ = 240.0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("file")
+    ap.add_argument("--seconds", type=float, help="nominal recording length; enables the rate check")
+    ap.add_argument("--min-rate-fraction", type=float, default=0.98)
+    ap.add_argument("--stamp-tolerance-ms", type=float, default=0.5)
+    ap.add_argument("--expect-interrupted", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    failures = []
+    with open(args.file, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        if summary is None or summary.statistics is None:
+            print("FAIL: no summary section (file not finalised)")
+            return 1
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        counts = defaultdict(int)
+        last_log = {}
+        log_decreases = defaultdict(int)
+        station_counts = defaultdict(int)
+        station_stamps = defaultdict(list)
+        station_logs = defaultdict(list)
+        first_log = None
+        final_log = None
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            topic = channel.topic
+            counts[topic] += 1
+            if topic in last_log and message.log_time < last_log[topic]:
+                log_decreases[topic] += 1
+            last_log[topic] = message.log_time
+            first_log = message.log_time if first_log is None else min(first_log, message.log_time)
+            final_log = message.log_time if final_log is None else max(final_log, message.log_time)
+            if schema.name == "tf2_msgs/msg/TFMessage":
+                for t in decoded.transforms:
+                    role = t.child_frame_id
+                    station_counts[role] += 1
+                    stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+                    station_stamps[role].append(stamp)
+                    station_logs[role].append(message.log_time)
+                    # positions must be metres (a reach is well within 2 m)
+                    p = t.transform.translation
+                    if max(abs(p.x), abs(p.y), abs(p.z)) > 2.0:
+                        failures.append(f"{role}: translation {p.x:.3f},{p.y:.3f},{p.z:.3f} not in metres?")
+                        break
+
+    total = sum(counts.values())
+    if total != summary.statistics.message_count:
+        failures.append(f"decoded {total} messages, summary says {summary.statistics.message_count}")
+    for topic, n in log_decreases.items():
+        failures.append(f"{topic}: log_time decreased {n} times")
+    if "session" not in metadata:
+        failures.append("no session metadata record")
+    if not any(k.startswith("device.") for k in metadata):
+        failures.append("no device metadata record")
+    if args.expect_interrupted and "recovery" not in metadata:
+        failures.append("expected a recovered file (metadata 'recovery')")
+
+    stations = {}
+    for role, stamps in station_stamps.items():
+        periods = [(b - a) / 1e6 for a, b in zip(stamps, stamps[1:])]
+        logs = station_logs[role]
+        log_periods = [(b - a) / 1e6 for a, b in zip(logs, logs[1:])]
+        nominal = 1000.0 / RATE_HZ
+        # a lost sample shows as a double period: compare each step to its nearest multiple
+        worst = max((abs(p - nominal * max(1, round(p / nominal))) for p in periods), default=0.0)
+        log_jitter = max((abs(p - nominal) for p in log_periods), default=0.0)
+        stations[role] = {
+            "frames": station_counts[role],
+            "stamp_worst_deviation_ms": round(worst, 4),
+            "log_time_worst_deviation_ms": round(log_jitter, 4),
+        }
+        if worst > args.stamp_tolerance_ms:
+            failures.append(f"{role}: header stamps deviate from 1/240 s by {worst:.3f} ms")
+        if args.seconds:
+            need = args.min_rate_fraction * RATE_HZ * args.seconds
+            if station_counts[role] < need:
+                failures.append(f"{role}: {station_counts[role]} frames < {need:.0f} ({args.min_rate_fraction:.0%} of 240 Hz x {args.seconds} s)")
+
+    report = {
+        "file": args.file,
+        "messages": total,
+        "topics": dict(counts),
+        "span_s": (final_log - first_log) / 1e9 if total else 0.0,
+        "first_log_ns": first_log,
+        "last_log_ns": final_log,
+        "stations": stations,
+        "metadata": sorted(metadata),
+        "failures": failures,
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{args.file}: {total} messages on {len(counts)} channels, span {report['span_s']:.2f} s")
+        for role, s in sorted(stations.items()):
+            print(f"  {role:<8} frames {s['frames']:>6}  stamp dev {s['stamp_worst_deviation_ms']:.4f} ms  log dev {s['log_time_worst_deviation_ms']:.3f} ms")
+    for f_ in failures:
+        print("FAIL:", f_, file=sys.stderr)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+//! A session recorded from the embedded default, end to end through the library.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use graspdb::archive;
+use graspdb::capture::{self, SessionRequest};
+use graspdb::catalog::{Catalog, SessionState};
+use graspdb::config::Config;
+use graspdb::encoding::{ClockModel, RawBytes};
+use graspdb::paths::DataDir;
+
+const SECONDS: f64 = 3.0;
+
+#[test]
+fn default_session_is_complete_consistent_and_well_timed() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = DataDir::create(dir.path()).unwrap();
+    let config = Config::embedded().unwrap();
+    let request = SessionRequest {
+        scenario: "demo".into(),
+        subject: "s01".into(),
+        labels: BTreeMap::from([("grasp".into(), "side".into())]),
+    };
+    let session = capture::start(&data, &config, &request).unwrap();
+    std::thread::sleep(Duration::from_secs_f64(SECONDS));
+    let report = session.stop().unwrap();
+    assert_eq!(report.state, SessionState::Complete);
+    assert!(report.file.starts_with(dir.path().join("sessions")));
+
+    // The catalog agrees with the file.
+    let catalog = Catalog::open(&data.catalog()).unwrap();
+    let row = catalog.session(&report.session).unwrap();
+    assert_eq!(row.state, SessionState::Complete);
+    assert_eq!(row.labels["grasp"], "side");
+    assert_eq!(row.sha256.as_deref(), Some(archive::sha256_file(&report.file).unwrap().as_str()));
+    assert_eq!(row.bytes as u64, std::fs::metadata(&report.file).unwrap().len());
+    let summary = archive::scan(&report.file).unwrap();
+    assert!(summary.damage.is_none(), "{:?}", summary.damage);
+    let streams = catalog.session_streams(&report.session).unwrap();
+    for ch in &summary.channels {
+        let st = streams.iter().find(|s| s.topic == ch.topic).expect("stream row per channel");
+        assert_eq!(st.messages, ch.messages, "{}", ch.topic);
+        assert_eq!(st.first_log_ns, ch.first_log_ns, "{}", ch.topic);
+        assert_eq!(st.drops, 0, "{}", ch.topic);
+        assert_eq!(st.decode_errors, 0, "{}", ch.topic);
+    }
+    let names: Vec<&str> = summary.metadata.iter().map(|(n, _)| n.as_str()).collect();
+    assert!(
+        names.contains(&"session") && names.contains(&"device.tracker") && names.contains(&"clock.tracker")
+    );
+    let session_meta = &summary.metadata.iter().find(|(n, _)| n == "session").unwrap().1;
+    assert_eq!(session_meta["label.grasp"], "side");
+
+    let (messages, damage) = archive::read_messages(&report.file, None).unwrap();
+    assert!(damage.is_none());
+
+    // log_time never decreases per channel.
+    let mut last: BTreeMap<&str, u64> = BTreeMap::new();
+    for m in &messages {
+        let prev = last.insert(&m.topic, m.log_time_ns);
+        assert!(prev.is_none_or(|p| p <= m.log_time_ns), "{} log_time went back", m.topic);
+    }
+
+    // Every station present at ~240 Hz, stamps spaced by the period (the clock fit),
+    // positions in metres.
+    let tf = common::tf_messages(&messages);
+    let mut per_role: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for (_, msg) in &tf {
+        for t in &msg.transforms {
+            assert!(t.translation_m.iter().all(|v| v.abs() < 2.0), "not metres: {:?}", t.translation_m);
+            per_role.entry(t.child_frame_id.clone()).or_default().push(t.header.stamp.as_nanos());
+        }
+    }
+    let roles: Vec<&str> = per_role.keys().map(String::as_str).collect();
+    assert_eq!(roles, ["index", "little", "middle", "object", "ring", "thumb"]);
+    let period_ns = 1e9 / 240.0;
+    for (role, stamps) in &per_role {
+        // Lenient here (tests share two cores with the build); CI checks 98 % on 10 s.
+        assert!(stamps.len() as f64 >= 0.9 * 240.0 * (SECONDS - 0.5), "{role}: {} frames", stamps.len());
+        let mut worst = 0.0f64;
+        for w in stamps.windows(2) {
+            let dt = (w[1] as f64) - (w[0] as f64);
+            let k = (dt / period_ns).round().max(1.0);
+            worst = worst.max((dt - k * period_ns).abs());
+        }
+        assert!(worst < 0.5e6, "{role}: stamp spacing off the period by {worst} ns");
+    }
+
+    // The clock channel carries a fit close to the emulator's +25 ppm drift.
+    let clocks: Vec<ClockModel> = messages
+        .iter()
+        .filter(|m| m.topic == "/tracker/clock")
+        .map(|m| ClockModel::decode(&m.data).unwrap())
+        .collect();
+    let last_fit = clocks.last().expect("at least one refit in 3 s");
+    assert!((last_fit.rate - 1.0).abs() < 500e-6, "rate {}", last_fit.rate);
+
+    // The raw channel is the whole byte stream, contiguous.
+    let mut expected_offset = 0u64;
+    for m in messages.iter().filter(|m| m.topic == "/tracker/raw") {
+        let raw = RawBytes::decode(&m.data).unwrap();
+        assert_eq!(raw.offset, expected_offset);
+        expected_offset += raw.data.len() as u64;
+    }
+    assert!(expected_offset > 0);
+}
+
+#[test]
+fn a_live_session_is_not_recovered_by_another_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = DataDir::create(dir.path()).unwrap();
+    let config = Config::embedded().unwrap();
+    let request = SessionRequest { scenario: "demo".into(), subject: "s02".into(), ..Default::default() };
+    let session = capture::start(&data, &config, &request).unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let mut catalog = Catalog::open(&data.catalog()).unwrap();
+    let recovered = archive::recover_all(&data, &mut catalog).unwrap();
+    assert!(recovered.is_empty(), "a live session was touched: {recovered:?}");
+    assert_eq!(catalog.session(&session.id).unwrap().state, SessionState::Recording);
+    let report = session.stop().unwrap();
+    assert_eq!(report.state, SessionState::Complete);
+}
