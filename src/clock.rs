@@ -54,6 +54,12 @@ pub struct ClockFitParams {
     pub reject_floor_ns: f64,
     /// The latency floor is this quantile of the inlier residuals (the lower envelope).
     pub floor_quantile: f64,
+    /// Most the stamps may be moved per added point when the map changes: a new fit is
+    /// slewed in, not stepped, so consecutive stamps stay spaced by the device period.
+    pub max_slew_ns: f64,
+    /// Device crystals are within ~100 ppm; a fitted drift beyond this bound (a short
+    /// window under changing load) is clamped rather than believed.
+    pub max_drift_ppm: f64,
 }
 
 impl Default for ClockFitParams {
@@ -64,6 +70,8 @@ impl Default for ClockFitParams {
             reject_sigmas: 4.0,
             reject_floor_ns: 200_000.0,
             floor_quantile: 0.02,
+            max_slew_ns: 20_000.0,
+            max_drift_ppm: 500.0,
         }
     }
 }
@@ -83,13 +91,13 @@ pub struct ClockMap {
 
 impl ClockMap {
     pub fn host_ns(&self, device_ns: i64) -> u64 {
-        let dx = (device_ns - self.device_ref_ns) as f64;
-        let host = self.host_ref_ns as f64 + self.rate * dx;
-        if host <= 0.0 {
-            0
-        } else {
-            host.round() as u64
-        }
+        host_from_parts(self.host_ref_ns, self.delta_ns(device_ns))
+    }
+
+    /// `host - host_ref_ns` at a device time; kept apart from the 1e18-sized reference
+    /// so no precision is lost in f64 (which resolves only 256 ns at that size).
+    fn delta_ns(&self, device_ns: i64) -> f64 {
+        self.rate * (device_ns - self.device_ref_ns) as f64
     }
 }
 
@@ -100,13 +108,17 @@ impl ClockMap {
 /// are rejected by a robust residual bound and the fit repeated; the line is then moved
 /// down to a low quantile of the residuals, the latency floor, so stamps estimate the
 /// acquisition time rather than the mean arrival. Until the first fit, the map is the
-/// running lower envelope of `host - device` with rate 1.
+/// running lower envelope of `host - device` with rate 1. Whenever the map changes, the
+/// difference at the current point is kept as a correction that decays by at most
+/// `max_slew_ns` per point, so stamps never step.
 #[derive(Debug, Clone)]
 pub struct ClockFit {
     params: ClockFitParams,
     points: VecDeque<(i64, i64)>,
     since_fit: usize,
     map: Option<ClockMap>,
+    /// Applied minus fitted host time, slewed towards zero.
+    correction_ns: f64,
     last_device_ns: Option<i64>,
     resets: u64,
 }
@@ -118,6 +130,7 @@ impl ClockFit {
             points: VecDeque::with_capacity(params.window),
             since_fit: 0,
             map: None,
+            correction_ns: 0.0,
             last_device_ns: None,
             resets: 0,
         }
@@ -134,9 +147,11 @@ impl ClockFit {
         if self.last_device_ns.is_some_and(|last| device_ns < last) {
             self.points.clear();
             self.map = None;
+            self.correction_ns = 0.0;
             self.since_fit = 0;
             self.resets += 1;
         }
+        let before = self.map.map(|m| (m.host_ref_ns, m.delta_ns(device_ns) + self.correction_ns));
         self.last_device_ns = Some(device_ns);
         if self.points.len() == self.params.window {
             self.points.pop_front();
@@ -151,6 +166,11 @@ impl ClockFit {
         if due {
             self.refit();
         }
+        if let (Some((old_ref, old_delta)), Some(map)) = (before, self.map) {
+            self.correction_ns = (old_ref - map.host_ref_ns) as f64 + old_delta - map.delta_ns(device_ns);
+        }
+        let slew = self.params.max_slew_ns;
+        self.correction_ns -= self.correction_ns.clamp(-slew, slew);
         due
     }
 
@@ -170,13 +190,14 @@ impl ClockFit {
         }
     }
 
+    /// The map stamps are made with now: the fit, shifted by the correction still slewing.
     pub fn map(&self) -> Option<ClockMap> {
-        self.map
+        self.map.map(|m| ClockMap { host_ref_ns: m.host_ref_ns + self.correction_ns.round() as i64, ..m })
     }
 
     /// The estimated acquisition time of a device counter value.
     pub fn stamp(&self, device_ns: i64) -> Option<u64> {
-        self.map.map(|m| m.host_ns(device_ns))
+        self.map.map(|m| host_from_parts(m.host_ref_ns, m.delta_ns(device_ns) + self.correction_ns))
     }
 
     fn refit(&mut self) {
@@ -191,6 +212,10 @@ impl ClockFit {
         let bound = (self.params.reject_sigmas * sigma).max(self.params.reject_floor_ns);
         let inlier: Vec<bool> = residuals.iter().map(|r| r.abs() <= bound).collect();
         let Some((a, b)) = least_squares(&pts, &inlier) else { return };
+        let bound = self.params.max_drift_ppm * 1e-6;
+        let clamped = b.clamp(1.0 - bound, 1.0 + bound);
+        let a = if clamped == b { a } else { mean_intercept(&pts, &inlier, clamped) };
+        let b = clamped;
         let mut kept: Vec<f64> =
             pts.iter().zip(&inlier).filter(|(_, &ok)| ok).map(|(&(x, y), _)| y - (a + b * x)).collect();
         let n = kept.len();
@@ -210,6 +235,11 @@ impl ClockFit {
     }
 }
 
+fn host_from_parts(host_ref_ns: i64, delta_ns: f64) -> u64 {
+    let host = i128::from(host_ref_ns) + delta_ns.round() as i128;
+    u64::try_from(host.max(0)).unwrap_or(u64::MAX)
+}
+
 /// Line `y = a + b x` through the selected points; None when degenerate.
 fn least_squares(pts: &[(f64, f64)], use_point: &[bool]) -> Option<(f64, f64)> {
     let sel = || pts.iter().zip(use_point).filter(|(_, &u)| u).map(|(p, _)| *p);
@@ -226,6 +256,12 @@ fn least_squares(pts: &[(f64, f64)], use_point: &[bool]) -> Option<(f64, f64)> {
     }
     let b = sxy / sxx;
     Some((my - b * mx, b))
+}
+
+/// The intercept of the best line of slope `b` through the selected points.
+fn mean_intercept(pts: &[(f64, f64)], use_point: &[bool], b: f64) -> f64 {
+    let sel: Vec<f64> = pts.iter().zip(use_point).filter(|(_, &u)| u).map(|(p, _)| p.1 - b * p.0).collect();
+    sel.iter().sum::<f64>() / sel.len().max(1) as f64
 }
 
 fn median_abs_deviation(values: &[f64]) -> f64 {
@@ -267,6 +303,30 @@ mod tests {
         let est = map.host_ns(device as i64) as f64;
         assert!((est - truth).abs() < 50_000.0, "error {} ns", est - truth);
         assert!(map.outliers > 0);
+    }
+
+    #[test]
+    fn stamps_never_step_while_the_map_settles() {
+        // Early samples arrive late (a loaded machine), later ones promptly: the envelope
+        // and the first fits move by milliseconds, the stamps only by the slew.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let params = ClockFitParams::default();
+        let mut fit = ClockFit::new(params);
+        let period = 1e9 / 240.0;
+        let mut last: Option<u64> = None;
+        for k in 0..(240 * 6) {
+            let device = (k as f64 * period) as i64;
+            let early = if k < 300 { 3_000_000.0 * (1.0 - k as f64 / 300.0) } else { 0.0 };
+            let latency = 200_000.0 + early + rng.gen::<f64>() * 1_500_000.0;
+            fit.add(device, 1_800_000_000_000_000_000 + (device as f64 + latency) as u64);
+            let stamp = fit.stamp(device).unwrap();
+            if let Some(prev) = last {
+                let step = (stamp - prev) as f64; // in integers: f64 resolves 256 ns at 1.8e18
+                let bound = params.max_slew_ns + period * params.max_drift_ppm * 1e-6 + 2.0;
+                assert!((step - period).abs() <= bound, "step {step} at {k}");
+            }
+            last = Some(stamp);
+        }
     }
 
     #[test]
