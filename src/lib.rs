@@ -22,6 +22,7 @@
 //! ```
 
 pub mod archive;
+pub mod calibration;
 pub mod capture;
 pub mod catalog;
 pub mod cli;
