@@ -25,7 +25,24 @@ pub struct Config {
     #[serde(default)]
     pub recorder: RecorderConfig,
     #[serde(default)]
+    pub scene: SceneConfig,
+    #[serde(default)]
     pub devices: Vec<DeviceConfig>,
+}
+
+/// The emulated scene every emulated device observes: one seeded reach-to-grasp motion,
+/// so the tracker, glove, force board, eye tracker and cameras agree with each other.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneConfig {
+    /// Seed of the motion model; the session's subject code is mixed in, so subjects differ.
+    pub seed: u64,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self { seed: 1 }
+    }
 }
 
 /// Session writer settings.
@@ -101,15 +118,13 @@ pub struct StationRole {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EmulatorSettings {
-    /// Seed of the motion model (the subject code is mixed in per session).
-    pub seed: u64,
     /// How fast the emulated device clock runs against the host, in parts per million.
     pub clock_drift_ppm: f64,
 }
 
 impl Default for EmulatorSettings {
     fn default() -> Self {
-        Self { seed: 1, clock_drift_ppm: 25.0 }
+        Self { clock_drift_ppm: 25.0 }
     }
 }
 

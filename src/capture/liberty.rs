@@ -1,65 +1,52 @@
-//! The Polhemus Liberty device thread: serial bytes -> raw channel + `/tf` samples.
+//! The Polhemus Liberty device: serial bytes -> raw channel + `/tf` samples.
+//!
+//! The device thread reads the port, keeps every byte on `/<name>/raw`, groups the
+//! decoded station records of one frame count into one `TFMessage`, and stamps it with the
+//! clock fit of the frame counter. A port that fails or falls silent for longer than
+//! `reconnect_after` is closed and reopened with backoff (an unplugged USB adapter comes
+//! back under the same path, by udev name or by the emulator's symlink) and the tracker
+//! is configured again; the interruption is recorded as a gap.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use firmware_host::liberty::codec::{Event as CodecEvent, StationRecord, Units, DRIVER_ITEMS};
-use firmware_host::liberty::driver::LibertyDriver;
+use firmware_host::liberty::driver::{LibertyDriver, StationMap};
 use firmware_host::liberty::emulator::{EmulatorConfig, LibertyEmulator, StationSpec as EmuStation};
-use firmware_host::motion::{Approach, MotionConfig, SubjectParams};
+use firmware_host::motion::MotionConfig;
 use serialport::TTYPort;
 
-use super::streams::{Payload, Sample, SampleSender, StreamId, WriterGone};
+use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
+use super::gaps::GapTracker;
+use super::streams::{Payload, WriterGone};
 use super::CaptureError;
-use crate::clock::{ClockFit, ClockFitParams, ClockMap, SessionClock};
+use crate::clock::{ClockFit, ClockFitParams};
 use crate::config::LibertyConfig;
-use crate::encoding::{ClockModel, Header, RawBytes, TfMessage, TransformStamped};
+use crate::encoding::{Header, MessageType, TfMessage, TransformStamped};
 
 /// The parent frame of every station transform.
 pub const TRACKER_FRAME: &str = "tracker";
 
-/// An opened, configured Liberty, ready to stream.
-pub struct OpenLiberty {
-    pub driver: LibertyDriver<TTYPort>,
-    pub emulator: Option<LibertyEmulator>,
-    pub meta: LibertyMeta,
-}
+const TF: usize = 0;
+const CLOCK: usize = 1;
+const RAW: usize = 2;
+
+/// How long a silent port is tolerated before it is reopened.
+const RECONNECT_AFTER: Duration = Duration::from_secs(1);
+const BACKOFF_MIN: Duration = Duration::from_millis(100);
+const BACKOFF_MAX: Duration = Duration::from_secs(2);
 
 /// What was learned about the device when it was opened.
 #[derive(Debug, Clone)]
-pub struct LibertyMeta {
-    pub name: String,
-    pub who_am_i: String,
-    pub active: Vec<u8>,
-    pub roles: BTreeMap<u8, String>,
-    pub period_ns: f64,
-    pub info: serde_json::Value,
-}
-
-/// Stable per-session seed for the emulator's motion: config seed mixed with the subject.
-fn motion_seed(base: u64, subject: &str) -> u64 {
-    subject
-        .bytes()
-        .fold(base ^ 0x9e37_79b9_7f4a_7c15, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+struct LibertyMeta {
+    active: Vec<u8>,
+    roles: BTreeMap<u8, String>,
 }
 
 /// Opens the port (starting the emulator first when configured), detects and configures.
-pub fn open(
-    name: &str,
-    cfg: &LibertyConfig,
-    subject: &str,
-    labels: &BTreeMap<String, String>,
-) -> Result<OpenLiberty, CaptureError> {
+pub fn open(name: &str, cfg: &LibertyConfig, motion: &MotionConfig) -> Result<OpenDevice, CaptureError> {
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
     let emulator = if cfg.emulated {
-        let approach = match labels.get("grasp").map(String::as_str) {
-            None => Approach::Top,
-            Some(text) => {
-                text.parse::<Approach>().map_err(|e| device_err(format!("label grasp={text}: {e}")))?
-            }
-        };
-        let seed = motion_seed(cfg.emulator.seed, subject);
         let stations = if cfg.stations.is_empty() {
             EmulatorConfig::default().stations
         } else {
@@ -69,12 +56,7 @@ pub fn open(
             stations,
             rate_hz: cfg.rate_hz,
             clock_drift_ppm: cfg.emulator.clock_drift_ppm,
-            motion: MotionConfig {
-                seed,
-                approach,
-                subject: SubjectParams::sample(seed),
-                ..MotionConfig::default()
-            },
+            motion: motion.clone(),
             ..EmulatorConfig::default()
         };
         Some(LibertyEmulator::spawn(config).map_err(|e| device_err(format!("emulator: {e}")))?)
@@ -86,20 +68,8 @@ pub fn open(
         (None, Some(p)) => p.clone(),
         (None, None) => return Err(device_err("no port configured".into())),
     };
-    let mut driver = LibertyDriver::open(&port, cfg.baud).map_err(|e| device_err(format!("{port}: {e}")))?;
-    driver.stop().map_err(|e| device_err(format!("{port}: stopping a previous stream: {e}")))?;
-    let who_am_i = driver.who_am_i().map_err(|e| device_err(format!("{port}: who-am-I: {e}")))?;
-    let map = driver.station_map().map_err(|e| device_err(format!("{port}: station map: {e}")))?;
+    let (driver, who_am_i, map) = connect(&port, cfg.baud).map_err(device_err)?;
     let active = map.active_stations();
-    if active.is_empty() {
-        return Err(device_err(format!(
-            "{port}: no active stations (detected bitmap {:#06x})",
-            map.detected
-        )));
-    }
-    driver
-        .configure(Units::Centimetres, &DRIVER_ITEMS)
-        .map_err(|e| device_err(format!("{port}: configure: {e}")))?;
     let roles: BTreeMap<u8, String> = active
         .iter()
         .map(|&n| {
@@ -119,9 +89,44 @@ pub fn open(
         "rate_hz": cfg.rate_hz,
         "baud": cfg.baud,
     });
-    let meta =
-        LibertyMeta { name: name.to_string(), who_am_i, active, roles, period_ns: 1e9 / cfg.rate_hz, info };
-    Ok(OpenLiberty { driver, emulator, meta })
+    let (model, serial) = model_and_serial(&who_am_i);
+    let mut streams = vec![
+        StreamDecl { suffix: "tf", message_type: MessageType::TfMessage },
+        StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
+    ];
+    if cfg.raw {
+        streams.push(StreamDecl { suffix: "raw", message_type: MessageType::RawBytes });
+    }
+    let body = LibertyDevice {
+        driver: Some(driver),
+        port,
+        baud: cfg.baud,
+        period_ns: 1e9 / cfg.rate_hz,
+        meta: LibertyMeta { active, roles },
+    };
+    Ok(OpenDevice {
+        name: name.to_string(),
+        kind: "liberty",
+        model,
+        serial,
+        info,
+        streams,
+        emulator: emulator.map(|e| Box::new(e) as Box<dyn Send>),
+        body: Box::new(body),
+    })
+}
+
+/// Opens and configures: stop any stream, who-am-I, station map, binary cm output.
+fn connect(port: &str, baud: u32) -> Result<(LibertyDriver<TTYPort>, String, StationMap), String> {
+    let mut driver = LibertyDriver::open(port, baud).map_err(|e| format!("{port}: {e}"))?;
+    driver.stop().map_err(|e| format!("{port}: stopping a previous stream: {e}"))?;
+    let who_am_i = driver.who_am_i().map_err(|e| format!("{port}: who-am-I: {e}"))?;
+    let map = driver.station_map().map_err(|e| format!("{port}: station map: {e}"))?;
+    if map.active_stations().is_empty() {
+        return Err(format!("{port}: no active stations (detected bitmap {:#06x})", map.detected));
+    }
+    driver.configure(Units::Centimetres, &DRIVER_ITEMS).map_err(|e| format!("{port}: configure: {e}"))?;
+    Ok((driver, who_am_i, map))
 }
 
 /// Model and serial as the who-am-I text gives them (best effort, for the catalog).
@@ -137,21 +142,12 @@ pub fn model_and_serial(who_am_i: &str) -> (String, String) {
     (model, serial)
 }
 
-/// Stream ids of one Liberty.
-#[derive(Debug, Clone, Copy)]
-pub struct LibertyStreams {
-    pub tf: StreamId,
-    pub raw: Option<StreamId>,
-    pub clock: StreamId,
-}
-
-/// What the device thread reports when it ends.
-#[derive(Debug, Default)]
-pub struct DeviceReport {
-    pub frames: u64,
-    pub decode_errors: u64,
-    pub final_clock: Option<ClockMap>,
-    pub error: Option<String>,
+struct LibertyDevice {
+    driver: Option<LibertyDriver<TTYPort>>,
+    port: String,
+    baud: u32,
+    period_ns: f64,
+    meta: LibertyMeta,
 }
 
 /// Frames of one sample (same frame count) gathered across stations.
@@ -162,87 +158,124 @@ struct Group {
 }
 
 struct Streamer {
+    ctx: DeviceContext,
     meta: LibertyMeta,
-    group: Option<Group>,
-    streams: LibertyStreams,
-    clock: SessionClock,
+    period_ns: f64,
     fit: ClockFit,
-    tx: SampleSender,
-    last_frame: Option<u32>,
+    gaps: GapTracker,
+    last: Option<(u32, u64)>,
+    group: Option<Group>,
     report: DeviceReport,
 }
 
-/// The device thread's body: reads until `stop` is set or the writer is gone.
-///
-/// Stops the device's stream before it returns.
-pub fn run(
-    mut driver: LibertyDriver<TTYPort>,
-    meta: LibertyMeta,
-    streams: LibertyStreams,
-    clock: SessionClock,
-    tx: SampleSender,
-    stop: Arc<AtomicBool>,
-) -> DeviceReport {
-    let mut s = Streamer {
-        meta,
-        streams,
-        clock,
-        fit: ClockFit::new(ClockFitParams::default()),
-        tx,
-        last_frame: None,
-        group: None,
-        report: DeviceReport::default(),
-    };
-    if let Err(e) = driver.start_continuous() {
-        s.report.error = Some(format!("start continuous output: {e}"));
-        tracing::error!(device = %s.meta.name, "cannot start streaming: {e}");
-        return s.report;
-    }
-    let mut buf = vec![0u8; 8192];
-    let mut offset = 0u64;
-    while !stop.load(Ordering::Relaxed) {
-        let n = match driver.read_available(&mut buf) {
-            Ok(n) => n,
-            Err(e) => {
-                tracing::error!(device = %s.meta.name, "serial read failed: {e}");
-                s.report.error = Some(format!("serial read: {e}"));
-                break;
-            }
+impl Device for LibertyDevice {
+    fn run(mut self: Box<Self>, ctx: DeviceContext) -> DeviceReport {
+        let mut s = Streamer {
+            ctx,
+            meta: self.meta.clone(),
+            period_ns: self.period_ns,
+            fit: ClockFit::new(ClockFitParams::default()),
+            gaps: GapTracker::new(self.period_ns, 5.0),
+            last: None,
+            group: None,
+            report: DeviceReport::default(),
         };
-        if n == 0 {
-            continue;
-        }
-        let host_ns = s.clock.now_ns();
-        let data = &buf[..n];
-        if let Some(raw) = s.streams.raw {
-            let sample = raw_sample(raw, &s.meta.name, host_ns, offset, data);
-            if s.tx.send(sample).is_err() {
+        let raw = s.ctx.streams.get(RAW).copied();
+        let mut buf = vec![0u8; 8192];
+        let mut offset = 0u64;
+        let mut backoff = BACKOFF_MIN;
+        let mut last_bytes = Instant::now();
+        let mut streaming = false;
+        while !s.ctx.stopped() {
+            let Some(driver) = self.driver.as_mut() else {
+                std::thread::sleep(backoff);
+                backoff = (backoff * 2).min(BACKOFF_MAX);
+                match connect(&self.port, self.baud) {
+                    Ok((driver, _, map)) => {
+                        tracing::warn!(device = %s.ctx.name, "reconnected ({} active stations)", map.active_stations().len());
+                        self.driver = Some(driver);
+                        streaming = false;
+                        s.last = None;
+                        backoff = BACKOFF_MIN;
+                        last_bytes = Instant::now();
+                    }
+                    Err(e) => tracing::debug!(device = %s.ctx.name, "reconnect failed: {e}"),
+                }
+                continue;
+            };
+            if !streaming {
+                if let Err(e) = driver.start_continuous() {
+                    s.disconnected(&mut self.driver, format!("start continuous output: {e}"));
+                    continue;
+                }
+                streaming = true;
+            }
+            let n = match driver.read_available(&mut buf) {
+                Ok(n) => n,
+                Err(e) => {
+                    s.disconnected(&mut self.driver, format!("serial read: {e}"));
+                    continue;
+                }
+            };
+            let host_ns = s.ctx.clock.now_ns();
+            if n == 0 {
+                if s.gaps.on_idle(host_ns) {
+                    tracing::warn!(device = %s.ctx.name, "no data: stalled");
+                }
+                if last_bytes.elapsed() > RECONNECT_AFTER {
+                    s.disconnected(
+                        &mut self.driver,
+                        format!("silent for {} ms", RECONNECT_AFTER.as_millis()),
+                    );
+                }
+                continue;
+            }
+            last_bytes = Instant::now();
+            let data = &buf[..n];
+            if let Some(raw) = raw {
+                if s.ctx.send_raw(raw, host_ns, offset, data).is_err() {
+                    break;
+                }
+            }
+            offset += n as u64;
+            let decoder = driver.decoder_mut();
+            decoder.push(data);
+            let mut events = Vec::new();
+            while let Some(ev) = decoder.next_event() {
+                events.push(ev);
+            }
+            if s.handle(events, host_ns).is_err() {
                 break;
             }
         }
-        offset += n as u64;
-        let decoder = driver.decoder_mut();
-        decoder.push(data);
-        let mut events = Vec::new();
-        while let Some(ev) = decoder.next_event() {
-            events.push(ev);
+        if let Some(g) = s.group.take() {
+            // The writer may already be gone; the last sample is then lost with it.
+            let _ = s.emit(g);
         }
-        if s.handle(events, host_ns).is_err() {
-            break;
+        if let Some(driver) = self.driver.as_mut() {
+            if let Err(e) = driver.stop() {
+                tracing::warn!(device = %s.ctx.name, "stopping the stream: {e}");
+            }
         }
+        let now = s.ctx.clock.now_ns();
+        if let Some(gap) = s.gaps.finish(now) {
+            let _ = s.ctx.send_gap(s.ctx.stream(TF), &gap);
+            s.report.gaps.push(gap);
+        }
+        s.report.final_clock = s.fit.map().map(|m| ("frame_count".to_string(), m));
+        s.report
     }
-    if let Some(g) = s.group.take() {
-        // The writer may already be gone; the last sample is then lost with it.
-        let _ = s.emit(g);
-    }
-    if let Err(e) = driver.stop() {
-        tracing::warn!(device = %s.meta.name, "stopping the stream: {e}");
-    }
-    s.report.final_clock = s.fit.map();
-    s.report
 }
 
 impl Streamer {
+    fn disconnected(&mut self, driver: &mut Option<LibertyDriver<TTYPort>>, why: String) {
+        tracing::error!(device = %self.ctx.name, "{why}; reconnecting");
+        let now = self.ctx.clock.now_ns();
+        self.gaps.on_disconnect(now, why);
+        *driver = None;
+        self.group = None;
+    }
+
     fn handle(&mut self, events: Vec<CodecEvent>, host_ns: u64) -> Result<(), WriterGone> {
         for ev in events {
             match ev {
@@ -258,17 +291,18 @@ impl Streamer {
                         }
                         self.group = Some(Group { frame_count, host_ns, records: Vec::new() });
                     }
-                    if let Some(g) = self.group.as_mut() {
+                    let complete = self.group.as_mut().is_some_and(|g| {
                         g.records.push(r);
-                        if g.records.len() >= self.meta.active.len() {
-                            if let Some(g) = self.group.take() {
-                                self.emit(g)?;
-                            }
+                        g.records.len() >= self.meta.active.len()
+                    });
+                    if complete {
+                        if let Some(g) = self.group.take() {
+                            self.emit(g)?;
                         }
                     }
                 }
                 CodecEvent::Error(e) => self.count_decode_error(&e.to_string()),
-                other => tracing::debug!(device = %self.meta.name, "ignored while streaming: {other:?}"),
+                other => tracing::debug!(device = %self.ctx.name, "ignored while streaming: {other:?}"),
             }
         }
         Ok(())
@@ -276,57 +310,35 @@ impl Streamer {
 
     fn count_decode_error(&mut self, what: &str) {
         self.report.decode_errors += 1;
-        if let Some(c) = self.tx.counters(self.streams.tf) {
-            c.add_decode_errors(1);
-        }
-        tracing::debug!(device = %self.meta.name, "decode error: {what}");
+        self.ctx.count_decode_errors(self.ctx.stream(TF), 1);
+        tracing::debug!(device = %self.ctx.name, "decode error: {what}");
     }
 
     fn emit(&mut self, g: Group) -> Result<(), WriterGone> {
-        let device_ns = (f64::from(g.frame_count) * self.meta.period_ns).round() as i64;
+        let device_ns = (f64::from(g.frame_count) * self.period_ns).round() as i64;
         if self.fit.add(device_ns, g.host_ns) {
             if let Some(map) = self.fit.map() {
-                let model = clock_model(&self.meta.name, &map, g.host_ns);
-                self.tx.send(Sample {
-                    stream: self.streams.clock,
-                    log_time_ns: g.host_ns,
-                    publish_time_ns: g.host_ns,
-                    payload: Payload::Clock(model),
-                })?;
+                let clock = self.ctx.stream(CLOCK);
+                self.ctx.send_clock(clock, "frame_count", &map, g.host_ns)?;
             }
         }
         let stamp = self.fit.stamp(device_ns).unwrap_or(g.host_ns);
-        if let Some(last) = self.last_frame {
-            if g.frame_count != last.wrapping_add(1) {
-                if let Some(c) = self.tx.counters(self.streams.tf) {
-                    c.add_gap();
-                }
+        let tf = self.ctx.stream(TF);
+        if let Some(gap) = self.gaps.on_data(g.host_ns) {
+            self.ctx.send_gap(tf, &gap)?;
+            self.report.gaps.push(gap);
+        } else if let Some((last_count, last_stamp)) = self.last {
+            let missing = u64::from(g.frame_count.wrapping_sub(last_count)).saturating_sub(1);
+            if missing > 0 && g.frame_count > last_count {
+                let gap = self.gaps.skipped(last_stamp, stamp, missing);
+                self.ctx.send_gap(tf, &gap)?;
+                self.report.gaps.push(gap);
             }
         }
-        self.last_frame = Some(g.frame_count);
+        self.last = Some((g.frame_count, stamp));
         let transforms = g.records.iter().map(|r| station_transform(r, &self.meta.roles, stamp)).collect();
-        self.report.frames += g.records.len() as u64;
-        self.tx.send(Sample {
-            stream: self.streams.tf,
-            log_time_ns: g.host_ns,
-            publish_time_ns: stamp,
-            payload: Payload::Tf(TfMessage { transforms }),
-        })
-    }
-}
-
-fn clock_model(device: &str, map: &ClockMap, now_ns: u64) -> ClockModel {
-    ClockModel {
-        header: Header::new(now_ns, device),
-        device: device.to_string(),
-        source: "frame_count".into(),
-        device_ref_ns: map.device_ref_ns,
-        host_ref_ns: map.host_ref_ns,
-        rate: map.rate,
-        residual_rms_ns: map.residual_rms_ns,
-        latency_floor_ns: map.latency_floor_ns,
-        samples: map.samples,
-        outliers: map.outliers,
+        self.report.samples += 1;
+        self.ctx.send(tf, g.host_ns, stamp, Payload::Tf(TfMessage { transforms }))
     }
 }
 
@@ -341,14 +353,5 @@ fn station_transform(r: &StationRecord, roles: &BTreeMap<u8, String>, stamp_ns: 
         child_frame_id: child,
         translation_m: [f64::from(p[0]) * metres, f64::from(p[1]) * metres, f64::from(p[2]) * metres],
         rotation_xyzw: [f64::from(q[1]), f64::from(q[2]), f64::from(q[3]), f64::from(q[0])],
-    }
-}
-
-fn raw_sample(stream: StreamId, device: &str, host_ns: u64, offset: u64, data: &[u8]) -> Sample {
-    Sample {
-        stream,
-        log_time_ns: host_ns,
-        publish_time_ns: host_ns,
-        payload: Payload::Raw(RawBytes { header: Header::new(host_ns, device), offset, data: data.to_vec() }),
     }
 }

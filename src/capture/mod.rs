@@ -5,6 +5,8 @@
 //! writer thread. [`ActiveSession::stop`] stops the devices, lets the writer drain and
 //! finish the file, and closes the catalog row with counts, size and SHA-256.
 
+pub mod device;
+pub mod gaps;
 pub mod liberty;
 pub mod streams;
 pub mod writer;
@@ -17,16 +19,21 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use firmware_host::motion::{Approach, MotionConfig, SubjectParams};
 use serde::Serialize;
 
 use crate::archive;
-use crate::catalog::{Catalog, CatalogError, NewSession, SessionState, StreamStats};
+use crate::catalog::{Catalog, CatalogError, NewSession, SessionEvent, SessionState, StreamStats};
 use crate::clock::SessionClock;
-use crate::config::{Config, DeviceKind};
+use crate::config::{Config, DeviceConfig, DeviceKind};
 use crate::encoding::MessageType;
 use crate::paths::DataDir;
+use device::{DeviceContext, DeviceReport, OpenDevice};
 use streams::{SampleSender, StreamCounters, StreamSpec};
 use writer::{SessionWriter, SharedMetadata, WriterReport, WriterTiming};
+
+/// The session-wide event channel (gaps, annotations, faults).
+pub const EVENTS_TOPIC: &str = "/events";
 
 /// Errors of the capture boundary.
 #[derive(Debug, thiserror::Error)]
@@ -72,7 +79,7 @@ pub struct SessionReport {
 
 struct RunningDevice {
     name: String,
-    thread: JoinHandle<liberty::DeviceReport>,
+    thread: JoinHandle<DeviceReport>,
     /// Dropped after the device thread has stopped the stream.
     emulator: Option<Box<dyn Send>>,
 }
@@ -104,17 +111,10 @@ pub fn start(
         return Err(CaptureError::NoDevices);
     }
     // Devices first: a device that fails to open leaves no session behind.
+    let motion = scene_motion(config, request)?;
     let mut opened = Vec::new();
     for d in &config.devices {
-        match &d.kind {
-            DeviceKind::Liberty(cfg) => {
-                opened.push((
-                    d.name.clone(),
-                    cfg.raw,
-                    liberty::open(&d.name, cfg, &request.subject, &request.labels)?,
-                ));
-            }
-        }
+        opened.push(open_device(d, &motion)?);
     }
 
     let catalog = Catalog::open(&data_dir.catalog())?;
@@ -126,26 +126,25 @@ pub fn start(
     let rel_path = DataDir::session_rel_path(&id, started_ns);
     let mcap_path = data_dir.root().join(&rel_path);
 
-    let mut specs = Vec::new();
+    let mut specs = vec![StreamSpec {
+        topic: EVENTS_TOPIC.to_string(),
+        device: String::new(),
+        message_type: MessageType::Event,
+    }];
     let mut stream_ids = Vec::new();
     let mut metadata = vec![("session".to_string(), session_metadata(&id, request, started_ns))];
-    for (name, raw, dev) in &opened {
-        let mut add = |topic: &str, ty| {
+    for dev in &opened {
+        let mut ids = Vec::new();
+        for decl in &dev.streams {
             specs.push(StreamSpec {
-                topic: format!("/{name}/{topic}"),
-                device: name.clone(),
-                message_type: ty,
+                topic: format!("/{}/{}", dev.name, decl.suffix),
+                device: dev.name.clone(),
+                message_type: decl.message_type,
             });
-            specs.len() - 1
-        };
-        let tf = add("tf", MessageType::TfMessage);
-        let raw = raw.then(|| add("raw", MessageType::RawBytes));
-        let clock_stream = add("clock", MessageType::ClockModel);
-        stream_ids.push(liberty::LibertyStreams { tf, raw, clock: clock_stream });
-        metadata.push((
-            format!("device.{name}"),
-            device_metadata(name, "liberty", &dev.meta.who_am_i, &dev.meta.info),
-        ));
+            ids.push(specs.len() - 1);
+        }
+        stream_ids.push(ids);
+        metadata.push((format!("device.{}", dev.name), device::device_metadata(dev)));
     }
 
     if let Some(parent) = mcap_path.parent() {
@@ -164,10 +163,9 @@ pub fn start(
         started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
         mcap_path: &rel_path.to_string_lossy(),
     })?;
-    for (name, _, dev) in &opened {
-        let (model, serial) = liberty::model_and_serial(&dev.meta.who_am_i);
-        let device_id = catalog.upsert_device(name, "liberty", &model, &serial, &dev.meta.info)?;
-        catalog.add_session_device(&id, device_id, &dev.meta.info)?;
+    for dev in &opened {
+        let device_id = catalog.upsert_device(&dev.name, dev.kind, &dev.model, &dev.serial, &dev.info)?;
+        catalog.add_session_device(&id, device_id, &dev.info)?;
     }
 
     let (writer, channel_ids) = match writer::open_mcap(&mcap_path, file, &specs, &metadata) {
@@ -204,13 +202,17 @@ pub fn start(
 
     let stop = Arc::new(AtomicBool::new(false));
     let mut devices = Vec::new();
-    for ((name, _, dev), ids) in opened.into_iter().zip(stream_ids) {
-        let sender = SampleSender::new(tx.clone(), counters.clone(), specs.clone());
-        let stop = stop.clone();
-        let liberty::OpenLiberty { driver, emulator, meta } = dev;
-        let thread =
-            spawn(&format!("dev-{name}"), move || liberty::run(driver, meta, ids, clock, sender, stop))?;
-        let emulator = emulator.map(|e| Box::new(e) as Box<dyn Send>);
+    for (dev, ids) in opened.into_iter().zip(stream_ids) {
+        let ctx = DeviceContext {
+            name: dev.name.clone(),
+            streams: ids,
+            events: 0,
+            clock,
+            tx: SampleSender::new(tx.clone(), counters.clone(), specs.clone()),
+            stop: stop.clone(),
+        };
+        let OpenDevice { name, body, emulator, .. } = dev;
+        let thread = spawn(&format!("dev-{name}"), move || body.run(ctx))?;
         devices.push(RunningDevice { name, thread, emulator });
     }
     tracing::info!(session = %id, file = %mcap_path.display(), "recording");
@@ -227,6 +229,33 @@ pub fn start(
         live,
         final_metadata,
     })
+}
+
+/// The motion every emulated device of this session observes.
+fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfig, CaptureError> {
+    let approach = match request.labels.get("grasp").map(String::as_str) {
+        None => Approach::Top,
+        Some(text) => text.parse::<Approach>().map_err(|e| CaptureError::Device {
+            device: "scene".into(),
+            message: format!("label grasp={text}: {e}"),
+        })?,
+    };
+    let seed = motion_seed(config.scene.seed, &request.subject);
+    Ok(MotionConfig { seed, approach, subject: SubjectParams::sample(seed), ..MotionConfig::default() })
+}
+
+/// Stable per-session seed: the scene seed mixed with the subject code (FNV-1a style).
+fn motion_seed(base: u64, subject: &str) -> u64 {
+    subject
+        .bytes()
+        .fold(base ^ 0x9e37_79b9_7f4a_7c15, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// Opens one configured device (starting its emulator where configured).
+fn open_device(d: &DeviceConfig, motion: &MotionConfig) -> Result<OpenDevice, CaptureError> {
+    match &d.kind {
+        DeviceKind::Liberty(cfg) => liberty::open(&d.name, cfg, motion),
+    }
 }
 
 fn spawn<T: Send + 'static>(
@@ -267,22 +296,6 @@ fn session_metadata(id: &str, req: &SessionRequest, started_ns: u64) -> BTreeMap
     m
 }
 
-fn device_metadata(
-    name: &str,
-    kind: &str,
-    who_am_i: &str,
-    info: &serde_json::Value,
-) -> BTreeMap<String, String> {
-    let (model, serial) = liberty::model_and_serial(who_am_i);
-    BTreeMap::from([
-        ("name".to_string(), name.to_string()),
-        ("kind".to_string(), kind.to_string()),
-        ("model".to_string(), model),
-        ("serial".to_string(), serial),
-        ("spec".to_string(), info.to_string()),
-    ])
-}
-
 impl ActiveSession {
     /// Live per-stream counters (refreshed by the writer about once a second).
     pub fn live(&self) -> Vec<StreamStats> {
@@ -303,6 +316,7 @@ impl ActiveSession {
     pub fn stop(mut self) -> Result<SessionReport, CaptureError> {
         self.stop.store(true, Ordering::Relaxed);
         let mut device_errors = Vec::new();
+        let mut events = Vec::new();
         for dev in std::mem::take(&mut self.devices) {
             let report =
                 dev.thread.join().map_err(|_| CaptureError::Panicked(format!("dev-{}", dev.name)))?;
@@ -310,26 +324,25 @@ impl ActiveSession {
             if let Some(e) = &report.error {
                 device_errors.push(format!("{}: {e}", dev.name));
             }
-            if let Some(map) = report.final_clock {
-                let entries = BTreeMap::from([
-                    ("device".to_string(), dev.name.clone()),
-                    ("source".to_string(), "frame_count".to_string()),
-                    ("device_ref_ns".to_string(), map.device_ref_ns.to_string()),
-                    ("host_ref_ns".to_string(), map.host_ref_ns.to_string()),
-                    ("rate".to_string(), format!("{:.12}", map.rate)),
-                    ("residual_rms_ns".to_string(), format!("{:.0}", map.residual_rms_ns)),
-                    ("latency_floor_ns".to_string(), format!("{:.0}", map.latency_floor_ns)),
-                ]);
+            if let Some((source, map)) = &report.final_clock {
                 if let Ok(mut m) = self.final_metadata.lock() {
-                    m.push((format!("clock.{}", dev.name), entries));
+                    m.push((format!("clock.{}", dev.name), device::clock_metadata(&dev.name, source, map)));
                 }
             }
+            events.extend(report.gaps.iter().map(|g| SessionEvent {
+                kind: "gap".into(),
+                device: dev.name.clone(),
+                start_ns: i64::try_from(g.start_ns).unwrap_or(i64::MAX),
+                end_ns: i64::try_from(g.end_ns).unwrap_or(i64::MAX),
+                detail: serde_json::json!({"cause": g.cause.as_str(), "detail": g.detail}),
+            }));
         }
         drop(self.writer_tx.take());
         let writer = self.writer.take().ok_or_else(|| CaptureError::Panicked("writer".into()))?;
         let report = writer.join().map_err(|_| CaptureError::Panicked("writer".into()))?;
         let stopped_ns = self.clock.now_ns();
         let mut catalog = Catalog::open(&self.data_dir.catalog())?;
+        catalog.add_session_events(&self.id, &events)?;
         if let Some(e) = report.error {
             // The file is intact up to its last flush: recover it like a crashed session.
             tracing::error!(session = %self.id, "writer failed, recovering the file: {e}");

@@ -13,10 +13,13 @@ use std::time::Duration;
 use rusqlite::{Connection, OptionalExtension};
 
 pub use entities::{Device, Scenario, Subject};
-pub use sessions::{NewSession, Session, SessionFilter, SessionState, StreamStats};
+pub use sessions::{NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats};
 
 /// Embedded migrations, in order. Append only.
-const MIGRATIONS: &[(&str, &str)] = &[("0001_initial", include_str!("../../migrations/0001_initial.sql"))];
+const MIGRATIONS: &[(&str, &str)] = &[
+    ("0001_initial", include_str!("../../migrations/0001_initial.sql")),
+    ("0002_session_events", include_str!("../../migrations/0002_session_events.sql")),
+];
 
 /// Errors of the catalog boundary.
 #[derive(Debug, thiserror::Error)]

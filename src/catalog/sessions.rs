@@ -102,6 +102,16 @@ impl StreamStats {
     }
 }
 
+/// A gap or fault recorded during a session.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SessionEvent {
+    pub kind: String,
+    pub device: String,
+    pub start_ns: i64,
+    pub end_ns: i64,
+    pub detail: serde_json::Value,
+}
+
 /// Filters for listing sessions; all optional.
 #[derive(Debug, Clone, Default)]
 pub struct SessionFilter {
@@ -284,6 +294,55 @@ impl Catalog {
             let (mut stats, clock) = row?;
             stats.clock = clock.map(|c| json_column("session_streams.clock", &c)).transpose()?;
             Ok(stats)
+        })
+        .collect()
+    }
+}
+
+impl Catalog {
+    pub fn add_session_events(&mut self, session_id: &str, events: &[SessionEvent]) -> Result<()> {
+        let tx = self.conn.transaction()?;
+        {
+            let mut stmt = tx.prepare(
+                "INSERT INTO session_events (session_id, kind, device, start_ns, end_ns, detail)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            )?;
+            for e in events {
+                stmt.execute(params![
+                    session_id,
+                    e.kind,
+                    e.device,
+                    e.start_ns,
+                    e.end_ns,
+                    e.detail.to_string()
+                ])?;
+            }
+        }
+        tx.commit()?;
+        Ok(())
+    }
+
+    pub fn session_events(&self, session_id: &str) -> Result<Vec<SessionEvent>> {
+        let mut stmt = self.conn.prepare(
+            "SELECT kind, device, start_ns, end_ns, detail FROM session_events
+             WHERE session_id = ?1 ORDER BY start_ns, id",
+        )?;
+        let rows = stmt.query_map([session_id], |r| {
+            Ok((
+                SessionEvent {
+                    kind: r.get(0)?,
+                    device: r.get(1)?,
+                    start_ns: r.get(2)?,
+                    end_ns: r.get(3)?,
+                    detail: serde_json::Value::Null,
+                },
+                r.get::<_, String>(4)?,
+            ))
+        })?;
+        rows.map(|row| {
+            let (mut e, detail) = row?;
+            e.detail = json_column("session_events.detail", &detail)?;
+            Ok(e)
         })
         .collect()
     }
