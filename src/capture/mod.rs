@@ -23,10 +23,12 @@ use firmware_host::motion::{Approach, MotionConfig, SubjectParams};
 use serde::Serialize;
 
 use crate::archive;
-use crate::catalog::{Catalog, CatalogError, NewSession, SessionEvent, SessionState, StreamStats};
+use crate::catalog::{
+    Calibration, Catalog, CatalogError, NewSession, SessionEvent, SessionState, StreamStats,
+};
 use crate::clock::SessionClock;
 use crate::config::{Config, DeviceConfig, DeviceKind};
-use crate::encoding::MessageType;
+use crate::encoding::{Header, MessageType, TfMessage, TransformStamped};
 use crate::paths::DataDir;
 use device::{DeviceContext, DeviceReport, OpenDevice};
 use streams::{SampleSender, StreamCounters, StreamSpec};
@@ -111,13 +113,21 @@ pub fn start(
         return Err(CaptureError::NoDevices);
     }
     // Devices first: a device that fails to open leaves no session behind.
-    let motion = scene_motion(config, request)?;
+    let catalog = Catalog::open(&data_dir.catalog())?;
+    let known_subject = match catalog.subject_by_code(&request.subject) {
+        Ok(s) => Some(s.id),
+        Err(CatalogError::NotFound { .. }) => None,
+        Err(e) => return Err(e.into()),
+    };
+    let setup = SessionSetup {
+        motion: scene_motion(config, request)?,
+        calibrations: catalog.calibrations_in_force(known_subject)?,
+    };
     let mut opened = Vec::new();
     for d in &config.devices {
-        opened.push(open_device(d, &motion)?);
+        opened.push(open_device(d, &setup)?);
     }
 
-    let catalog = Catalog::open(&data_dir.catalog())?;
     let scenario = catalog.ensure_scenario(&request.scenario)?;
     let subject = catalog.ensure_subject(&request.subject)?;
     let clock = SessionClock::start();
@@ -146,6 +156,18 @@ pub fn start(
         stream_ids.push(ids);
         metadata.push((format!("device.{}", dev.name), device::device_metadata(dev)));
     }
+    for c in &setup.calibrations {
+        metadata.push((format!("calibration.{}.{}", c.kind, c.device), calibration_metadata(c)));
+    }
+    let tf_static = static_transforms(&setup.calibrations, started_ns);
+    let tf_static_stream = tf_static.as_ref().map(|_| {
+        specs.push(StreamSpec {
+            topic: "/tf_static".to_string(),
+            device: String::new(),
+            message_type: MessageType::TfMessage,
+        });
+        specs.len() - 1
+    });
 
     if let Some(parent) = mcap_path.parent() {
         std::fs::create_dir_all(parent)
@@ -167,6 +189,7 @@ pub fn start(
         let device_id = catalog.upsert_device(&dev.name, dev.kind, &dev.model, &dev.serial, &dev.info)?;
         catalog.add_session_device(&id, device_id, &dev.info)?;
     }
+    catalog.link_session_calibrations(&id, &setup.calibrations.iter().map(|c| c.id).collect::<Vec<_>>())?;
 
     let (writer, channel_ids) = match writer::open_mcap(&mcap_path, file, &specs, &metadata) {
         Ok(w) => w,
@@ -199,6 +222,18 @@ pub fn start(
         final_metadata: final_metadata.clone(),
     };
     let writer = spawn("writer", move || session_writer.run(rx))?;
+    if let (Some(stream), Some(msg)) = (tf_static_stream, tf_static) {
+        let sample = streams::Sample {
+            stream,
+            log_time_ns: started_ns,
+            publish_time_ns: started_ns,
+            payload: streams::Payload::Tf(msg),
+        };
+        // The queue is empty at this point; a full queue here would be a programming error.
+        if tx.try_send(sample).is_err() {
+            tracing::error!(session = %id, "could not queue /tf_static");
+        }
+    }
 
     let stop = Arc::new(AtomicBool::new(false));
     let mut devices = Vec::new();
@@ -231,6 +266,58 @@ pub fn start(
     })
 }
 
+/// What every device of a session may need when it is opened.
+pub struct SessionSetup {
+    /// The motion every emulated device observes.
+    pub motion: MotionConfig,
+    /// Calibrations in force for this session (rig-wide and the subject's own).
+    pub calibrations: Vec<Calibration>,
+}
+
+impl SessionSetup {
+    /// The calibration in force of a kind for a device, if any.
+    pub fn calibration(&self, kind: &str, device: &str) -> Option<&Calibration> {
+        self.calibrations.iter().find(|c| c.kind == kind && c.device == device)
+    }
+}
+
+/// The catalog kind of a tracker -> stereo camera extrinsic calibration.
+pub const TRACKER_CAMERA: &str = "tracker_camera";
+
+/// `/tf_static` for the session: `camera_from_tracker` of each tracker->camera calibration
+/// (parent frame: the camera rig, i.e. its left camera; child: `tracker`).
+fn static_transforms(calibrations: &[Calibration], stamp_ns: u64) -> Option<TfMessage> {
+    let transforms: Vec<TransformStamped> = calibrations
+        .iter()
+        .filter(|c| c.kind == TRACKER_CAMERA)
+        .filter_map(|c| {
+            let x = c.params.get("camera_from_tracker")?;
+            let t: [f64; 3] = serde_json::from_value(x.get("translation")?.clone()).ok()?;
+            let q: [f64; 4] = serde_json::from_value(x.get("quaternion_wxyz")?.clone()).ok()?;
+            Some(TransformStamped {
+                header: Header::new(stamp_ns, c.device.clone()),
+                child_frame_id: liberty::TRACKER_FRAME.to_string(),
+                translation_m: t,
+                rotation_xyzw: [q[1], q[2], q[3], q[0]],
+            })
+        })
+        .collect();
+    (!transforms.is_empty()).then_some(TfMessage { transforms })
+}
+
+/// A calibration as an MCAP metadata record: full parameters and figures as JSON text.
+fn calibration_metadata(c: &Calibration) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("id".to_string(), c.id.to_string()),
+        ("kind".to_string(), c.kind.clone()),
+        ("device".to_string(), c.device.clone()),
+        ("subject".to_string(), c.subject.clone().unwrap_or_default()),
+        ("version".to_string(), c.version.to_string()),
+        ("params".to_string(), c.params.to_string()),
+        ("quality".to_string(), c.quality.to_string()),
+    ])
+}
+
 /// The motion every emulated device of this session observes.
 fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfig, CaptureError> {
     let approach = match request.labels.get("grasp").map(String::as_str) {
@@ -252,9 +339,9 @@ fn motion_seed(base: u64, subject: &str) -> u64 {
 }
 
 /// Opens one configured device (starting its emulator where configured).
-fn open_device(d: &DeviceConfig, motion: &MotionConfig) -> Result<OpenDevice, CaptureError> {
+fn open_device(d: &DeviceConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     match &d.kind {
-        DeviceKind::Liberty(cfg) => liberty::open(&d.name, cfg, motion),
+        DeviceKind::Liberty(cfg) => liberty::open(&d.name, cfg, &setup.motion),
     }
 }
 

@@ -4,6 +4,7 @@
 //! timeout, so the recorder's checkpoints, the CLI and the API can share the file.
 //! Migrations in `migrations/` are embedded at compile time and applied in order.
 
+mod calibrations;
 mod entities;
 mod sessions;
 
@@ -12,6 +13,7 @@ use std::time::Duration;
 
 use rusqlite::{Connection, OptionalExtension};
 
+pub use calibrations::{Calibration, NewCalibration};
 pub use entities::{Device, Scenario, Subject};
 pub use sessions::{NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats};
 

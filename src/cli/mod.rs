@@ -2,6 +2,7 @@
 //!
 //! Every command accepts `--data-dir DIR` and `--json` (one JSON document on stdout).
 
+mod calibrate;
 mod decode;
 mod record;
 mod sessions;
@@ -45,6 +46,12 @@ pub enum Command {
     Sessions(sessions::SessionsCommand),
     /// Decode a raw device byte dump (a file or stdin) into JSON lines.
     Decode(decode::DecodeArgs),
+    /// Compute and store a calibration.
+    #[command(subcommand)]
+    Calibrate(calibrate::CalibrateCommand),
+    /// List, show and invalidate stored calibrations.
+    #[command(subcommand)]
+    Calibrations(calibrate::CalibrationsCommand),
 }
 
 /// Sets up logging to stderr.
@@ -75,6 +82,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sessions(cmd) => {
             let data = open_data_dir(&cli)?;
             sessions::run(cmd, &data, &out)
+        }
+        Command::Calibrate(cmd) => {
+            let data = open_data_dir(&cli)?;
+            calibrate::run(cmd, &data, &out)
+        }
+        Command::Calibrations(cmd) => {
+            let data = open_data_dir(&cli)?;
+            calibrate::run_calibrations(cmd, &data, &out)
         }
     }
 }
