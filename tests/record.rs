@@ -123,3 +123,34 @@ fn a_live_session_is_not_recovered_by_another_start() {
     let report = session.stop().unwrap();
     assert_eq!(report.state, SessionState::Complete);
 }
+
+#[test]
+fn annotations_go_to_the_file_and_the_catalog() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = DataDir::create(dir.path()).unwrap();
+    let config = Config::embedded().unwrap();
+    let request = SessionRequest { scenario: "demo".into(), subject: "s03".into(), ..Default::default() };
+    let session = capture::start(&data, &config, &request).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let a = session.annotate("grasp onset", None, "test").unwrap();
+    let b = session.annotate("release", Some(a.time_ns + 1_000), "test").unwrap();
+    let report = session.stop().unwrap();
+    let catalog = Catalog::open(&data.catalog()).unwrap();
+    let rows = catalog.annotations(&report.session).unwrap();
+    assert_eq!(rows.iter().map(|r| r.label.as_str()).collect::<Vec<_>>(), ["grasp onset", "release"]);
+    assert_eq!(rows[1].time_ns as u64, b.time_ns);
+    let (messages, _) = archive::read_messages(&report.file, Some(&["/events"])).unwrap();
+    let events: Vec<graspdb::encoding::Event> =
+        messages.iter().map(|m| graspdb::encoding::Event::decode(&m.data).unwrap()).collect();
+    let labels: Vec<String> = events
+        .iter()
+        .filter(|e| e.kind == "annotation")
+        .map(|e| {
+            serde_json::from_str::<serde_json::Value>(&e.detail).unwrap()["label"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(labels, ["grasp onset", "release"]);
+}

@@ -383,7 +383,52 @@ fn session_metadata(id: &str, req: &SessionRequest, started_ns: u64) -> BTreeMap
     m
 }
 
+/// An annotation as recorded.
+#[derive(Debug, Clone, Serialize)]
+pub struct Annotation {
+    pub id: i64,
+    pub session: String,
+    pub label: String,
+    pub time_ns: u64,
+}
+
 impl ActiveSession {
+    /// Writes an annotation ("grasp onset") into the MCAP (`/events`, kind `annotation`)
+    /// and the catalog, at `time_ns` (session clock; now when None).
+    pub fn annotate(
+        &self,
+        label: &str,
+        time_ns: Option<u64>,
+        source: &str,
+    ) -> Result<Annotation, CaptureError> {
+        let now = self.clock.now_ns();
+        let time_ns = time_ns.unwrap_or(now);
+        let tx = self.writer_tx.as_ref().ok_or_else(|| CaptureError::Panicked("writer".into()))?;
+        let event = crate::encoding::Event {
+            header: Header::new(now, ""),
+            kind: "annotation".into(),
+            device: String::new(),
+            start_ns: i64::try_from(time_ns).unwrap_or(i64::MAX),
+            end_ns: i64::try_from(time_ns).unwrap_or(i64::MAX),
+            detail: serde_json::json!({ "label": label, "source": source }).to_string(),
+        };
+        let sample = streams::Sample {
+            stream: 0,
+            log_time_ns: now,
+            publish_time_ns: time_ns,
+            payload: streams::Payload::Event(event),
+        };
+        // Annotations are rare and precious: wait for room rather than drop.
+        tx.send_timeout(sample, Duration::from_secs(2)).map_err(|_| CaptureError::Device {
+            device: "writer".into(),
+            message: "queue full or writer gone; annotation not recorded".into(),
+        })?;
+        let catalog = Catalog::open(&self.data_dir.catalog())?;
+        let id =
+            catalog.add_annotation(&self.id, i64::try_from(time_ns).unwrap_or(i64::MAX), label, source)?;
+        Ok(Annotation { id, session: self.id.clone(), label: label.to_string(), time_ns })
+    }
+
     /// Live per-stream counters (refreshed by the writer about once a second).
     pub fn live(&self) -> Vec<StreamStats> {
         self.live.lock().map(|l| l.clone()).unwrap_or_default()

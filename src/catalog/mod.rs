@@ -15,7 +15,9 @@ use rusqlite::{Connection, OptionalExtension};
 
 pub use calibrations::{Calibration, NewCalibration};
 pub use entities::{Device, Scenario, Subject};
-pub use sessions::{NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats};
+pub use sessions::{
+    AnnotationRow, NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats,
+};
 
 /// Embedded migrations, in order. Append only.
 const MIGRATIONS: &[(&str, &str)] = &[

@@ -299,7 +299,43 @@ impl Catalog {
     }
 }
 
+/// A label at a time in a session ("grasp onset").
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AnnotationRow {
+    pub id: i64,
+    pub time_ns: i64,
+    pub label: String,
+    pub source: String,
+    pub created_ns: i64,
+}
+
 impl Catalog {
+    pub fn add_annotation(&self, session_id: &str, time_ns: i64, label: &str, source: &str) -> Result<i64> {
+        Ok(self.conn.query_row(
+            "INSERT INTO annotations (session_id, time_ns, label, source, created_ns)
+             VALUES (?1, ?2, ?3, ?4, ?5) RETURNING id",
+            params![session_id, time_ns, label, source, super::now_ns()],
+            |r| r.get(0),
+        )?)
+    }
+
+    pub fn annotations(&self, session_id: &str) -> Result<Vec<AnnotationRow>> {
+        let mut stmt = self.conn.prepare(
+            "SELECT id, time_ns, label, source, created_ns FROM annotations
+             WHERE session_id = ?1 ORDER BY time_ns, id",
+        )?;
+        let rows = stmt.query_map([session_id], |r| {
+            Ok(AnnotationRow {
+                id: r.get(0)?,
+                time_ns: r.get(1)?,
+                label: r.get(2)?,
+                source: r.get(3)?,
+                created_ns: r.get(4)?,
+            })
+        })?;
+        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
+    }
+
     pub fn add_session_events(&mut self, session_id: &str, events: &[SessionEvent]) -> Result<()> {
         let tx = self.conn.transaction()?;
         {
