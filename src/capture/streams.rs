@@ -6,7 +6,10 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Sender, TrySendError};
 
-use crate::encoding::{ClockModel, Event, MessageType, RawBytes, TfMessage};
+use crate::encoding::{
+    CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample, JointState, MessageType,
+    RawBytes, TfMessage,
+};
 
 /// Index of a stream in the session's stream table.
 pub type StreamId = usize;
@@ -36,6 +39,12 @@ pub enum Payload {
     Raw(RawBytes),
     Clock(ClockModel),
     Event(Event),
+    Joints(JointState),
+    Image(CompressedImage),
+    CameraInfo(CameraInfo),
+    Glove(GloveSample),
+    Force(ForceSample),
+    Gaze(Gaze),
 }
 
 /// Counters a device thread owns; the writer owns messages and bytes.

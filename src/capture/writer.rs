@@ -177,6 +177,12 @@ impl SessionWriter {
             Payload::Raw(m) => RawBytes::encode_parts(&m.header, m.offset, &m.data, cdr),
             Payload::Clock(m) => m.encode(cdr),
             Payload::Event(m) => m.encode(cdr),
+            Payload::Joints(m) => m.encode(cdr),
+            Payload::Image(m) => m.encode(cdr),
+            Payload::CameraInfo(m) => m.encode(cdr),
+            Payload::Glove(m) => m.encode(cdr),
+            Payload::Force(m) => m.encode(cdr),
+            Payload::Gaze(m) => m.encode(cdr),
         }
         let Some(&channel_id) = self.channel_ids.get(sample.stream) else {
             return Ok(());

@@ -56,6 +56,11 @@ impl CdrWriter {
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
+    pub fn u16(&mut self, v: u16) {
+        self.align(2);
+        self.buf.extend_from_slice(&v.to_le_bytes());
+    }
+
     pub fn i32(&mut self, v: i32) {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
@@ -156,6 +161,10 @@ impl<'a> CdrReader<'a> {
 
     pub fn u8(&mut self) -> Result<u8, CdrError> {
         Ok(self.take(1, "u8")?[0])
+    }
+
+    pub fn u16(&mut self) -> Result<u16, CdrError> {
+        self.array::<2>("u16").map(u16::from_le_bytes)
     }
 
     pub fn u32(&mut self) -> Result<u32, CdrError> {

@@ -254,3 +254,343 @@ mod tests {
         }
     }
 }
+
+fn f64_seq(w: &mut CdrWriter, v: &[f64]) {
+    w.sequence_len(v.len());
+    for x in v {
+        w.f64(*x);
+    }
+}
+
+fn read_f64_seq(r: &mut CdrReader<'_>) -> Result<Vec<f64>, CdrError> {
+    let n = r.sequence_len()?;
+    (0..n).map(|_| r.f64()).collect()
+}
+
+fn read_f64_array<const N: usize>(r: &mut CdrReader<'_>) -> Result<[f64; N], CdrError> {
+    let mut out = [0.0; N];
+    for v in &mut out {
+        *v = r.f64()?;
+    }
+    Ok(out)
+}
+
+fn read_u8_array<const N: usize>(r: &mut CdrReader<'_>) -> Result<[u8; N], CdrError> {
+    let mut out = [0u8; N];
+    for v in &mut out {
+        *v = r.u8()?;
+    }
+    Ok(out)
+}
+
+fn string_seq(w: &mut CdrWriter, v: &[String]) {
+    w.sequence_len(v.len());
+    for s in v {
+        w.string(s);
+    }
+}
+
+fn read_string_seq(r: &mut CdrReader<'_>) -> Result<Vec<String>, CdrError> {
+    let n = r.sequence_len()?;
+    (0..n).map(|_| r.string()).collect()
+}
+
+/// `sensor_msgs/msg/JointState`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct JointState {
+    pub header: Header,
+    pub name: Vec<String>,
+    pub position: Vec<f64>,
+    pub velocity: Vec<f64>,
+    pub effort: Vec<f64>,
+}
+
+impl JointState {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        string_seq(w, &self.name);
+        f64_seq(w, &self.position);
+        f64_seq(w, &self.velocity);
+        f64_seq(w, &self.effort);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self {
+            header: Header::decode(&mut r)?,
+            name: read_string_seq(&mut r)?,
+            position: read_f64_seq(&mut r)?,
+            velocity: read_f64_seq(&mut r)?,
+            effort: read_f64_seq(&mut r)?,
+        })
+    }
+}
+
+/// `sensor_msgs/msg/CompressedImage`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CompressedImage {
+    pub header: Header,
+    /// "jpeg".
+    pub format: String,
+    pub data: Vec<u8>,
+}
+
+impl CompressedImage {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.string(&self.format);
+        w.bytes(&self.data);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self { header: Header::decode(&mut r)?, format: r.string()?, data: r.bytes()?.to_vec() })
+    }
+}
+
+/// `sensor_msgs/msg/CameraInfo` (plumb-bob model; ROI unused).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CameraInfo {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub distortion_model: String,
+    pub d: Vec<f64>,
+    pub k: [f64; 9],
+    pub r: [f64; 9],
+    pub p: [f64; 12],
+}
+
+impl CameraInfo {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u32(self.height);
+        w.u32(self.width);
+        w.string(&self.distortion_model);
+        f64_seq(w, &self.d);
+        for v in self.k.iter().chain(&self.r).chain(&self.p) {
+            w.f64(*v);
+        }
+        w.u32(0); // binning_x
+        w.u32(0); // binning_y
+        for _ in 0..4 {
+            w.u32(0); // roi x_offset, y_offset, height, width
+        }
+        w.u8(0); // roi do_rectify
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        let info = Self {
+            header: Header::decode(&mut r)?,
+            height: r.u32()?,
+            width: r.u32()?,
+            distortion_model: r.string()?,
+            d: read_f64_seq(&mut r)?,
+            k: read_f64_array(&mut r)?,
+            r: read_f64_array(&mut r)?,
+            p: read_f64_array(&mut r)?,
+        };
+        // binning x/y and the ROI are written as zeros and not kept, but must be present.
+        for _ in 0..6 {
+            r.u32()?;
+        }
+        r.u8()?;
+        Ok(info)
+    }
+}
+
+/// `graspdb_msgs/msg/GloveSample`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GloveSample {
+    pub header: Header,
+    pub sample_index: u64,
+    pub raw: [u8; 5],
+    pub flexure: [f64; 5],
+    pub calibrated: bool,
+    pub range_min: [u8; 5],
+    pub range_max: [u8; 5],
+    pub pitch_deg: f64,
+    pub roll_deg: f64,
+    pub has_tilt: bool,
+}
+
+impl GloveSample {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u64(self.sample_index);
+        self.raw.iter().for_each(|v| w.u8(*v));
+        self.flexure.iter().for_each(|v| w.f64(*v));
+        w.u8(u8::from(self.calibrated));
+        self.range_min.iter().for_each(|v| w.u8(*v));
+        self.range_max.iter().for_each(|v| w.u8(*v));
+        w.f64(self.pitch_deg);
+        w.f64(self.roll_deg);
+        w.u8(u8::from(self.has_tilt));
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self {
+            header: Header::decode(&mut r)?,
+            sample_index: r.u64()?,
+            raw: read_u8_array(&mut r)?,
+            flexure: read_f64_array(&mut r)?,
+            calibrated: r.u8()? != 0,
+            range_min: read_u8_array(&mut r)?,
+            range_max: read_u8_array(&mut r)?,
+            pitch_deg: r.f64()?,
+            roll_deg: r.f64()?,
+            has_tilt: r.u8()? != 0,
+        })
+    }
+}
+
+/// `graspdb_msgs/msg/ForceSample`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ForceSample {
+    pub header: Header,
+    pub sample_index: u64,
+    pub channels: Vec<String>,
+    pub counts: Vec<u16>,
+    pub force_n: Vec<f64>,
+}
+
+impl ForceSample {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u64(self.sample_index);
+        string_seq(w, &self.channels);
+        w.sequence_len(self.counts.len());
+        for c in &self.counts {
+            w.u16(*c);
+        }
+        f64_seq(w, &self.force_n);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        let header = Header::decode(&mut r)?;
+        let sample_index = r.u64()?;
+        let channels = read_string_seq(&mut r)?;
+        let n = r.sequence_len()?;
+        let counts = (0..n).map(|_| r.u16()).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { header, sample_index, channels, counts, force_n: read_f64_seq(&mut r)? })
+    }
+}
+
+/// `graspdb_msgs/msg/Gaze`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Gaze {
+    pub header: Header,
+    pub device_time_us: u64,
+    pub gaze_index: u64,
+    pub x: f64,
+    pub y: f64,
+    pub valid: bool,
+    pub status: i32,
+}
+
+impl Gaze {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u64(self.device_time_us);
+        w.u64(self.gaze_index);
+        w.f64(self.x);
+        w.f64(self.y);
+        w.u8(u8::from(self.valid));
+        w.i32(self.status);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self {
+            header: Header::decode(&mut r)?,
+            device_time_us: r.u64()?,
+            gaze_index: r.u64()?,
+            x: r.f64()?,
+            y: r.f64()?,
+            valid: r.u8()? != 0,
+            status: r.i32()?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod sensor_tests {
+    use super::*;
+
+    fn round_trip<T: PartialEq + std::fmt::Debug>(
+        msg: &T,
+        enc: impl Fn(&T, &mut CdrWriter),
+        dec: impl Fn(&[u8]) -> Result<T, CdrError>,
+    ) {
+        let mut w = CdrWriter::new();
+        enc(msg, &mut w);
+        let bytes = w.into_bytes();
+        assert_eq!(&dec(&bytes).unwrap(), msg);
+        for cut in 0..bytes.len() {
+            assert!(dec(&bytes[..cut]).is_err(), "cut at {cut}");
+        }
+    }
+
+    #[test]
+    fn sensor_messages_round_trip_and_reject_truncation() {
+        let h = Header::new(1_797_120_000_000_000_001, "dev");
+        round_trip(
+            &JointState {
+                header: h.clone(),
+                name: vec!["thumb".into()],
+                position: vec![0.5],
+                ..Default::default()
+            },
+            JointState::encode,
+            JointState::decode,
+        );
+        round_trip(
+            &CompressedImage { header: h.clone(), format: "jpeg".into(), data: vec![0xff, 0xd8, 1] },
+            CompressedImage::encode,
+            CompressedImage::decode,
+        );
+        round_trip(
+            &CameraInfo {
+                header: h.clone(),
+                height: 480,
+                width: 640,
+                distortion_model: "plumb_bob".into(),
+                d: vec![0.0; 5],
+                k: [700.0, 0.0, 320.0, 0.0, 700.0, 240.0, 0.0, 0.0, 1.0],
+                r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                p: [700.0, 0.0, 320.0, -63.0, 0.0, 700.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            },
+            CameraInfo::encode,
+            CameraInfo::decode,
+        );
+        round_trip(
+            &GloveSample {
+                header: h.clone(),
+                raw: [1, 2, 3, 4, 255],
+                calibrated: true,
+                ..Default::default()
+            },
+            GloveSample::encode,
+            GloveSample::decode,
+        );
+        round_trip(
+            &ForceSample {
+                header: h.clone(),
+                channels: vec!["a".into()],
+                counts: vec![1023],
+                force_n: vec![1.5],
+                ..Default::default()
+            },
+            ForceSample::encode,
+            ForceSample::decode,
+        );
+        round_trip(
+            &Gaze { header: h, x: 0.25, valid: true, status: 0, ..Default::default() },
+            Gaze::encode,
+            Gaze::decode,
+        );
+    }
+}

@@ -16,6 +16,14 @@ const TRANSFORM: &str = "geometry_msgs/Vector3 translation\ngeometry_msgs/Quater
 const TRANSFORM_STAMPED: &str =
     "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n";
 const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
+const JOINT_STATE: &str =
+    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n";
+const COMPRESSED_IMAGE: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
+const CAMERA_INFO: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\n\
+float64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\n\
+sensor_msgs/RegionOfInterest roi\n";
+const REGION_OF_INTEREST: &str =
+    "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
 
 /// A message type as written to MCAP: its name and full schema text.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,10 +32,27 @@ pub enum MessageType {
     RawBytes,
     ClockModel,
     Event,
+    JointState,
+    CompressedImage,
+    CameraInfo,
+    GloveSample,
+    ForceSample,
+    Gaze,
 }
 
 impl MessageType {
-    pub const ALL: [MessageType; 4] = [Self::TfMessage, Self::RawBytes, Self::ClockModel, Self::Event];
+    pub const ALL: [MessageType; 10] = [
+        Self::TfMessage,
+        Self::RawBytes,
+        Self::ClockModel,
+        Self::Event,
+        Self::JointState,
+        Self::CompressedImage,
+        Self::CameraInfo,
+        Self::GloveSample,
+        Self::ForceSample,
+        Self::Gaze,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -35,6 +60,12 @@ impl MessageType {
             Self::RawBytes => "graspdb_msgs/msg/RawBytes",
             Self::ClockModel => "graspdb_msgs/msg/ClockModel",
             Self::Event => "graspdb_msgs/msg/Event",
+            Self::JointState => "sensor_msgs/msg/JointState",
+            Self::CompressedImage => "sensor_msgs/msg/CompressedImage",
+            Self::CameraInfo => "sensor_msgs/msg/CameraInfo",
+            Self::GloveSample => "graspdb_msgs/msg/GloveSample",
+            Self::ForceSample => "graspdb_msgs/msg/ForceSample",
+            Self::Gaze => "graspdb_msgs/msg/Gaze",
         }
     }
 
@@ -58,6 +89,19 @@ impl MessageType {
                 (include_str!("../../schema/graspdb_msgs/msg/ClockModel.msg"), header.to_vec())
             }
             Self::Event => (include_str!("../../schema/graspdb_msgs/msg/Event.msg"), header.to_vec()),
+            Self::JointState => (JOINT_STATE, header.to_vec()),
+            Self::CompressedImage => (COMPRESSED_IMAGE, header.to_vec()),
+            Self::CameraInfo => (
+                CAMERA_INFO,
+                vec![header[0], header[1], ("sensor_msgs/RegionOfInterest", REGION_OF_INTEREST)],
+            ),
+            Self::GloveSample => {
+                (include_str!("../../schema/graspdb_msgs/msg/GloveSample.msg"), header.to_vec())
+            }
+            Self::ForceSample => {
+                (include_str!("../../schema/graspdb_msgs/msg/ForceSample.msg"), header.to_vec())
+            }
+            Self::Gaze => (include_str!("../../schema/graspdb_msgs/msg/Gaze.msg"), header.to_vec()),
         }
     }
 
