@@ -28,5 +28,7 @@ pub mod catalog;
 pub mod cli;
 pub mod clock;
 pub mod config;
+pub mod datasets;
 pub mod encoding;
 pub mod paths;
+pub mod recognition;

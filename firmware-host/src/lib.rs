@@ -25,5 +25,10 @@
 //! # }
 //! ```
 
+pub mod camera;
+pub mod emu;
+pub mod forceboard;
+pub mod glove5dt;
 pub mod liberty;
 pub mod motion;
+pub mod tobii;

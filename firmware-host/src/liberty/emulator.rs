@@ -16,30 +16,35 @@
 //! input buffer has room, so a host that stops reading never blocks the thread: the
 //! queue absorbs a few seconds, then whole samples are dropped (counted in
 //! [`EmulatorStats::ticks_dropped`]).
+//!
+//! # Stable path and faults
+//!
+//! Besides the pty path ([`LibertyEmulator::port_path`]) the emulator offers a symlink
+//! `<tmp>/graspdb-emu-<pid>-<n>/liberty` ([`LibertyEmulator::link_path`]) that follows
+//! the device across [`crate::emu::FaultHandle::replug`]s, and a fault handle
+//! ([`LibertyEmulator::faults`]); see [`crate::emu`] for what each fault does. A replug
+//! is a power cycle: ASCII, inches, output list `2,4,1`, not streaming, frame count 0.
+//! [`crate::emu::FaultHandle::corrupt_next`] damages one station record per count:
+//! binary frames get a payload length one too large (the decoder reports a bad
+//! length), ASCII lines get station digits `99` (reported as a bad line or garbage).
 
 use super::codec::{
     encode_ascii_into, encode_binary_into, encode_station_map_tagged, encode_who_am_i, CommandParser,
     HostCommand, Item, OutputFormat, StationMap, StationRecord, Tag, Units, CMD_CONTINUOUS, CMD_SINGLE,
-    DEFAULT_ITEMS,
+    DEFAULT_ITEMS, HEADER_LEN,
 };
+use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator};
+use crate::emu::FaultHandle;
 use crate::motion::geom::{quat_to_dcm, quat_to_euler_deg};
 use crate::motion::{MotionConfig, MotionModel, StationPose};
-use serialport::{ClearBuffer, SerialPort, TTYPort};
-use std::collections::VecDeque;
-use std::io::{self, Read, Write};
+use std::io;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Bytes of the slave's input buffer the emulator leaves free (n_tty holds 4095).
-const PTY_CAPACITY: usize = 4095;
-const PTY_MARGIN: usize = 512;
 /// Output queued beyond what the pty holds before samples are dropped.
 const MAX_QUEUE: usize = 256 * 1024;
-/// Longest idle wait between checks of the stop flag and the command input.
-const IDLE_WAIT: Duration = Duration::from_millis(20);
 /// Samples more than this far behind schedule are dropped instead of sent in a burst.
 const MAX_LAG: Duration = Duration::from_millis(250);
 
@@ -122,7 +127,6 @@ struct SharedStats {
     ticks: AtomicU64,
     ticks_dropped: AtomicU64,
     commands: AtomicU64,
-    bytes_written: AtomicU64,
 }
 
 impl SharedStats {
@@ -132,7 +136,7 @@ impl SharedStats {
             ticks: self.ticks.load(Ordering::Relaxed),
             ticks_dropped: self.ticks_dropped.load(Ordering::Relaxed),
             commands: self.commands.load(Ordering::Relaxed),
-            bytes_written: self.bytes_written.load(Ordering::Relaxed),
+            bytes_written: 0,
         }
     }
 }
@@ -144,66 +148,54 @@ fn bump(counter: &AtomicU64, n: u64) {
 /// A running emulator; stops its thread on [`LibertyEmulator::stop`] or drop.
 #[derive(Debug)]
 pub struct LibertyEmulator {
-    path: PathBuf,
-    slave: TTYPort,
-    stop: Arc<AtomicBool>,
+    inner: SerialEmulator,
     stats: Arc<SharedStats>,
-    thread: Option<JoinHandle<()>>,
 }
 
 impl LibertyEmulator {
-    /// Opens a pty pair and starts the emulator thread.
+    /// Opens a pty pair, creates the stable link and starts the emulator thread.
     pub fn spawn(config: EmulatorConfig) -> io::Result<LibertyEmulator> {
-        let (master, slave) = TTYPort::pair().map_err(io::Error::from)?;
-        let path =
-            slave.name().map(PathBuf::from).ok_or_else(|| io::Error::other("pty slave has no path"))?;
-        let probe = slave.try_clone_native().map_err(io::Error::from)?;
-        let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(SharedStats::default());
-        let device = Device::new(config, master, probe, stop.clone(), stats.clone());
-        let thread =
-            std::thread::Builder::new().name("liberty-emu".to_string()).spawn(move || device.run())?;
-        Ok(LibertyEmulator { path, slave, stop, stats, thread: Some(thread) })
+        let device = Device::new(config, stats.clone());
+        let inner = SerialEmulator::spawn(device, "liberty-emu", "liberty")?;
+        Ok(LibertyEmulator { inner, stats })
     }
 
     /// Path of the slave tty for the host to open, e.g. `/dev/pts/7`.
+    ///
+    /// This is the pty the emulator started on; after a
+    /// [`replug`](crate::emu::FaultHandle::replug) see [`LibertyEmulator::current_port_path`]
+    /// or open [`LibertyEmulator::link_path`].
     pub fn port_path(&self) -> &Path {
-        &self.path
+        self.inner.port_path()
+    }
+
+    /// The current slave tty (changes on every replug).
+    pub fn current_port_path(&self) -> PathBuf {
+        self.inner.current_port_path()
+    }
+
+    /// Stable symlink to the current slave, `<tmp>/graspdb-emu-<pid>-<n>/liberty`
+    /// (absent while unplugged).
+    pub fn link_path(&self) -> &Path {
+        self.inner.link_path()
+    }
+
+    /// Fault-injection handle (clonable, usable from other threads).
+    pub fn faults(&self) -> FaultHandle {
+        self.inner.faults()
     }
 
     /// Counters so far.
     pub fn stats(&self) -> EmulatorStats {
-        self.stats.snapshot()
+        let mut s = self.stats.snapshot();
+        s.bytes_written = self.inner.bytes_written();
+        s
     }
 
     /// Stops the thread and closes the pty.
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    /// Sets the stop flag and joins; flushes the slave input if a write is stuck, and
-    /// gives up (detaching the thread) after two seconds rather than deadlock.
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        let Some(thread) = self.thread.take() else {
-            return;
-        };
-        let started = Instant::now();
-        while !thread.is_finished() && started.elapsed() < Duration::from_secs(2) {
-            std::thread::sleep(Duration::from_millis(5));
-            if started.elapsed() > Duration::from_millis(100) {
-                let _ = self.slave.clear(ClearBuffer::Input);
-            }
-        }
-        if thread.is_finished() {
-            let _ = thread.join();
-        }
-    }
-}
-
-impl Drop for LibertyEmulator {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.inner.shutdown();
     }
 }
 
@@ -217,9 +209,6 @@ struct Schedule {
 /// The emulated device state, owned by the emulator thread.
 struct Device {
     cfg: EmulatorConfig,
-    master: TTYPort,
-    probe: TTYPort,
-    stop: Arc<AtomicBool>,
     stats: Arc<SharedStats>,
     parser: CommandParser,
     motion: MotionModel,
@@ -230,17 +219,10 @@ struct Device {
     frame_count: u32,
     power_on: Instant,
     period: Duration,
-    queue: VecDeque<u8>,
 }
 
 impl Device {
-    fn new(
-        mut cfg: EmulatorConfig,
-        master: TTYPort,
-        probe: TTYPort,
-        stop: Arc<AtomicBool>,
-        stats: Arc<SharedStats>,
-    ) -> Self {
+    fn new(mut cfg: EmulatorConfig, stats: Arc<SharedStats>) -> Self {
         cfg.stations.retain(|s| (1..=16).contains(&s.number));
         let rate = if cfg.rate_hz.is_finite() { cfg.rate_hz.clamp(1.0, 2000.0) } else { 240.0 };
         let speed = (1.0 + cfg.clock_drift_ppm * 1e-6).max(0.5);
@@ -249,9 +231,6 @@ impl Device {
             motion: MotionModel::new(cfg.motion.clone()),
             period: Duration::from_secs_f64(1.0 / (rate * speed)),
             cfg,
-            master,
-            probe,
-            stop,
             stats,
             parser: CommandParser::new(),
             format: OutputFormat::Ascii,
@@ -260,37 +239,7 @@ impl Device {
             stream: None,
             frame_count: 0,
             power_on: Instant::now(),
-            queue: VecDeque::new(),
         }
-    }
-
-    fn run(mut self) {
-        let mut buf = [0u8; 512];
-        while !self.stop.load(Ordering::SeqCst) {
-            let wait = self.wait_time();
-            let _ = self.master.set_timeout(wait.max(Duration::from_micros(200)));
-            match self.master.read(&mut buf) {
-                Ok(n) if n > 0 => self.on_input(&buf[..n]),
-                Ok(_) => {}
-                Err(e) if is_transient(&e) => {}
-                Err(_) => std::thread::sleep(Duration::from_millis(5)),
-            }
-            self.emit_due();
-            self.flush_queue();
-        }
-    }
-
-    /// Time until the next sample is due (or the idle wait), shortened while output is queued.
-    fn wait_time(&self) -> Duration {
-        let mut wait = IDLE_WAIT;
-        if let Some(s) = self.stream {
-            let due = self.due_at(&s, s.next);
-            wait = wait.min(due.saturating_duration_since(Instant::now()));
-        }
-        if !self.queue.is_empty() {
-            wait = wait.min(Duration::from_millis(2));
-        }
-        wait
     }
 
     fn due_at(&self, s: &Schedule, n: u64) -> Instant {
@@ -298,15 +247,7 @@ impl Device {
         s.start + self.period * n32
     }
 
-    fn on_input(&mut self, bytes: &[u8]) {
-        self.parser.push(bytes);
-        while let Some(cmd) = self.parser.next_command() {
-            bump(&self.stats.commands, 1);
-            self.handle(cmd);
-        }
-    }
-
-    fn handle(&mut self, cmd: HostCommand) {
+    fn handle(&mut self, cmd: HostCommand, out: &mut Outbox) {
         match cmd {
             HostCommand::Format(f) => self.format = f,
             HostCommand::Units(u) => self.units = u,
@@ -319,17 +260,13 @@ impl Device {
             }
             HostCommand::Single => {
                 self.stream = None;
-                self.emit_sample(Instant::now(), CMD_SINGLE);
+                self.emit_sample(Instant::now(), CMD_SINGLE, out);
             }
             HostCommand::StationMap => {
                 let map = self.cfg.station_map();
-                let bytes = encode_station_map_tagged(self.cfg.tag, map.detected, map.active);
-                self.enqueue(&bytes);
+                out.reply(encode_station_map_tagged(self.cfg.tag, map.detected, map.active));
             }
-            HostCommand::WhoAmI => {
-                let bytes = encode_who_am_i(&self.cfg.who_am_i_text());
-                self.enqueue(&bytes);
-            }
+            HostCommand::WhoAmI => out.reply(encode_who_am_i(&self.cfg.who_am_i_text())),
             HostCommand::Unknown(_) => {}
         }
     }
@@ -342,25 +279,6 @@ impl Device {
         }
     }
 
-    /// Emits every sample whose deadline has passed; drops samples that are far behind.
-    fn emit_due(&mut self) {
-        let Some(mut s) = self.stream else {
-            return;
-        };
-        let now = Instant::now();
-        while self.due_at(&s, s.next) <= now {
-            let due = self.due_at(&s, s.next);
-            if now.duration_since(due) > MAX_LAG {
-                bump(&self.stats.ticks_dropped, 1);
-                self.frame_count = self.frame_count.wrapping_add(1);
-            } else {
-                self.emit_sample(due, CMD_CONTINUOUS);
-            }
-            s.next += 1;
-        }
-        self.stream = Some(s);
-    }
-
     /// Device clock in milliseconds at a host instant.
     fn device_ms(&self, at: Instant) -> u32 {
         let host = at.saturating_duration_since(self.power_on).as_secs_f64();
@@ -368,9 +286,9 @@ impl Device {
         (ms.max(0.0) as u64 % (1u64 << 32)) as u32
     }
 
-    /// Queues one record per station for the sample taken at `at`.
-    fn emit_sample(&mut self, at: Instant, command: u8) {
-        if self.queue.len() > MAX_QUEUE {
+    /// Queues one record per station (one packet each) for the sample taken at `at`.
+    fn emit_sample(&mut self, at: Instant, command: u8, out: &mut Outbox) {
+        if out.backlog() > MAX_QUEUE {
             bump(&self.stats.ticks_dropped, 1);
             self.frame_count = self.frame_count.wrapping_add(1);
             return;
@@ -378,7 +296,6 @@ impl Device {
         let t = at.saturating_duration_since(self.power_on).as_secs_f64();
         let poses = self.motion.sample(t);
         let timestamp = self.device_ms(at);
-        let mut out = Vec::with_capacity(64 * self.cfg.stations.len());
         for (spec, items) in self.cfg.stations.iter().zip(&self.items) {
             let pose = poses.iter().find(|p| p.role == spec.role);
             let mut rec = record_for(spec.number, pose, self.units);
@@ -386,46 +303,71 @@ impl Device {
             rec.command = command;
             rec.timestamp_ms = Some(timestamp);
             rec.frame_count = Some(self.frame_count);
+            let mut frame = Vec::with_capacity(64);
             match self.format {
-                OutputFormat::Binary => encode_binary_into(&mut out, &rec, items),
-                OutputFormat::Ascii => encode_ascii_into(&mut out, &rec, items),
+                OutputFormat::Binary => encode_binary_into(&mut frame, &rec, items),
+                OutputFormat::Ascii => encode_ascii_into(&mut frame, &rec, items),
             }
+            out.data(frame);
         }
         self.frame_count = self.frame_count.wrapping_add(1);
         bump(&self.stats.ticks, 1);
         bump(&self.stats.records, self.cfg.stations.len() as u64);
-        self.enqueue(&out);
-    }
-
-    fn enqueue(&mut self, bytes: &[u8]) {
-        self.queue.extend(bytes);
-    }
-
-    /// Writes queued output as far as the slave's input buffer has room.
-    fn flush_queue(&mut self) {
-        while !self.queue.is_empty() {
-            let pending = self.probe.bytes_to_read().map_or(PTY_CAPACITY, |n| n as usize);
-            let room = PTY_CAPACITY.saturating_sub(pending + PTY_MARGIN);
-            if room == 0 {
-                return;
-            }
-            let (front, _) = self.queue.as_slices();
-            let n = front.len().min(room).min(1024);
-            let _ = self.master.set_timeout(Duration::from_millis(5));
-            match self.master.write(&front[..n]) {
-                Ok(0) => return,
-                Ok(written) => {
-                    self.queue.drain(..written);
-                    bump(&self.stats.bytes_written, written as u64);
-                }
-                Err(_) => return,
-            }
-        }
     }
 }
 
-fn is_transient(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted)
+impl SerialDevice for Device {
+    fn on_input(&mut self, bytes: &[u8], _now: Instant, out: &mut Outbox) {
+        self.parser.push(bytes);
+        while let Some(cmd) = self.parser.next_command() {
+            bump(&self.stats.commands, 1);
+            self.handle(cmd, out);
+        }
+    }
+
+    /// Emits every sample whose deadline has passed; drops samples that are far behind.
+    fn poll(&mut self, now: Instant, out: &mut Outbox) {
+        let Some(mut s) = self.stream else {
+            return;
+        };
+        while self.due_at(&s, s.next) <= now {
+            let due = self.due_at(&s, s.next);
+            if now.duration_since(due) > MAX_LAG {
+                bump(&self.stats.ticks_dropped, 1);
+                self.frame_count = self.frame_count.wrapping_add(1);
+            } else {
+                self.emit_sample(due, CMD_CONTINUOUS, out);
+            }
+            s.next += 1;
+        }
+        self.stream = Some(s);
+    }
+
+    fn next_due(&self) -> Option<Instant> {
+        self.stream.map(|s| self.due_at(&s, s.next))
+    }
+
+    fn power_cycle(&mut self, now: Instant) {
+        self.parser = CommandParser::new();
+        self.motion = MotionModel::new(self.cfg.motion.clone());
+        self.format = OutputFormat::Ascii;
+        self.units = Units::Inches;
+        self.items = vec![DEFAULT_ITEMS.to_vec(); self.cfg.stations.len()];
+        self.stream = None;
+        self.frame_count = 0;
+        self.power_on = now;
+    }
+
+    /// Binary frames: payload length + 1; ASCII lines: station `99`.
+    fn corrupt(&mut self, packet: &mut Vec<u8>) {
+        if packet.len() >= HEADER_LEN && Tag::from_bytes(packet[0], packet[1]).is_some() {
+            let len = u16::from_le_bytes([packet[6], packet[7]]).wrapping_add(1);
+            packet[6..8].copy_from_slice(&len.to_le_bytes());
+        } else if packet.len() >= 2 {
+            packet[0] = b'9';
+            packet[1] = b'9';
+        }
+    }
 }
 
 /// A record with pose values for one station in device units.

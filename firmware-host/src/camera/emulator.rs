@@ -1,0 +1,612 @@
+//! An emulated camera (and stereo pair) that films the synthetic reach-to-grasp scene.
+//!
+//! [`EmulatedCamera::spawn`] runs a thread named `camemu-<name>` that renders one frame
+//! every `1/fps` seconds of device time into a bounded queue (see the drop policy in
+//! [`super`]). Each frame shows a plain lab background with vignetting and sensor
+//! noise (so JPEG sizes and encode times are realistic), a skin-coloured blob around the
+//! hand, and a bright white disc — the white-taped sensor — at every station role in
+//! [`EmulatedCameraConfig::marker_roles`] (by default the object's), projected through
+//! the camera's [`Pinhole`] from `camera_from_tracker · position`.
+//!
+//! Synchronisation with the emulated Liberty: both run the same
+//! [`crate::motion::MotionModel`] config, and both sample it at *host* seconds since
+//! their epoch (the Liberty emulator at seconds since it was spawned, the camera at
+//! seconds since [`EmulatedCameraConfig::start`]), so giving them one shared start
+//! instant makes a camera frame and a Liberty sample taken at the same instant show the
+//! same pose. (The Liberty emulator does not take a start instant yet: taking
+//! `start = Instant::now()` right before spawning it lines the two up to within the
+//! spawn time, well under a millisecond; a Liberty power cycle restarts its model.) Frame `n` is exposed at `start + n / (fps · (1 + drift))` and
+//! stamped `device_time_ns = device_clock_offset_ns + n · 10⁹ / fps` on the camera's
+//! own device clock, which runs `clock_drift_ppm` fast against the host. The camera sees
+//! the *noise-free* world: the model's sensor noise belongs to the Liberty, not to the
+//! scene, so the camera runs the model with its noise set to zero (the trial plans do
+//! not depend on the noise, so the trajectories are identical).
+//!
+//! Occlusion is not modelled: markers are drawn on top of the hand, so the taped sensor
+//! is always visible (what a calibration recording wants). Besides [`Frame`]s the queue
+//! carries a [`FrameTruth`] per frame (motion time, every station's position and pixel),
+//! for tests and for generating labelled data; [`SceneRenderer`] renders the same frames
+//! offline, without a thread or a clock.
+
+use super::frame::{encode_jpeg_rgb, rgb_to_yuyv, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
+use super::model::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
+use super::render::{copy_with_noise, fill_disc, fill_rounded_hull, synthetic_background, NoiseRng};
+use super::{frame_queue, CameraError, CameraStats, FrameReceiver, FrameSender, Offer, SharedStats, Worker};
+use crate::motion::geom::{add, rotate, scale, sub};
+use crate::motion::{MotionConfig, MotionModel, StationPose, ROLES};
+use std::io;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Default frame rate, frames per second.
+pub const DEFAULT_FPS: f64 = 30.0;
+/// Default queue length, frames (~130 ms at 30 fps).
+pub const DEFAULT_QUEUE_FRAMES: usize = 4;
+/// Default marker radius: a 2 cm ball of white tape, metres.
+pub const DEFAULT_MARKER_RADIUS_M: f64 = 0.01;
+/// Marker colour (near white; the brightest thing in the scene).
+pub const MARKER_RGB: [u8; 3] = [250, 250, 250];
+/// Hand blob colour (a light skin tone).
+pub const SKIN_RGB: [u8; 3] = [204, 152, 122];
+/// Half-thickness of the hand blob around its outline, metres.
+const HAND_RADIUS_M: f64 = 0.009;
+/// Distance from the fingertips' centre back to the wrist along the fingers, metres.
+const WRIST_BACK_M: f64 = 0.11;
+/// Half-width of the wrist, metres.
+const WRIST_HALF_WIDTH_M: f64 = 0.028;
+/// Longest sleep between checks of the stop flag.
+const IDLE_WAIT: Duration = Duration::from_millis(20);
+/// Largest image side the emulator accepts.
+const MAX_SIDE: u32 = 4096;
+
+/// Settings of one emulated camera.
+#[derive(Clone, Debug)]
+pub struct EmulatedCameraConfig {
+    /// Short name used in the thread name (`camemu-<name>`) and errors.
+    pub name: String,
+    /// Intrinsics; the image size is `pinhole.width × pinhole.height`.
+    pub pinhole: Pinhole,
+    /// Frames per second of device time (1..=240).
+    pub fps: f64,
+    /// Pixel format of delivered frames (`Mjpeg` encodes each frame as JPEG).
+    pub format: PixelFormat,
+    /// JPEG quality for `Mjpeg` output (1..=100).
+    pub jpeg_quality: u8,
+    /// Maps tracker-frame points into this camera's frame.
+    pub camera_from_tracker: Isometry,
+    /// The motion model; use the same value as the emulated Liberty.
+    pub motion: MotionConfig,
+    /// Epoch of the motion model, the frame schedule and the device clock; `None` means
+    /// the instant of `spawn`. Share one instant between all emulators of a session.
+    pub start: Option<Instant>,
+    /// Station roles drawn as white markers (see [`crate::motion::ROLES`]).
+    pub marker_roles: Vec<String>,
+    /// Marker radius, metres.
+    pub marker_radius_m: f64,
+    /// Draw a skin-coloured blob around the projected fingertips and wrist.
+    pub draw_hand: bool,
+    /// Pre-decoded `Rgb8` images of the camera's size, played in a loop as background
+    /// (frame `n` uses `backgrounds[n % len]`); empty means the synthetic lab scene.
+    /// See [`super::frame::load_image_folder`].
+    pub backgrounds: Vec<Frame>,
+    /// Sensor noise amplitude, ± grey levels (0 = none).
+    pub noise_amplitude: u8,
+    /// Device clock rate error against the host, parts per million.
+    pub clock_drift_ppm: f64,
+    /// Device clock reading at the epoch, nanoseconds.
+    pub device_clock_offset_ns: u64,
+    /// Frames the queue holds before new ones are dropped (1..=64).
+    pub queue_capacity: usize,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+}
+
+impl Default for EmulatedCameraConfig {
+    fn default() -> Self {
+        EmulatedCameraConfig {
+            name: "cam0".to_string(),
+            pinhole: Pinhole::default(),
+            fps: DEFAULT_FPS,
+            format: PixelFormat::Mjpeg,
+            jpeg_quality: DEFAULT_JPEG_QUALITY,
+            camera_from_tracker: default_camera_from_tracker(),
+            motion: MotionConfig::default(),
+            start: None,
+            marker_roles: vec!["object".to_string()],
+            marker_radius_m: DEFAULT_MARKER_RADIUS_M,
+            draw_hand: true,
+            backgrounds: Vec::new(),
+            noise_amplitude: 3,
+            clock_drift_ppm: 0.0,
+            device_clock_offset_ns: 0,
+            queue_capacity: DEFAULT_QUEUE_FRAMES,
+            seed: 1,
+        }
+    }
+}
+
+impl EmulatedCameraConfig {
+    /// Checks ranges and the backgrounds' sizes.
+    pub fn validate(&self) -> Result<(), CameraError> {
+        let bad = |msg: String| Err(CameraError::InvalidConfig(format!("camera {:?}: {msg}", self.name)));
+        let (w, h) = (self.pinhole.width, self.pinhole.height);
+        if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
+            return bad(format!("image size {w}x{h} must be within 1..={MAX_SIDE} a side"));
+        }
+        if self.format == PixelFormat::Yuyv && !w.is_multiple_of(2) {
+            return bad(format!("YUYV output needs an even width, got {w}"));
+        }
+        let p = &self.pinhole;
+        if !(p.fx > 0.0 && p.fy > 0.0) || [p.cx, p.cy].iter().chain(&p.distortion).any(|v| !v.is_finite()) {
+            return bad(format!("bad intrinsics fx={} fy={} cx={} cy={}", p.fx, p.fy, p.cx, p.cy));
+        }
+        if !(self.fps.is_finite() && (1.0..=240.0).contains(&self.fps)) {
+            return bad(format!("fps {} outside 1..=240", self.fps));
+        }
+        if !(self.marker_radius_m > 0.0 && self.marker_radius_m.is_finite()) {
+            return bad(format!("marker radius {} m must be positive", self.marker_radius_m));
+        }
+        if !self.clock_drift_ppm.is_finite() || self.clock_drift_ppm.abs() > 10_000.0 {
+            return bad(format!("clock drift {} ppm outside ±10000", self.clock_drift_ppm));
+        }
+        if self.camera_from_tracker.orthonormality_error() > 1e-6 {
+            return bad("camera_from_tracker rotation is not orthonormal".to_string());
+        }
+        for (k, bg) in self.backgrounds.iter().enumerate() {
+            if bg.format != PixelFormat::Rgb8 || bg.width != w || bg.height != h {
+                return bad(format!(
+                    "background {k} is {}x{} {}, expected {w}x{h} rgb8",
+                    bg.width, bg.height, bg.format
+                ));
+            }
+            bg.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// Ground truth of one station in one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StationTruth {
+    /// Role name.
+    pub role: String,
+    /// Noise-free position in the tracker frame, metres.
+    pub tracker_m: [f64; 3],
+    /// The same position in this camera's frame, metres.
+    pub camera_m: [f64; 3],
+    /// Projection into this camera (may lie outside the image).
+    pub pixel: Option<[f64; 2]>,
+}
+
+/// What the emulator drew in one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameTruth {
+    /// Sequence number of the frame.
+    pub sequence: u32,
+    /// Motion-model time the frame shows, host seconds since the epoch.
+    pub motion_time_s: f64,
+    /// All six roles of the model.
+    pub stations: Vec<StationTruth>,
+}
+
+impl FrameTruth {
+    /// Projection of a role, if it is in front of the camera.
+    pub fn pixel_of(&self, role: &str) -> Option<[f64; 2]> {
+        self.stations.iter().find(|s| s.role == role).and_then(|s| s.pixel)
+    }
+}
+
+/// Renders frames of the scene for a config, deterministically, without a thread.
+#[derive(Debug)]
+pub struct SceneRenderer {
+    cfg: EmulatedCameraConfig,
+    motion: MotionModel,
+    base: Vec<u8>,
+    rgb: Vec<u8>,
+    rng: NoiseRng,
+}
+
+impl SceneRenderer {
+    /// Validates `config` and precomputes the background.
+    pub fn new(config: &EmulatedCameraConfig) -> Result<SceneRenderer, CameraError> {
+        config.validate()?;
+        let (w, h) = (config.pinhole.width as usize, config.pinhole.height as usize);
+        let quiet = MotionConfig { noise_m: 0.0, orientation_noise_rad: 0.0, ..config.motion.clone() };
+        Ok(SceneRenderer {
+            motion: MotionModel::new(quiet),
+            base: if config.backgrounds.is_empty() { synthetic_background(w, h) } else { Vec::new() },
+            rgb: vec![0; w * h * 3],
+            rng: NoiseRng::new(config.seed),
+            cfg: config.clone(),
+        })
+    }
+
+    /// The config being rendered.
+    pub fn config(&self) -> &EmulatedCameraConfig {
+        &self.cfg
+    }
+
+    /// Renders the scene at `motion_time_s` into a frame of the configured format.
+    pub fn render(
+        &mut self,
+        sequence: u32,
+        device_time_ns: u64,
+        motion_time_s: f64,
+    ) -> Result<(Frame, FrameTruth), CameraError> {
+        let truth = self.render_rgb(sequence, motion_time_s);
+        let (w, h) = (self.cfg.pinhole.width, self.cfg.pinhole.height);
+        let data = match self.cfg.format {
+            PixelFormat::Mjpeg => encode_jpeg_rgb(&self.rgb, w, h, self.cfg.jpeg_quality)?,
+            PixelFormat::Rgb8 => self.rgb.clone(),
+            PixelFormat::Yuyv => rgb_to_yuyv(&self.rgb, w, h)?,
+        };
+        let frame = Frame { width: w, height: h, format: self.cfg.format, data, sequence, device_time_ns };
+        Ok((frame, truth))
+    }
+
+    /// Draws into the internal RGB buffer and returns what was drawn.
+    fn render_rgb(&mut self, sequence: u32, motion_time_s: f64) -> FrameTruth {
+        let (w, h) = (self.cfg.pinhole.width as usize, self.cfg.pinhole.height as usize);
+        let base: &[u8] = match self.cfg.backgrounds.len() {
+            0 => &self.base,
+            n => &self.cfg.backgrounds[sequence as usize % n].data,
+        };
+        copy_with_noise(&mut self.rgb, base, self.cfg.noise_amplitude, &mut self.rng);
+
+        let poses = self.motion.sample(motion_time_s);
+        let cam = &self.cfg.camera_from_tracker;
+        let pinhole = &self.cfg.pinhole;
+        let stations: Vec<StationTruth> = poses
+            .iter()
+            .map(|p| {
+                let camera_m = cam.transform_point(p.position_m);
+                StationTruth {
+                    role: p.role.clone(),
+                    tracker_m: p.position_m,
+                    camera_m,
+                    pixel: pinhole.project(camera_m),
+                }
+            })
+            .collect();
+
+        if self.cfg.draw_hand {
+            if let Some((outline, radius)) =
+                hand_outline(&poses, cam, pinhole, self.cfg.motion.subject.hand_scale)
+            {
+                fill_rounded_hull(&mut self.rgb, w, h, &outline, radius, SKIN_RGB);
+            }
+        }
+        for role in &self.cfg.marker_roles {
+            let Some(s) = stations.iter().find(|s| &s.role == role) else { continue };
+            if let Some(px) = s.pixel {
+                let radius = pinhole.fx * self.cfg.marker_radius_m / s.camera_m[2];
+                fill_disc(&mut self.rgb, w, h, px, radius, MARKER_RGB);
+            }
+        }
+        FrameTruth { sequence, motion_time_s, stations }
+    }
+}
+
+/// Image outline of the hand (fingertips plus two wrist corners) and its blob radius in
+/// pixels; `None` unless all points are in front of the camera.
+fn hand_outline(
+    poses: &[StationPose],
+    camera_from_tracker: &Isometry,
+    pinhole: &Pinhole,
+    hand_scale: f64,
+) -> Option<(Vec<[f64; 2]>, f64)> {
+    let tips: Vec<&StationPose> =
+        ROLES[..5].iter().filter_map(|r| poses.iter().find(|p| p.role == *r)).collect();
+    if tips.len() < 3 {
+        return None;
+    }
+    let n = tips.len() as f64;
+    let centre = scale(tips.iter().fold([0.0; 3], |acc, p| add(acc, p.position_m)), 1.0 / n);
+    // Every fingertip station carries the hand orientation: x along the fingers, y to the thumb.
+    let q = tips[0].quaternion_wxyz;
+    let (along, across) = (rotate(q, [1.0, 0.0, 0.0]), rotate(q, [0.0, 1.0, 0.0]));
+    let wrist = sub(centre, scale(along, WRIST_BACK_M * hand_scale));
+    let mut points: Vec<[f64; 3]> = tips.iter().map(|p| p.position_m).collect();
+    points.push(add(wrist, scale(across, WRIST_HALF_WIDTH_M * hand_scale)));
+    points.push(sub(wrist, scale(across, WRIST_HALF_WIDTH_M * hand_scale)));
+    let mut outline = Vec::with_capacity(points.len());
+    let mut depth = 0.0;
+    for p in points {
+        let c = camera_from_tracker.transform_point(p);
+        if c[2] < 0.05 {
+            return None;
+        }
+        depth += c[2];
+        outline.push(pinhole.project(c)?);
+    }
+    let mean_depth = depth / outline.len() as f64;
+    Some((outline, pinhole.fx * HAND_RADIUS_M * hand_scale / mean_depth))
+}
+
+type Item = (Frame, FrameTruth);
+
+/// A running emulated camera; stops its thread on [`EmulatedCamera::stop`] or drop.
+#[derive(Debug)]
+pub struct EmulatedCamera {
+    rx: FrameReceiver<Item>,
+    stats: Arc<SharedStats>,
+    worker: Worker,
+    pinhole: Pinhole,
+    camera_from_tracker: Isometry,
+    start: Instant,
+}
+
+impl EmulatedCamera {
+    /// Validates the config and starts the rendering thread.
+    ///
+    /// Errors: `InvalidInput` for a bad config (message from [`EmulatedCameraConfig::validate`]),
+    /// or the OS error of spawning the thread.
+    pub fn spawn(config: EmulatedCameraConfig) -> io::Result<EmulatedCamera> {
+        let renderer =
+            SceneRenderer::new(&config).map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
+        let start = config.start.unwrap_or_else(Instant::now);
+        let (tx, rx) = frame_queue(config.queue_capacity);
+        let stats = Arc::new(SharedStats::default());
+        let stop = Arc::new(AtomicBool::new(false));
+        let clock = Clock::new(start, config.fps, config.clock_drift_ppm, config.device_clock_offset_ns);
+        let producer = Producer { renderer, tx, stats: stats.clone(), stop: stop.clone(), clock };
+        let worker = Worker::spawn(format!("camemu-{}", config.name), stop, move || producer.run())?;
+        Ok(EmulatedCamera {
+            rx,
+            stats,
+            worker,
+            pinhole: config.pinhole,
+            camera_from_tracker: config.camera_from_tracker,
+            start,
+        })
+    }
+
+    /// Next frame, waiting up to `timeout`; `None` on timeout or after the thread ended.
+    pub fn recv_timeout(&self, timeout: Duration) -> Option<Frame> {
+        self.rx.recv_timeout(timeout).map(|(f, _)| f)
+    }
+
+    /// Next frame with what was drawn in it.
+    pub fn recv_timeout_with_truth(&self, timeout: Duration) -> Option<(Frame, FrameTruth)> {
+        self.rx.recv_timeout(timeout)
+    }
+
+    /// A queued frame, without waiting.
+    pub fn try_recv(&self) -> Option<Frame> {
+        self.rx.try_recv().map(|(f, _)| f)
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> CameraStats {
+        self.stats.snapshot()
+    }
+
+    /// The camera's intrinsics.
+    pub fn pinhole(&self) -> &Pinhole {
+        &self.pinhole
+    }
+
+    /// The camera's pose.
+    pub fn camera_from_tracker(&self) -> &Isometry {
+        &self.camera_from_tracker
+    }
+
+    /// The epoch of the motion model and the device clock.
+    pub fn start(&self) -> Instant {
+        self.start
+    }
+
+    /// Whether the rendering thread is still running.
+    pub fn is_running(&self) -> bool {
+        self.worker.is_running()
+    }
+
+    /// Stops and joins the thread (gives up after 2 s rather than deadlock).
+    pub fn stop(mut self) {
+        self.worker.shutdown();
+    }
+}
+
+/// Two emulated cameras filming the same scene from the two poses of a [`StereoRig`].
+///
+/// Both share one epoch and frame schedule, so frames with the same `sequence` were
+/// exposed at the same instant and carry the same `device_time_ns` (a hardware-synced
+/// pair); each has its own thread, queue and drop counters.
+#[derive(Debug)]
+pub struct EmulatedStereo {
+    /// The left (reference) camera; `config.camera_from_tracker` is its pose.
+    pub left: EmulatedCamera,
+    /// The right camera, at `rig.right_from_left ∘ camera_from_tracker`.
+    pub right: EmulatedCamera,
+    /// The rig.
+    pub rig: StereoRig,
+}
+
+impl EmulatedStereo {
+    /// Spawns both cameras; `config.pinhole` is replaced by the rig's cameras, and the
+    /// names get `-l` / `-r` suffixes.
+    pub fn spawn(config: EmulatedCameraConfig, rig: StereoRig) -> io::Result<EmulatedStereo> {
+        let start = config.start.unwrap_or_else(Instant::now);
+        let left_cfg = EmulatedCameraConfig {
+            name: format!("{}-l", config.name),
+            pinhole: rig.left.clone(),
+            start: Some(start),
+            ..config.clone()
+        };
+        let right_cfg = EmulatedCameraConfig {
+            name: format!("{}-r", config.name),
+            pinhole: rig.right.clone(),
+            camera_from_tracker: rig.right_from_left.compose(&config.camera_from_tracker),
+            start: Some(start),
+            seed: config.seed ^ 0x5DEE_CE66,
+            ..config
+        };
+        let left = EmulatedCamera::spawn(left_cfg)?;
+        let right = EmulatedCamera::spawn(right_cfg)?;
+        Ok(EmulatedStereo { left, right, rig })
+    }
+
+    /// Stops both cameras.
+    pub fn stop(self) {
+        self.left.stop();
+        self.right.stop();
+    }
+}
+
+/// Frame schedule and device clock of one emulated camera.
+#[derive(Clone, Copy, Debug)]
+struct Clock {
+    start: Instant,
+    /// Host nanoseconds between frames.
+    host_period_ns: f64,
+    /// Device nanoseconds between frames.
+    device_period_ns: f64,
+    offset_ns: u64,
+}
+
+impl Clock {
+    fn new(start: Instant, fps: f64, drift_ppm: f64, offset_ns: u64) -> Clock {
+        let speed = (1.0 + drift_ppm * 1e-6).max(0.5);
+        Clock { start, host_period_ns: 1e9 / (fps * speed), device_period_ns: 1e9 / fps, offset_ns }
+    }
+
+    fn due(&self, n: u64) -> Instant {
+        self.start + Duration::from_nanos((n as f64 * self.host_period_ns).round() as u64)
+    }
+
+    fn device_ns(&self, n: u64) -> u64 {
+        self.offset_ns.saturating_add((n as f64 * self.device_period_ns).round() as u64)
+    }
+
+    fn period(&self) -> Duration {
+        Duration::from_nanos(self.host_period_ns.round() as u64)
+    }
+
+    /// First frame index not earlier than `now`.
+    fn first_index(&self, now: Instant) -> u64 {
+        let since = now.saturating_duration_since(self.start).as_nanos() as f64;
+        (since / self.host_period_ns).ceil() as u64
+    }
+}
+
+/// The rendering thread's state.
+struct Producer {
+    renderer: SceneRenderer,
+    tx: FrameSender<Item>,
+    stats: Arc<SharedStats>,
+    stop: Arc<AtomicBool>,
+    clock: Clock,
+}
+
+impl Producer {
+    fn run(mut self) {
+        let period = self.clock.period();
+        // A frame later than this is skipped, not rendered: a burst of stale frames
+        // helps nobody and a real sensor does not wait for the host either.
+        let max_lag = (period * 2).max(Duration::from_millis(50));
+        let mut n = self.clock.first_index(Instant::now());
+        while !self.stop.load(Ordering::SeqCst) {
+            let due = self.clock.due(n);
+            let now = Instant::now();
+            if due > now {
+                std::thread::park_timeout((due - now).min(IDLE_WAIT));
+                continue;
+            }
+            let late = now - due;
+            if late > max_lag {
+                let behind = (late.as_nanos() as f64 / self.clock.host_period_ns).floor().max(1.0) as u64;
+                self.stats.skipped(behind);
+                n += behind;
+                continue;
+            }
+            if !self.tx.has_room() {
+                self.stats.dropped();
+                n += 1;
+                continue;
+            }
+            let began = Instant::now();
+            let motion_t = due.saturating_duration_since(self.clock.start).as_secs_f64();
+            let sequence = (n % (1u64 << 32)) as u32;
+            match self.renderer.render(sequence, self.clock.device_ns(n), motion_t) {
+                Ok(item) => {
+                    let bytes = item.0.data.len();
+                    let busy = began.elapsed();
+                    match self.tx.offer(item) {
+                        Offer::Sent => self.stats.delivered(bytes, busy),
+                        Offer::Full => self.stats.dropped(),
+                        Offer::Closed => break,
+                    }
+                }
+                Err(_) => self.stats.error(),
+            }
+            n += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clock_schedule_and_device_time() {
+        let start = Instant::now();
+        let c = Clock::new(start, 30.0, 100.0, 5_000);
+        assert_eq!(c.device_ns(0), 5_000);
+        assert_eq!(c.device_ns(3), 5_000 + 100_000_000);
+        // A fast device clock makes host periods slightly shorter.
+        let host = c.due(30).duration_since(start).as_secs_f64();
+        assert!((host - 1.0 / 1.0001).abs() < 1e-6, "{host}");
+        assert_eq!(c.first_index(start), 0);
+        assert_eq!(c.first_index(start + Duration::from_millis(40)), 2);
+    }
+
+    #[test]
+    fn renderer_is_deterministic_and_validates() {
+        let cfg = EmulatedCameraConfig { format: PixelFormat::Rgb8, ..EmulatedCameraConfig::default() };
+        let mut a = SceneRenderer::new(&cfg).unwrap();
+        let mut b = SceneRenderer::new(&cfg).unwrap();
+        for k in 0..3 {
+            let t = 1.5 + f64::from(k) * 0.5;
+            assert_eq!(a.render(k, 0, t).unwrap(), b.render(k, 0, t).unwrap());
+        }
+        let bad = EmulatedCameraConfig { fps: 0.0, ..EmulatedCameraConfig::default() };
+        let msg = SceneRenderer::new(&bad).unwrap_err().to_string();
+        assert!(msg.contains("fps 0"), "{msg}");
+        let wrong_bg = EmulatedCameraConfig {
+            backgrounds: vec![Frame {
+                width: 2,
+                height: 2,
+                format: PixelFormat::Rgb8,
+                data: vec![0; 12],
+                sequence: 0,
+                device_time_ns: 0,
+            }],
+            ..EmulatedCameraConfig::default()
+        };
+        let msg = wrong_bg.validate().unwrap_err().to_string();
+        assert!(msg.contains("2x2") && msg.contains("640x480"), "{msg}");
+    }
+
+    #[test]
+    fn hand_blob_is_skin_coloured_at_the_fingertips() {
+        let cfg = EmulatedCameraConfig {
+            format: PixelFormat::Rgb8,
+            noise_amplitude: 0,
+            marker_roles: Vec::new(),
+            ..EmulatedCameraConfig::default()
+        };
+        let mut r = SceneRenderer::new(&cfg).unwrap();
+        let (frame, truth) = r.render(0, 0, 0.5).unwrap();
+        for role in ["index", "middle", "ring"] {
+            let px = truth.pixel_of(role).unwrap();
+            let (x, y) = (px[0].round() as usize, px[1].round() as usize);
+            let i = (y * 640 + x) * 3;
+            assert_eq!(&frame.data[i..i + 3], &SKIN_RGB, "{role} at {px:?}");
+        }
+        let off = EmulatedCameraConfig { draw_hand: false, ..cfg };
+        let (plain, _) = SceneRenderer::new(&off).unwrap().render(0, 0, 0.5).unwrap();
+        assert_ne!(plain.data, frame.data);
+    }
+}

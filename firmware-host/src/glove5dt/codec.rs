@@ -1,0 +1,688 @@
+//! Sans-IO codec for the 5DT Data Glove 5: host commands, sample packets, the info
+//! block and the `U` acknowledgement.
+//!
+//! # Resynchronisation rule
+//!
+//! Sample values may be anything from 0 to 255, so `0x80` also occurs inside packets;
+//! only the checksum tells a real header from a data byte. At the front of the buffer:
+//!
+//! 1. `0x80` starts a sample candidate: 9 bytes whose checksum must match. A valid
+//!    candidate is still compared with every *inner* candidate, i.e. a complete, valid
+//!    event starting at offsets 1..9 (the signature of a truncated packet that
+//!    swallowed the start of the next one). The inner one wins unless the outer packet
+//!    ends on a boundary (a plausible start or the end of data) while the inner one
+//!    does not. A valid packet followed by garbage therefore survives, and a truncated
+//!    packet followed by a valid one loses only its own bytes.
+//! 2. `B R` starts an info candidate: 32 bytes with all undefined bits and reserved
+//!    bytes zero.
+//! 3. `U` is an acknowledgement only while one is expected
+//!    ([`Decoder::expect_ack`], one per `A` sent); otherwise it is an ordinary byte.
+//!
+//! A sample candidate with a bad checksum (or cut off by the end of data) is reported
+//! as [`DecodeError::Truncated`] if a valid event starts inside it (decoding resumes
+//! there), otherwise as [`DecodeError::BadChecksum`] and skipped whole. An info
+//! candidate failing a content check is reported as [`DecodeError::BadInfo`] and
+//! skipped up to the next plausible start, like bytes that start nothing, which are
+//! reported as one [`DecodeError::Garbage`]. A valid event is always a plausible start, so it is
+//! never skipped by a garbage scan.
+//!
+//! The remaining ambiguity: when two overlapping candidates both pass the checksum
+//! (a 1-in-256 coincidence, possible only where a data byte is `0x80` or `B R`), the
+//! boundary rule decides and can pick the wrong one, losing that one packet. In a
+//! stream of back-to-back valid packets this needs a second coincidence (a start-like
+//! byte at the matching place of the next packet), so such streams decode exactly in
+//! practice; after garbage or a truncation it is the single coincidence.
+//!
+//! Decisions are only taken once the bytes they depend on are present (or
+//! [`Decoder::finish`] was called), so the event sequence does not depend on how the
+//! input was split into [`Decoder::push`] calls, except when a garbage run longer than
+//! [`MAX_SKIP`] is reported in pieces. Because a data byte `0x80` near the end of the
+//! buffer can only be judged once the next bytes arrive, a reader should call
+//! [`Decoder::finish`] whenever the line has been idle for longer than a packet time
+//! (the driver does, after each read timeout); a later push continues the stream.
+
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// First byte of a sample packet.
+pub const SAMPLE_HEADER: u8 = 0x80;
+/// Length of a sample packet.
+pub const SAMPLE_LEN: usize = 9;
+/// Length of the info block.
+pub const INFO_LEN: usize = 32;
+/// The first two bytes of the info block.
+pub const INFO_MAGIC: [u8; 2] = *b"BR";
+/// Reply to [`HostCommand::Ping`].
+pub const ACK: u8 = b'U';
+/// Longest garbage run reported as one error.
+pub const MAX_SKIP: usize = 4096;
+/// Bound on unconsumed buffered bytes.
+pub const MAX_BUFFER: usize = 64 * 1024;
+/// Bit of info byte 4 set for a right-hand glove.
+pub const INFO_RIGHT_HAND: u8 = 0x01;
+/// Bit of info byte 5 set when the pitch/roll sensor is fitted.
+pub const INFO_PITCH_ROLL: u8 = 0x10;
+
+/// A command byte from the host.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+pub enum HostCommand {
+    /// `A`: are you there? (reply `U`).
+    Ping,
+    /// `G`: glove information (reply: the info block).
+    GetInfo,
+    /// `C`: one sample.
+    Single,
+    /// `D`: stream samples.
+    Stream,
+    /// Any other byte (stops a stream, nothing else).
+    Other(u8),
+}
+
+impl HostCommand {
+    /// The wire byte.
+    pub fn to_byte(self) -> u8 {
+        match self {
+            HostCommand::Ping => b'A',
+            HostCommand::GetInfo => b'G',
+            HostCommand::Single => b'C',
+            HostCommand::Stream => b'D',
+            HostCommand::Other(b) => b,
+        }
+    }
+
+    /// The command a byte stands for.
+    pub fn from_byte(b: u8) -> HostCommand {
+        match b {
+            b'A' => HostCommand::Ping,
+            b'G' => HostCommand::GetInfo,
+            b'C' => HostCommand::Single,
+            b'D' => HostCommand::Stream,
+            other => HostCommand::Other(other),
+        }
+    }
+}
+
+/// One sample: raw flexure per finger and the tilt sensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Default)]
+pub struct GloveSample {
+    /// Thumb, index, middle, ring, little; 0–255, larger = more flexed.
+    pub fingers: [u8; 5],
+    /// Pitch sensor, 0–255 (128 = level; 0 if no tilt sensor is fitted).
+    pub pitch: u8,
+    /// Roll sensor, 0–255 (128 = level; 0 if no tilt sensor is fitted).
+    pub roll: u8,
+}
+
+/// The glove information block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+pub struct GloveInfo {
+    /// Firmware version, major part (byte 2).
+    pub version_major: u8,
+    /// Firmware version, minor part (byte 3).
+    pub version_minor: u8,
+    /// Right-hand glove (byte 4, bit 0).
+    pub right_hand: bool,
+    /// Pitch/roll sensor fitted (byte 5, bit 4).
+    pub pitch_roll: bool,
+}
+
+/// Checksum of a sample: the low byte of the sum of `bytes` (bytes 1–7 of a packet).
+pub fn checksum(bytes: &[u8]) -> u8 {
+    bytes.iter().fold(0u8, |acc, b| acc.wrapping_add(*b))
+}
+
+/// Encodes a sample packet.
+pub fn encode_sample(s: &GloveSample) -> [u8; SAMPLE_LEN] {
+    let f = s.fingers;
+    let mut out = [SAMPLE_HEADER, f[0], f[1], f[2], f[3], f[4], s.pitch, s.roll, 0];
+    out[8] = checksum(&out[1..8]);
+    out
+}
+
+/// Encodes the info block.
+pub fn encode_info(info: &GloveInfo) -> [u8; INFO_LEN] {
+    let mut out = [0u8; INFO_LEN];
+    out[..2].copy_from_slice(&INFO_MAGIC);
+    out[2] = info.version_major;
+    out[3] = info.version_minor;
+    out[4] = if info.right_hand { INFO_RIGHT_HAND } else { 0 };
+    out[5] = if info.pitch_roll { INFO_PITCH_ROLL } else { 0 };
+    out
+}
+
+/// Something decoded from the glove's byte stream.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub enum Event {
+    /// A sample packet.
+    Sample(GloveSample),
+    /// The info block.
+    Info(GloveInfo),
+    /// The `U` reply to `A`.
+    Ack,
+    /// Bytes that were skipped.
+    Error(DecodeError),
+}
+
+/// Why bytes were skipped; every variant says how many.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, thiserror::Error)]
+pub enum DecodeError {
+    /// Bytes that start no packet.
+    #[error("skipped {skipped} bytes of garbage")]
+    Garbage {
+        /// Bytes skipped.
+        skipped: usize,
+    },
+    /// A complete sample packet whose checksum does not match.
+    #[error("sample packet checksum 0x{got:02x}, expected 0x{expected:02x}; skipped {skipped} bytes")]
+    BadChecksum {
+        /// Checksum computed over bytes 1–7.
+        expected: u8,
+        /// Checksum byte received.
+        got: u8,
+        /// Bytes skipped.
+        skipped: usize,
+    },
+    /// A packet cut short by the start of the next one or by the end of data.
+    #[error("truncated {kind}: {got} of {expected} bytes; skipped {skipped} bytes")]
+    Truncated {
+        /// `"sample"` or `"info block"`.
+        kind: &'static str,
+        /// Bytes present.
+        got: usize,
+        /// Bytes a complete packet has.
+        expected: usize,
+        /// Bytes skipped.
+        skipped: usize,
+    },
+    /// A block starting `B R` that fails a content check.
+    #[error("bad info block ({reason}); skipped {skipped} bytes")]
+    BadInfo {
+        /// Which check failed.
+        reason: &'static str,
+        /// Bytes skipped.
+        skipped: usize,
+    },
+    /// The caller pushed more than the buffer bound without taking events.
+    #[error("input buffer full: dropped {dropped} bytes")]
+    Overflow {
+        /// Bytes dropped.
+        dropped: usize,
+    },
+}
+
+/// Why a position is not the start of an acceptable event.
+#[derive(Clone, Copy, Debug)]
+enum Reason {
+    NotStart,
+    BadChecksum { expected: u8, got: u8 },
+    Truncated { kind: &'static str, got: usize, expected: usize },
+    BadInfo(&'static str),
+}
+
+impl Reason {
+    fn into_error(self, skipped: usize) -> DecodeError {
+        match self {
+            Reason::NotStart => DecodeError::Garbage { skipped },
+            Reason::BadChecksum { expected, got } => DecodeError::BadChecksum { expected, got, skipped },
+            Reason::Truncated { kind, got, expected } => {
+                DecodeError::Truncated { kind, got, expected, skipped }
+            }
+            Reason::BadInfo(reason) => DecodeError::BadInfo { reason, skipped },
+        }
+    }
+}
+
+/// Three-valued answer: yes, no (with why), or "cannot tell until more bytes arrive".
+enum Check<T> {
+    Yes(T),
+    No(Reason),
+    More,
+}
+
+/// What to do at the front of the buffer.
+enum Decision {
+    Accept(usize, Event),
+    /// Reject with the number of bytes to skip, or `None` to scan for the next start.
+    Reject(Reason, Option<usize>),
+    More,
+}
+
+/// Read-only view of the unconsumed bytes plus the decoding context.
+struct View<'a> {
+    data: &'a [u8],
+    fin: bool,
+    acks: u32,
+}
+
+impl View<'_> {
+    fn at(&self, i: usize) -> &[u8] {
+        &self.data[i.min(self.data.len())..]
+    }
+
+    /// A complete, valid event at `i`: (length, event).
+    fn event_at(&self, i: usize) -> Check<(usize, Event)> {
+        let d = self.at(i);
+        match d.first() {
+            None => Check::No(Reason::NotStart),
+            Some(&SAMPLE_HEADER) => self.sample_at(d),
+            Some(&b) if b == INFO_MAGIC[0] => self.info_at(d),
+            Some(&ACK) if self.acks > 0 => Check::Yes((1, Event::Ack)),
+            Some(_) => Check::No(Reason::NotStart),
+        }
+    }
+
+    fn sample_at(&self, d: &[u8]) -> Check<(usize, Event)> {
+        if d.len() < SAMPLE_LEN {
+            return self.short("sample", d.len(), SAMPLE_LEN);
+        }
+        let expected = checksum(&d[1..8]);
+        if d[8] != expected {
+            return Check::No(Reason::BadChecksum { expected, got: d[8] });
+        }
+        let s = GloveSample { fingers: [d[1], d[2], d[3], d[4], d[5]], pitch: d[6], roll: d[7] };
+        Check::Yes((SAMPLE_LEN, Event::Sample(s)))
+    }
+
+    fn info_at(&self, d: &[u8]) -> Check<(usize, Event)> {
+        match d.get(1) {
+            None if self.fin => return Check::No(Reason::NotStart),
+            None => return Check::More,
+            Some(&b) if b != INFO_MAGIC[1] => return Check::No(Reason::NotStart),
+            Some(_) => {}
+        }
+        if d.get(4).is_some_and(|b| b & !INFO_RIGHT_HAND != 0) {
+            return Check::No(Reason::BadInfo("undefined bits set in the hand byte"));
+        }
+        if d.get(5).is_some_and(|b| b & !INFO_PITCH_ROLL != 0) {
+            return Check::No(Reason::BadInfo("undefined bits set in the sensor byte"));
+        }
+        if d.iter().take(INFO_LEN).skip(6).any(|&b| b != 0) {
+            return Check::No(Reason::BadInfo("reserved bytes are not zero"));
+        }
+        if d.len() < INFO_LEN {
+            return self.short("info block", d.len(), INFO_LEN);
+        }
+        let info = GloveInfo {
+            version_major: d[2],
+            version_minor: d[3],
+            right_hand: d[4] & INFO_RIGHT_HAND != 0,
+            pitch_roll: d[5] & INFO_PITCH_ROLL != 0,
+        };
+        Check::Yes((INFO_LEN, Event::Info(info)))
+    }
+
+    /// `More` while the stream goes on, a truncation once it has ended.
+    fn short<T>(&self, kind: &'static str, got: usize, expected: usize) -> Check<T> {
+        if self.fin {
+            Check::No(Reason::Truncated { kind, got, expected })
+        } else {
+            Check::More
+        }
+    }
+
+    /// Whether an event could start at `i` (first-byte checks only).
+    fn plausible_at(&self, i: usize) -> Check<()> {
+        let d = self.at(i);
+        match d {
+            [] => Check::No(Reason::NotStart),
+            [SAMPLE_HEADER, ..] => Check::Yes(()),
+            [ACK, ..] if self.acks > 0 => Check::Yes(()),
+            [b'B'] if !self.fin => Check::More,
+            [b'B', b'R', ..] => Check::Yes(()),
+            _ => Check::No(Reason::NotStart),
+        }
+    }
+
+    /// Whether position `p` is a packet boundary (a plausible start or the end of data).
+    fn boundary_at(&self, p: usize) -> Check<bool> {
+        if p >= self.data.len() {
+            return if self.fin { Check::Yes(true) } else { Check::More };
+        }
+        match self.plausible_at(p) {
+            Check::Yes(()) => Check::Yes(true),
+            Check::More => Check::More,
+            Check::No(_) => Check::Yes(false),
+        }
+    }
+
+    /// The first valid event starting in `1..span`: `Yes(offset)`, `No` if none.
+    fn inner_event(&self, span: usize) -> Check<usize> {
+        for q in 1..span {
+            if let Check::No(_) = self.plausible_at(q) {
+                continue;
+            }
+            match self.event_at(q) {
+                Check::Yes(_) => return Check::Yes(q),
+                Check::More => return Check::More,
+                Check::No(_) => {}
+            }
+        }
+        Check::No(Reason::NotStart)
+    }
+
+    /// The decision at the front of the buffer, including the inner-packet rule.
+    fn decide(&self) -> Decision {
+        let front = self.data.first().copied();
+        match self.event_at(0) {
+            Check::More => Decision::More,
+            Check::No(reason @ (Reason::NotStart | Reason::BadInfo(_))) => Decision::Reject(reason, None),
+            Check::No(reason) => {
+                let (kind, expected) = if front == Some(SAMPLE_HEADER) {
+                    ("sample", SAMPLE_LEN)
+                } else {
+                    ("info block", INFO_LEN)
+                };
+                let span = expected.min(self.data.len()).max(1);
+                match self.inner_event(span) {
+                    Check::More => Decision::More,
+                    Check::Yes(q) => Decision::Reject(Reason::Truncated { kind, got: q, expected }, Some(q)),
+                    Check::No(_) => Decision::Reject(reason, Some(span)),
+                }
+            }
+            Check::Yes((len, event)) => {
+                if !matches!(event, Event::Sample(_)) {
+                    return Decision::Accept(len, event);
+                }
+                for q in 1..len {
+                    match self.inner_conflict(len, q) {
+                        Check::More => return Decision::More,
+                        Check::No(_) | Check::Yes(false) => {}
+                        Check::Yes(true) => {
+                            let reason = Reason::Truncated { kind: "sample", got: q, expected: SAMPLE_LEN };
+                            return Decision::Reject(reason, Some(q));
+                        }
+                    }
+                }
+                Decision::Accept(len, event)
+            }
+        }
+    }
+
+    /// For a valid inner event at `q`: Yes(true) = prefer the inner event, Yes(false) = keep the outer.
+    fn inner_conflict(&self, outer_len: usize, q: usize) -> Check<bool> {
+        match self.plausible_at(q) {
+            Check::Yes(()) => {}
+            Check::More => return Check::More,
+            Check::No(r) => return Check::No(r),
+        }
+        let inner_len = match self.event_at(q) {
+            Check::Yes((len, _)) => len,
+            Check::More => return Check::More,
+            Check::No(r) => return Check::No(r),
+        };
+        let outer_ok = match self.boundary_at(outer_len) {
+            Check::Yes(b) => b,
+            Check::No(r) => return Check::No(r),
+            Check::More => return Check::More,
+        };
+        let inner_ok = match self.boundary_at(q + inner_len) {
+            Check::Yes(b) => b,
+            Check::No(r) => return Check::No(r),
+            Check::More => return Check::More,
+        };
+        Check::Yes(!outer_ok || inner_ok)
+    }
+}
+
+/// Sans-IO decoder for the glove's byte stream.
+///
+/// Push bytes as they arrive, then call [`Decoder::next_event`] until it returns
+/// `None`; call [`Decoder::finish`] at the end of the stream or when the line is idle.
+#[derive(Debug, Clone, Default)]
+pub struct Decoder {
+    buf: Vec<u8>,
+    pos: usize,
+    scan_hint: usize,
+    fin: bool,
+    acks: u32,
+    pending: VecDeque<Event>,
+    samples: u64,
+    errors: u64,
+    skipped: u64,
+}
+
+impl Decoder {
+    /// An empty decoder expecting no acknowledgement.
+    pub fn new() -> Self {
+        Decoder::default()
+    }
+
+    /// Announces that an `A` was sent: the next `U` not inside a packet is its reply.
+    pub fn expect_ack(&mut self) {
+        self.acks = self.acks.saturating_add(1);
+        self.scan_hint = 0;
+    }
+
+    /// Acknowledgements still expected.
+    pub fn acks_expected(&self) -> u32 {
+        self.acks
+    }
+
+    /// Feeds received bytes; after [`Decoder::finish`], pushing continues the stream.
+    ///
+    /// The unconsumed buffer is bounded by [`MAX_BUFFER`]: if the caller keeps pushing
+    /// without taking events, the oldest bytes are dropped and reported as `Overflow`.
+    pub fn push(&mut self, bytes: &[u8]) {
+        if bytes.is_empty() {
+            return;
+        }
+        self.fin = false;
+        self.compact();
+        self.buf.extend_from_slice(bytes);
+        let excess = (self.buf.len() - self.pos).saturating_sub(MAX_BUFFER);
+        if excess > 0 {
+            self.pos += excess;
+            self.scan_hint = 0;
+            self.skipped += excess as u64;
+            self.errors += 1;
+            if let Some(Event::Error(DecodeError::Overflow { dropped })) = self.pending.back_mut() {
+                *dropped += excess;
+                self.errors -= 1;
+            } else {
+                self.pending.push_back(Event::Error(DecodeError::Overflow { dropped: excess }));
+            }
+        }
+    }
+
+    fn compact(&mut self) {
+        if self.pos > 0 && (self.pos == self.buf.len() || self.pos >= 4096) {
+            self.buf.drain(..self.pos);
+            self.pos = 0;
+        }
+    }
+
+    /// Marks the end of the stream (or an idle line): remaining bytes are decoded or
+    /// reported as errors.
+    pub fn finish(&mut self) {
+        self.fin = true;
+        self.scan_hint = 0;
+    }
+
+    /// Drops all buffered bytes and pending events without reporting them, and forgets
+    /// expected acknowledgements (e.g. after a device reset).
+    pub fn clear(&mut self) {
+        self.buf.clear();
+        self.pos = 0;
+        self.scan_hint = 0;
+        self.acks = 0;
+        self.pending.clear();
+    }
+
+    /// Bytes buffered and not yet decoded.
+    pub fn buffered(&self) -> usize {
+        self.buf.len() - self.pos
+    }
+
+    /// Events decoded successfully (samples, info blocks, acknowledgements).
+    pub fn frames(&self) -> u64 {
+        self.samples
+    }
+
+    /// Error events produced.
+    pub fn errors(&self) -> u64 {
+        self.errors
+    }
+
+    /// Bytes not part of any accepted event.
+    pub fn bytes_skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// Resets `frames`, `errors` and `bytes_skipped` to zero.
+    pub fn reset_counters(&mut self) {
+        self.samples = 0;
+        self.errors = 0;
+        self.skipped = 0;
+    }
+
+    fn view(&self) -> View<'_> {
+        View { data: &self.buf[self.pos..], fin: self.fin, acks: self.acks }
+    }
+
+    /// Next decoded event, or `None` when more bytes are needed.
+    pub fn next_event(&mut self) -> Option<Event> {
+        if let Some(ev) = self.pending.pop_front() {
+            return Some(ev);
+        }
+        if self.buffered() == 0 {
+            return None;
+        }
+        match self.view().decide() {
+            Decision::More => None,
+            Decision::Accept(len, event) => {
+                self.pos += len;
+                self.scan_hint = 0;
+                self.samples += 1;
+                if event == Event::Ack {
+                    self.acks = self.acks.saturating_sub(1);
+                }
+                Some(event)
+            }
+            Decision::Reject(reason, Some(skip)) => Some(self.reject(reason, skip)),
+            Decision::Reject(reason, None) => {
+                let skip = self.scan_for_start()?;
+                Some(self.reject(reason, skip))
+            }
+        }
+    }
+
+    fn reject(&mut self, reason: Reason, skip: usize) -> Event {
+        self.pos += skip;
+        self.scan_hint = 0;
+        self.errors += 1;
+        self.skipped += skip as u64;
+        Event::Error(reason.into_error(skip))
+    }
+
+    /// Offset of the next plausible start after a rejected front, or `None` to wait for bytes.
+    fn scan_for_start(&mut self) -> Option<usize> {
+        let (found, hint) = {
+            let view = self.view();
+            let limit = view.data.len().min(MAX_SKIP);
+            let mut r = self.scan_hint.max(1);
+            let mut found = None;
+            while r < limit {
+                match view.plausible_at(r) {
+                    Check::Yes(()) => {
+                        found = Some(r);
+                        break;
+                    }
+                    Check::More => break,
+                    Check::No(_) => r += 1,
+                }
+            }
+            if found.is_none() && r >= limit && (limit == MAX_SKIP || view.fin) {
+                found = Some(limit);
+            }
+            (found, r)
+        };
+        self.scan_hint = hint;
+        found
+    }
+}
+
+/// Decodes a complete byte string (push, finish, drain), expecting `acks` acknowledgements.
+pub fn decode_all(bytes: &[u8], acks: u32) -> Vec<Event> {
+    let mut dec = Decoder::new();
+    for _ in 0..acks {
+        dec.expect_ack();
+    }
+    dec.push(bytes);
+    dec.finish();
+    std::iter::from_fn(|| dec.next_event()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(k: u8) -> GloveSample {
+        GloveSample { fingers: [k, 10, 20, 30, 40], pitch: 128, roll: 127 }
+    }
+
+    #[test]
+    fn checksum_is_low_byte_of_sum() {
+        let p = encode_sample(&GloveSample { fingers: [255, 255, 255, 255, 255], pitch: 255, roll: 255 });
+        assert_eq!(p[8], ((255u32 * 7) & 0xff) as u8);
+        assert_eq!(
+            decode_all(&p, 0),
+            vec![Event::Sample(GloveSample { fingers: [255; 5], pitch: 255, roll: 255 })]
+        );
+    }
+
+    #[test]
+    fn truncated_then_valid_keeps_the_valid_one() {
+        let a = encode_sample(&sample(0x80));
+        let b = encode_sample(&sample(7));
+        let mut bytes = a[..4].to_vec();
+        bytes.extend(b);
+        let ev = decode_all(&bytes, 0);
+        assert_eq!(
+            ev,
+            vec![
+                Event::Error(DecodeError::Truncated { kind: "sample", got: 4, expected: 9, skipped: 4 }),
+                Event::Sample(sample(7)),
+            ]
+        );
+    }
+
+    #[test]
+    fn ack_only_when_expected() {
+        assert_eq!(decode_all(b"U", 1), vec![Event::Ack]);
+        assert_eq!(decode_all(b"U", 0), vec![Event::Error(DecodeError::Garbage { skipped: 1 })]);
+        let mut d = Decoder::new();
+        d.expect_ack();
+        d.push(b"UU");
+        d.finish();
+        assert_eq!(d.next_event(), Some(Event::Ack));
+        assert_eq!(d.next_event(), Some(Event::Error(DecodeError::Garbage { skipped: 1 })));
+        assert_eq!(d.acks_expected(), 0);
+    }
+
+    #[test]
+    fn info_round_trip_and_checks() {
+        let info = GloveInfo { version_major: 2, version_minor: 1, right_hand: true, pitch_roll: true };
+        let bytes = encode_info(&info);
+        assert_eq!(&bytes[..6], &[b'B', b'R', 2, 1, 1, 0x10]);
+        assert_eq!(decode_all(&bytes, 0), vec![Event::Info(info)]);
+        let mut bad = bytes;
+        bad[20] = 1;
+        let ev = decode_all(&bad, 0);
+        assert_eq!(
+            ev,
+            vec![Event::Error(DecodeError::BadInfo { reason: "reserved bytes are not zero", skipped: 32 })]
+        );
+    }
+
+    #[test]
+    fn single_packet_with_inner_header_needs_finish() {
+        let s = GloveSample { fingers: [0x80, 1, 2, 3, 4], pitch: 5, roll: 6 };
+        let mut d = Decoder::new();
+        d.push(&encode_sample(&s));
+        // The data byte 0x80 at offset 1 could start a packet: wait for more bytes or finish.
+        assert_eq!(d.next_event(), None);
+        d.finish();
+        assert_eq!(d.next_event(), Some(Event::Sample(s)));
+        assert_eq!(d.next_event(), None);
+    }
+}

@@ -1,0 +1,186 @@
+//! Golden conformance data for the 5DT glove codec: `tests/conformance/glove5dt/*.bin`
+//! paired with `*.json` (acknowledgements expected and the events).
+//!
+//! `cargo test -p firmware-host --test glove5dt_conformance -- --ignored regenerate_conformance`
+//! rewrites the files from the recipes below; the other tests check them, once
+//! directly and once streamed through a real pty pair and the driver's read path.
+
+use firmware_host::glove5dt::codec::*;
+use firmware_host::glove5dt::driver::GloveDriver;
+use serde_json::{json, Value};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+fn dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/conformance/glove5dt")
+}
+
+/// A deterministic sample; `k` = 3 and 7 put 0x80 into data bytes.
+fn sample(k: u8) -> GloveSample {
+    let f =
+        |i: u8| if k % 4 == 3 && i == 1 { 0x80 } else { k.wrapping_mul(37).wrapping_add(i.wrapping_mul(51)) };
+    GloveSample {
+        fingers: [f(0), f(1), f(2), f(3), f(4)],
+        pitch: 128u8.wrapping_add(k),
+        roll: 127u8.wrapping_sub(k),
+    }
+}
+
+struct Case {
+    name: &'static str,
+    acks: u32,
+    bytes: Vec<u8>,
+    events: Vec<Event>,
+}
+
+impl Case {
+    fn new(name: &'static str, acks: u32) -> Self {
+        Case { name, acks, bytes: Vec::new(), events: Vec::new() }
+    }
+
+    fn sample(&mut self, s: GloveSample) {
+        self.bytes.extend(encode_sample(&s));
+        self.events.push(Event::Sample(s));
+    }
+
+    fn raw(&mut self, bytes: &[u8], event: Option<Event>) {
+        self.bytes.extend(bytes);
+        self.events.extend(event);
+    }
+}
+
+fn cases() -> Vec<Case> {
+    let mut out = Vec::new();
+
+    let mut c = Case::new("stream_samples", 0);
+    (0..12).for_each(|k| c.sample(sample(k)));
+    out.push(c);
+
+    let mut c = Case::new("replies", 1);
+    c.raw(&[ACK], Some(Event::Ack));
+    let info = GloveInfo { version_major: 1, version_minor: 2, right_hand: true, pitch_roll: true };
+    c.raw(&encode_info(&info), Some(Event::Info(info)));
+    let left = GloveInfo { version_major: 3, version_minor: 0, right_hand: false, pitch_roll: false };
+    c.raw(&encode_info(&left), Some(Event::Info(left)));
+    c.sample(sample(1));
+    out.push(c);
+
+    let mut c = Case::new("garbage_and_truncation", 0);
+    c.sample(sample(0));
+    c.raw(b"\x01\x02garbage!", Some(Event::Error(DecodeError::Garbage { skipped: 10 })));
+    c.sample(sample(1));
+    let cut = encode_sample(&sample(2));
+    c.raw(
+        &cut[..5],
+        Some(Event::Error(DecodeError::Truncated { kind: "sample", got: 5, expected: 9, skipped: 5 })),
+    );
+    c.sample(sample(3));
+    let mut bad = encode_sample(&sample(4));
+    bad[8] = bad[8].wrapping_add(1);
+    let err = DecodeError::BadChecksum { expected: bad[8].wrapping_sub(1), got: bad[8], skipped: 9 };
+    c.raw(&bad, Some(Event::Error(err)));
+    c.sample(sample(5));
+    c.raw(b"U", Some(Event::Error(DecodeError::Garbage { skipped: 1 })));
+    c.sample(sample(6));
+    let tail = encode_sample(&sample(8));
+    c.raw(
+        &tail[..6],
+        Some(Event::Error(DecodeError::Truncated { kind: "sample", got: 6, expected: 9, skipped: 6 })),
+    );
+    out.push(c);
+
+    out
+}
+
+fn to_value<T: serde::Serialize>(v: &T) -> Value {
+    serde_json::from_str(&serde_json::to_string(v).expect("serialise")).expect("reparse")
+}
+
+#[test]
+#[ignore = "rewrites the golden files"]
+fn regenerate_conformance() {
+    std::fs::create_dir_all(dir()).expect("mkdir");
+    for c in cases() {
+        let doc = json!({ "acks": c.acks, "events": to_value(&c.events) });
+        let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
+        std::fs::write(dir().join(format!("{}.bin", c.name)), &c.bytes).expect("write bin");
+        std::fs::write(dir().join(format!("{}.json", c.name)), text).expect("write json");
+    }
+}
+
+/// (name, bytes, acks, expected events)
+fn golden() -> Vec<(String, Vec<u8>, u32, Value)> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir())
+        .expect("conformance dir")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+        .collect();
+    paths.sort();
+    let out: Vec<_> = paths
+        .into_iter()
+        .map(|bin| {
+            let doc: Value =
+                serde_json::from_str(&std::fs::read_to_string(bin.with_extension("json")).expect("json"))
+                    .expect("parse json");
+            let acks = doc["acks"].as_u64().expect("acks") as u32;
+            let name = bin.file_stem().expect("stem").to_string_lossy().to_string();
+            (name, std::fs::read(&bin).expect("bin"), acks, doc["events"].clone())
+        })
+        .collect();
+    assert!(out.len() >= 3, "golden files missing: run regenerate_conformance");
+    out
+}
+
+#[test]
+fn golden_files_decode() {
+    for (name, bytes, acks, want) in golden() {
+        assert_eq!(to_value(&decode_all(&bytes, acks)), want, "{name}");
+    }
+}
+
+#[test]
+fn golden_files_match_recipes() {
+    let files = golden();
+    for c in cases() {
+        let (_, bytes, acks, want) =
+            files.iter().find(|f| f.0 == c.name).unwrap_or_else(|| panic!("{} missing", c.name));
+        assert_eq!(bytes, &c.bytes, "{}: bytes differ from recipe", c.name);
+        assert_eq!(*acks, c.acks);
+        assert_eq!(want, &to_value(&c.events), "{}: json differs from recipe", c.name);
+    }
+}
+
+/// Streams each golden file through a pty pair and the driver's read path.
+#[test]
+fn golden_files_over_pty() {
+    for (name, bytes, acks, want) in golden() {
+        let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
+        let mut drv = GloveDriver::new(slave);
+        for _ in 0..acks {
+            drv.decoder_mut().expect_ack();
+        }
+        let data = bytes.clone();
+        let writer = std::thread::spawn(move || {
+            for piece in data.chunks(7) {
+                master.write_all(piece).expect("write");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            master
+        });
+        let (mut got, mut received) = (Vec::new(), 0);
+        let mut buf = [0u8; 256];
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while received < bytes.len() && Instant::now() < deadline {
+            let n = drv.read_available(&mut buf).expect("read");
+            received += n;
+            drv.decoder_mut().push(&buf[..n]);
+            got.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()));
+        }
+        let _master = writer.join().expect("writer");
+        assert_eq!(received, bytes.len(), "{name}: all bytes arrive");
+        drv.decoder_mut().finish();
+        got.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()));
+        assert_eq!(to_value(&got), want, "{name} over pty");
+    }
+}

@@ -1,0 +1,149 @@
+//! Fault injection on the glove emulator: unplug / replug through the stable link,
+//! garbage, corrupted packets and stalls, seen through the driver.
+
+use firmware_host::emu::{Endpoint, FaultError};
+use firmware_host::glove5dt::codec::{DecodeError, Event, HostCommand};
+use firmware_host::glove5dt::driver::GloveDriver;
+use firmware_host::glove5dt::emulator::{GloveEmulator, GloveEmulatorConfig};
+use firmware_host::glove5dt::BAUD;
+use std::io::ErrorKind;
+use std::time::{Duration, Instant};
+
+type Driver = GloveDriver<serialport::TTYPort>;
+
+fn open_link(emu: &GloveEmulator) -> Driver {
+    GloveDriver::open(&emu.link_path().to_string_lossy(), BAUD).expect("open glove link")
+}
+
+/// Reads for `secs`; returns (arrival time, event) pairs.
+fn collect(drv: &mut Driver, secs: f64) -> Vec<(Instant, Event)> {
+    let mut out = Vec::new();
+    let mut events = Vec::new();
+    let until = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < until {
+        drv.read_events(&mut events).expect("read");
+        let now = Instant::now();
+        out.extend(events.drain(..).map(|e| (now, e)));
+    }
+    out
+}
+
+fn samples(evs: &[(Instant, Event)]) -> usize {
+    evs.iter().filter(|(_, e)| matches!(e, Event::Sample(_))).count()
+}
+
+#[test]
+fn unplug_then_replug_via_link() {
+    let emu = GloveEmulator::spawn(GloveEmulatorConfig::default()).expect("spawn");
+    let faults = emu.faults();
+    let first = emu.port_path().to_path_buf();
+    let mut drv = open_link(&emu);
+    drv.configure().expect("configure");
+    drv.start().expect("start");
+    assert!(samples(&collect(&mut drv, 0.3)) > 10);
+
+    faults.unplug().expect("unplug");
+    assert!(!faults.is_plugged());
+    assert!(std::fs::symlink_metadata(emu.link_path()).is_err(), "link removed");
+    assert!(!first.exists(), "pty node gone");
+    // The host sees an error right away (serialport reports the hang-up as BrokenPipe).
+    let t = Instant::now();
+    let mut buf = [0u8; 64];
+    let err = loop {
+        match drv.read_available(&mut buf) {
+            Err(e) => break e,
+            Ok(_) => assert!(t.elapsed() < Duration::from_secs(1), "no error within 1 s"),
+        }
+    };
+    assert_eq!(err.kind(), ErrorKind::BrokenPipe, "{err}");
+    assert!(drv.send(HostCommand::Ping).is_err());
+    assert!(
+        GloveDriver::open(&emu.link_path().to_string_lossy(), BAUD).is_err(),
+        "nothing to open while unplugged"
+    );
+    faults.unplug().expect("unplugging twice is a no-op");
+    drop(drv);
+
+    let endpoint = faults.replug().expect("replug");
+    let Endpoint::Pty(path) = endpoint.clone() else { panic!("{endpoint:?}") };
+    assert_eq!(std::fs::read_link(emu.link_path()).expect("link"), path);
+    assert_eq!(emu.current_port_path(), path);
+    let mut drv = open_link(&emu);
+    // Power cycle: not streaming any more; the host re-configures.
+    assert_eq!(samples(&collect(&mut drv, 0.2)), 0);
+    drv.configure().expect("configure after replug");
+    drv.start().expect("start");
+    assert!(samples(&collect(&mut drv, 0.4)) > 15);
+    drv.stop().expect("stop");
+    let stats = faults.stats();
+    assert_eq!((stats.unplugs, stats.replugs), (1, 1), "{stats:?}");
+    drop(drv);
+    emu.stop();
+    assert_eq!(faults.unplug(), Err(FaultError::Stopped));
+}
+
+#[test]
+fn garbage_and_corrupt_packets_are_counted_and_nothing_else_is_lost() {
+    let emu = GloveEmulator::spawn(GloveEmulatorConfig { rate_hz: 100.0, ..GloveEmulatorConfig::default() })
+        .expect("spawn");
+    let faults = emu.faults();
+    let mut drv = open_link(&emu);
+    drv.configure().expect("configure");
+    let before = emu.stats().samples;
+    drv.start().expect("start");
+    let mut evs = collect(&mut drv, 0.3);
+    faults.inject_garbage(b"\x01\x02garbage!".to_vec());
+    faults.corrupt_next(3);
+    evs.extend(collect(&mut drv, 0.3));
+    faults.inject_garbage(vec![0x00, 0x7f, 0xff]);
+    evs.extend(collect(&mut drv, 0.3));
+    drv.send(HostCommand::Other(b'x')).expect("stop with a byte");
+    evs.extend(collect(&mut drv, 0.3));
+    let sent = emu.stats().samples - before;
+    let stats = faults.stats();
+    assert_eq!(stats.packets_corrupted, 3);
+    assert_eq!(stats.garbage_bytes, 13);
+    let errors: Vec<&DecodeError> = evs
+        .iter()
+        .filter_map(|(_, e)| match e {
+            Event::Error(err) => Some(err),
+            _ => None,
+        })
+        .collect();
+    let bad = errors
+        .iter()
+        .filter(|e| matches!(e, DecodeError::BadChecksum { .. } | DecodeError::Truncated { .. }))
+        .count();
+    let garbage = errors.iter().filter(|e| matches!(e, DecodeError::Garbage { .. })).count();
+    assert!(bad >= 3 && garbage >= 2, "{errors:?}");
+    assert_eq!(samples(&evs) as u64, sent - 3, "every uncorrupted sample arrives");
+    drop(drv);
+    emu.stop();
+}
+
+#[test]
+fn stall_is_a_gap_then_data_resumes() {
+    let emu = GloveEmulator::spawn(GloveEmulatorConfig::default()).expect("spawn");
+    let faults = emu.faults();
+    let mut drv = open_link(&emu);
+    drv.configure().expect("configure");
+    drv.start().expect("start");
+    let mut evs = collect(&mut drv, 0.3);
+    faults.stall(Duration::from_millis(300));
+    assert!(faults.is_stalled());
+    evs.extend(collect(&mut drv, 0.7));
+    let times: Vec<Instant> =
+        evs.iter().filter(|(_, e)| matches!(e, Event::Sample(_))).map(|(t, _)| *t).collect();
+    let gaps: Vec<Duration> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    let longest = gaps.iter().max().copied().unwrap_or_default();
+    let period = Duration::from_secs_f64(1.0 / 75.0);
+    assert!(longest >= period * 5, "longest gap {longest:?}");
+    assert!(longest < Duration::from_millis(600), "longest gap {longest:?}");
+    let last = *times.last().expect("samples");
+    assert!(last.elapsed() < Duration::from_millis(100), "data resumed");
+    assert!(faults.stats().packets_discarded >= 15, "{:?}", faults.stats());
+    assert!(evs.iter().all(|(_, e)| !matches!(e, Event::Error(_))));
+    drv.stop().expect("stop");
+    drop(drv);
+    emu.stop();
+}

@@ -1,0 +1,474 @@
+//! Shape matching with IDSC: χ² point costs and dynamic-programming alignment along the contour,
+//! minimised over all start points (circular shifts of the second shape), optionally also against
+//! the mirrored second shape; and the retrieval scores (bullseye, Kimia top-1…10).
+//!
+//! The DP is the reference's (`shared/data/idsc-reference`), including its boundary: with cost
+//! `A(i, j)` (χ², no ½ factor) and occlusion penalty `τ`,
+//! * `D(0,0) = min(A(0,0), τ)` (note: a single τ, not 2τ, when the first points are skipped),
+//! * `D(0,j) = min(A(0,j) + j·τ, D(0,j−1) + τ)`, `D(i,0) = min(A(i,0) + i·τ, D(i−1,0) + τ)`,
+//! * `D(i,j) = min(D(i−1,j−1) + A(i,j), D(i−1,j) + τ, D(i,j−1) + τ)` (ties: diagonal, then vertical),
+//! * cost `D(n₁−1, n₂−1)`; the number of matched points is the number of diagonal steps on the
+//!   traced-back path.
+//!
+//! Speed: the search over shifts runs 8 shifts at a time in `f32` lanes (the compiler vectorises
+//! the `[f32; 8]` arithmetic) and abandons a group of shifts as soon as its best partial row cost
+//! plus a lower bound of the remaining rows (each remaining row costs at least
+//! `min(τ, min_j A(i, j))`) cannot beat the best cost found so far; shift groups are tried in the
+//! order of a cheap diagonal score so a good bound comes early. The winning shift (and any shift
+//! within 1e-4 relative of it) is recomputed exactly in `f64` with trace-back. Result: identical to
+//! the plain search (checked in the tests), several times faster.
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use serde::{Deserialize, Serialize};
+
+use super::idsc::IdscDescriptor;
+use super::PostureError;
+
+/// Matching parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MatchParams {
+    /// Occlusion (skip) penalty τ. Default 0.6 (reference).
+    pub occlusion_penalty: f64,
+    /// Also match the mirrored second shape and keep the lower cost. Default `false`: measured on
+    /// Kimia-99 (`examples/kimia99.rs`) the top-1…10 sum is 954 without and 951 with mirror
+    /// handling (bullseye 99.36 % vs 99.08 %), and mirroring doubles the matching time.
+    pub mirror: bool,
+}
+
+impl Default for MatchParams {
+    fn default() -> Self {
+        Self { occlusion_penalty: 0.6, mirror: false }
+    }
+}
+
+/// Result of matching shape 1 against shape 2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MatchResult {
+    pub cost: f64,
+    /// Start point of shape 2 (index into its contour) aligned with point 0 of shape 1.
+    pub shift: usize,
+    /// Number of matched (not occluded) point pairs.
+    pub matched: usize,
+    /// Whether the mirrored shape 2 gave the lower cost.
+    pub mirrored: bool,
+}
+
+/// χ² cost matrix (row-major `n₁ × n₂`, no ½ factor; bins where both histograms are zero skipped).
+pub fn cost_matrix(a: &IdscDescriptor, b: &IdscDescriptor) -> Result<Vec<f32>, PostureError> {
+    if a.n_bins() != b.n_bins() {
+        return Err(PostureError::InvalidParam(format!(
+            "descriptors with {} and {} bins cannot be matched",
+            a.n_bins(),
+            b.n_bins()
+        )));
+    }
+    let (n1, n2, nb) = (a.n_points(), b.n_points(), a.n_bins());
+    let mut c = vec![0f32; n1 * n2];
+    for i in 0..n1 {
+        let hi = &a.hist[i * nb..(i + 1) * nb];
+        for j in 0..n2 {
+            let hj = &b.hist[j * nb..(j + 1) * nb];
+            let mut acc = [0f32; 8];
+            let mut ci = hi.chunks_exact(8);
+            let mut cj = hj.chunks_exact(8);
+            for (x8, y8) in (&mut ci).zip(&mut cj) {
+                for l in 0..8 {
+                    let s = x8[l] + y8[l];
+                    let d = x8[l] - y8[l];
+                    acc[l] += d * d / s.max(1e-30);
+                }
+            }
+            let mut sum: f32 = acc.iter().sum();
+            for (x, y) in ci.remainder().iter().zip(cj.remainder()) {
+                let s = x + y;
+                let d = x - y;
+                sum += d * d / s.max(1e-30);
+            }
+            c[i * n2 + j] = sum;
+        }
+    }
+    Ok(c)
+}
+
+/// Exact DP (f64) for one shift with trace-back: `(cost, matched)`.
+/// `c` is `n1 × n2` row-major; column `j` of the aligned problem is column `(j + shift) % n2` of `c`.
+pub fn dp_fixed_start(c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -> (f64, usize) {
+    if n1 == 0 || n2 == 0 {
+        return (tau * (n1 + n2) as f64, 0);
+    }
+    let a = |i: usize, j: usize| c[i * n2 + (j + shift) % n2] as f64;
+    let mut d = vec![0f64; n1 * n2];
+    // link: 1 diagonal (match), 2 vertical (skip shape-1 point), 3 horizontal (skip shape-2 point)
+    let mut link = vec![0u8; n1 * n2];
+    let a00 = a(0, 0);
+    if a00 < tau {
+        d[0] = a00;
+        link[0] = 1;
+    } else {
+        d[0] = tau;
+        link[0] = 2;
+    }
+    for j in 1..n2 {
+        let t1 = a(0, j) + j as f64 * tau;
+        let t3 = d[j - 1] + tau;
+        (d[j], link[j]) = if t1 < t3 { (t1, 1) } else { (t3, 3) };
+    }
+    for i in 1..n1 {
+        let t1 = a(i, 0) + i as f64 * tau;
+        let t2 = d[(i - 1) * n2] + tau;
+        (d[i * n2], link[i * n2]) = if t1 < t2 { (t1, 1) } else { (t2, 2) };
+        for j in 1..n2 {
+            let t1 = d[(i - 1) * n2 + j - 1] + a(i, j);
+            let t2 = d[(i - 1) * n2 + j] + tau;
+            let t3 = d[i * n2 + j - 1] + tau;
+            (d[i * n2 + j], link[i * n2 + j]) = if t1 <= t2 && t1 <= t3 {
+                (t1, 1)
+            } else if t2 <= t3 {
+                (t2, 2)
+            } else {
+                (t3, 3)
+            };
+        }
+    }
+    let cost = d[n1 * n2 - 1];
+    let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
+    let mut matched = 0;
+    while i >= 0 && j >= 0 {
+        match link[i as usize * n2 + j as usize] {
+            1 => {
+                matched += 1;
+                i -= 1;
+                j -= 1;
+            }
+            2 => i -= 1,
+            _ => j -= 1,
+        }
+    }
+    (cost, matched)
+}
+
+const LANES: usize = 8;
+
+/// Minimum DP cost over all shifts, fast path (f32 lanes + pruning): the candidate `(cost, shift)`
+/// pairs within a small slack of the best (f32 precision); [`best_shift`] rechecks them exactly.
+///
+/// Lane `l` of group `g` runs shift `g + l·G` (`G = ⌈n₂/8⌉`), so the 8 lane costs of column `j`
+/// are one contiguous `[f32; 8]` of a lane-interleaved copy of the cost matrix built once.
+pub fn fast_min_over_shifts(c: &[f32], n1: usize, n2: usize, tau: f32) -> Vec<(f32, usize)> {
+    let n_groups = n2.div_ceil(LANES);
+    let lw = n2 + n_groups;
+    let mut lmat = vec![[0f32; LANES]; n1 * lw];
+    for i in 0..n1 {
+        let crow = &c[i * n2..(i + 1) * n2];
+        for (jj, cell) in lmat[i * lw..(i + 1) * lw].iter_mut().enumerate() {
+            for (l, v) in cell.iter_mut().enumerate() {
+                *v = crow[(jj + l * n_groups) % n2];
+            }
+        }
+    }
+    // lower bound of rows i+1.. : suffix sums of min(tau, row min)
+    let mut lb_rest = vec![0f32; n1 + 1];
+    for i in (0..n1).rev() {
+        let rmin = c[i * n2..(i + 1) * n2].iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+        lb_rest[i] = lb_rest[i + 1] + if rmin < tau { rmin } else { tau };
+    }
+    // order groups by a cheap diagonal score of their lanes
+    let m = n1.min(n2);
+    let mut order: Vec<(f32, usize)> = (0..n_groups)
+        .map(|g| {
+            let mut best = f32::INFINITY;
+            for l in 0..LANES {
+                let sh = g + l * n_groups;
+                let mut sc = 0f32;
+                for i in 0..m {
+                    let v = c[i * n2 + (i * n2 / n1 + sh) % n2];
+                    sc += if v < tau { v } else { tau };
+                }
+                best = best.min(sc);
+            }
+            (best, g)
+        })
+        .collect();
+    order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let jt: Vec<f32> = (0..n2).map(|j| j as f32 * tau).collect();
+    let mut results: Vec<(f32, usize)> = Vec::with_capacity(n2);
+    let mut best = f32::INFINITY;
+    let mut prev = vec![[0f32; LANES]; n2];
+    let mut cur = vec![[0f32; LANES]; n2];
+    let mut g = vec![[0f32; LANES]; n2];
+    let slack = 1e-4f32;
+    let slack_abs = 2e-3f32;
+    for &(_, grp) in &order {
+        let lrow = |i: usize| &lmat[i * lw + grp..i * lw + grp + n2];
+        // row 0
+        let r0 = lrow(0);
+        for l in 0..LANES {
+            prev[0][l] = if r0[0][l] < tau { r0[0][l] } else { tau };
+        }
+        for j in 1..n2 {
+            for l in 0..LANES {
+                let t1 = r0[j][l] + jt[j];
+                let t3 = prev[j - 1][l] + tau;
+                prev[j][l] = if t1 < t3 { t1 } else { t3 };
+            }
+        }
+        let mut pruned = false;
+        for i in 1..n1 {
+            let row = lrow(i);
+            let it = i as f32 * tau;
+            let mut c0 = [0f32; LANES];
+            for l in 0..LANES {
+                let t1 = row[0][l] + it;
+                let t2 = prev[0][l] + tau;
+                c0[l] = if t1 < t2 { t1 } else { t2 };
+            }
+            g[0] = c0;
+            // pass 1 (no loop-carried dependency): min(diagonal, vertical) − j·τ
+            for (((gj, pd), pu), (a, &t)) in
+                g[1..].iter_mut().zip(&prev[..n2 - 1]).zip(&prev[1..]).zip(row[1..].iter().zip(&jt[1..]))
+            {
+                for l in 0..LANES {
+                    let t1 = pd[l] + a[l];
+                    let t2 = pu[l] + tau;
+                    gj[l] = (if t1 < t2 { t1 } else { t2 }) - t;
+                }
+            }
+            // pass 2: horizontal moves = running minimum (cur[j] = min_{k≤j} g[k] + j·τ)
+            let mut run = g[0];
+            let mut rmin = g[0];
+            cur[0] = g[0];
+            for ((cj, gj), &t) in cur[1..].iter_mut().zip(&g[1..]).zip(&jt[1..]) {
+                for l in 0..LANES {
+                    run[l] = if gj[l] < run[l] { gj[l] } else { run[l] };
+                    let v = run[l] + t;
+                    cj[l] = v;
+                    rmin[l] = if v < rmin[l] { v } else { rmin[l] };
+                }
+            }
+            std::mem::swap(&mut prev, &mut cur);
+            let lb = lb_rest[i + 1];
+            if rmin.iter().all(|&r| r + lb > best + slack_abs + slack * best) {
+                pruned = true;
+                break;
+            }
+        }
+        if pruned {
+            continue;
+        }
+        for l in 0..LANES {
+            let sh = grp + l * n_groups;
+            if sh < n2 {
+                let v = prev[n2 - 1][l];
+                results.push((v, sh));
+                if v < best {
+                    best = v;
+                }
+            }
+        }
+    }
+    results.retain(|&(v, _)| v <= best + slack_abs + slack * best);
+    results
+}
+
+/// The best shift for the cost matrix `c` (`n1 × n2`): `(cost, shift, matched)`, exact (f64).
+pub fn best_shift(c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
+    if n1 == 0 || n2 == 0 {
+        return (tau * (n1 + n2) as f64, 0, 0);
+    }
+    let cands = fast_min_over_shifts(c, n1, n2, tau as f32);
+    let mut best = (f64::INFINITY, 0, 0);
+    for (_, s) in cands {
+        let (cost, m) = dp_fixed_start(c, n1, n2, s, tau);
+        if cost < best.0 || (cost == best.0 && s < best.1) {
+            best = (cost, s, m);
+        }
+    }
+    best
+}
+
+/// Reference search: every shift with the exact DP (slow; used to check the fast path).
+pub fn best_shift_plain(c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
+    let mut best = (f64::INFINITY, 0, 0);
+    for s in 0..n2 {
+        let (cost, m) = dp_fixed_start(c, n1, n2, s, tau);
+        if cost < best.0 {
+            best = (cost, s, m);
+        }
+    }
+    best
+}
+
+/// Matching cost of shape `a` against shape `b` (minimised over start points, and over mirroring
+/// when `p.mirror`).
+pub fn shape_distance(
+    a: &IdscDescriptor,
+    b: &IdscDescriptor,
+    p: &MatchParams,
+) -> Result<MatchResult, PostureError> {
+    let c = cost_matrix(a, b)?;
+    let (cost, shift, matched) = best_shift(&c, a.n_points(), b.n_points(), p.occlusion_penalty);
+    let mut res = MatchResult { cost, shift, matched, mirrored: false };
+    if p.mirror {
+        let bm = b.mirrored();
+        let c = cost_matrix(a, &bm)?;
+        let (cost, shift, matched) = best_shift(&c, a.n_points(), bm.n_points(), p.occlusion_penalty);
+        if cost < res.cost {
+            res = MatchResult { cost, shift, matched, mirrored: true };
+        }
+    }
+    Ok(res)
+}
+
+/// All-pairs matching costs `d[q * n + x]` = cost of query `q` against `x` (diagonal 0), computed
+/// on `threads` threads (1 = the calling thread only).
+pub fn distance_matrix(
+    descs: &[IdscDescriptor],
+    p: &MatchParams,
+    threads: usize,
+) -> Result<Vec<f64>, PostureError> {
+    let n = descs.len();
+    let mirrors: Vec<IdscDescriptor> =
+        if p.mirror { descs.iter().map(|d| d.mirrored()).collect() } else { Vec::new() };
+    let row = |q: usize| -> Result<Vec<f64>, PostureError> {
+        let mut out = vec![0.0; n];
+        for x in 0..n {
+            if x == q {
+                continue;
+            }
+            let c = cost_matrix(&descs[q], &descs[x])?;
+            let mut best = best_shift(&c, descs[q].n_points(), descs[x].n_points(), p.occlusion_penalty).0;
+            if p.mirror {
+                let c = cost_matrix(&descs[q], &mirrors[x])?;
+                best = best
+                    .min(best_shift(&c, descs[q].n_points(), mirrors[x].n_points(), p.occlusion_penalty).0);
+            }
+            out[x] = best;
+        }
+        Ok(out)
+    };
+    let threads = threads.clamp(1, n.max(1));
+    let mut rows: Vec<Option<Result<Vec<f64>, PostureError>>> = (0..n).map(|_| None).collect();
+    if threads == 1 {
+        for (q, r) in rows.iter_mut().enumerate() {
+            *r = Some(row(q));
+        }
+    } else {
+        std::thread::scope(|s| {
+            let row = &row;
+            let chunks: Vec<_> = rows.chunks_mut(n.div_ceil(threads)).enumerate().collect();
+            let size = n.div_ceil(threads);
+            for (ci, chunk) in chunks {
+                s.spawn(move || {
+                    for (k, r) in chunk.iter_mut().enumerate() {
+                        *r = Some(row(ci * size + k));
+                    }
+                });
+            }
+        });
+    }
+    let mut d = Vec::with_capacity(n * n);
+    for r in rows {
+        match r {
+            Some(Ok(v)) => d.extend(v),
+            Some(Err(e)) => return Err(e),
+            None => return Err(PostureError::InvalidParam("distance row not computed".into())),
+        }
+    }
+    Ok(d)
+}
+
+/// Retrieval scores of a distance matrix.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RetrievalReport {
+    pub n_shapes: usize,
+    /// Kimia row: for rank k = 1…10, the number of queries whose k-th nearest other shape is of the
+    /// query's class.
+    pub top_k: Vec<usize>,
+    pub top_k_sum: usize,
+    /// Mean over queries of (same-class shapes among the 2×class-size nearest, query included) /
+    /// class size, in percent.
+    pub bullseye_percent: f64,
+    /// Leave-one-out nearest-neighbour accuracy, percent.
+    pub nn1_percent: f64,
+}
+
+/// Computes [`RetrievalReport`] from `d[q * n + x]` and class labels (ties in distance broken by index).
+pub fn retrieval_report(d: &[f64], labels: &[usize], k_max: usize) -> Result<RetrievalReport, PostureError> {
+    let n = labels.len();
+    if d.len() != n * n || n < 2 {
+        return Err(PostureError::InvalidParam(format!("distance matrix {} for {} labels", d.len(), n)));
+    }
+    let mut top_k = vec![0usize; k_max];
+    let mut bull = 0.0;
+    let mut nn1 = 0usize;
+    for q in 0..n {
+        let class_size = labels.iter().filter(|&&l| l == labels[q]).count();
+        let mut others: Vec<usize> = (0..n).filter(|&x| x != q).collect();
+        others.sort_by(|&x, &y| d[q * n + x].total_cmp(&d[q * n + y]).then(x.cmp(&y)));
+        for (k, &x) in others.iter().take(k_max).enumerate() {
+            if labels[x] == labels[q] {
+                top_k[k] += 1;
+            }
+        }
+        if labels[others[0]] == labels[q] {
+            nn1 += 1;
+        }
+        // bullseye: query itself counts as its own first neighbour
+        let hits = 1 + others.iter().take(2 * class_size - 1).filter(|&&x| labels[x] == labels[q]).count();
+        bull += hits as f64 / class_size as f64;
+    }
+    let top_k_sum = top_k.iter().sum();
+    Ok(RetrievalReport {
+        n_shapes: n,
+        top_k,
+        top_k_sum,
+        bullseye_percent: 100.0 * bull / n as f64,
+        nn1_percent: 100.0 * nn1 as f64 / n as f64,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg_matrix(n1: usize, n2: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..n1 * n2)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) * 1.5
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fast_search_equals_plain_search() {
+        for (seed, n1, n2) in [(1u64, 30, 30), (2, 40, 37), (3, 13, 20), (4, 100, 100)] {
+            let c = lcg_matrix(n1, n2, seed);
+            let a = best_shift(&c, n1, n2, 0.6);
+            let b = best_shift_plain(&c, n1, n2, 0.6);
+            assert!((a.0 - b.0).abs() < 1e-9, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn identical_shapes_cost_zero() {
+        let c = vec![0.0f32, 1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0];
+        assert_eq!(best_shift(&c, 3, 3, 0.6), (0.0, 0, 3));
+    }
+
+    #[test]
+    fn retrieval_report_perfect() {
+        let labels = [0, 0, 1, 1];
+        let mut d = vec![0.0; 16];
+        for q in 0..4 {
+            for x in 0..4 {
+                d[q * 4 + x] = if labels[q] == labels[x] { 1.0 } else { 5.0 };
+            }
+        }
+        let r = retrieval_report(&d, &labels, 2).unwrap();
+        assert_eq!(r.top_k, vec![4, 0]);
+        assert!((r.bullseye_percent - 100.0).abs() < 1e-12);
+    }
+}
