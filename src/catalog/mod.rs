@@ -6,6 +6,7 @@
 
 mod calibrations;
 mod entities;
+mod models;
 mod sessions;
 
 use std::path::Path;
@@ -15,6 +16,7 @@ use rusqlite::{Connection, OptionalExtension};
 
 pub use calibrations::{Calibration, NewCalibration};
 pub use entities::{Device, Scenario, Subject};
+pub use models::{ModelRow, ModelSummary};
 pub use sessions::{
     AnnotationRow, NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats,
 };
