@@ -28,6 +28,26 @@ pub struct Config {
     pub scene: SceneConfig,
     #[serde(default)]
     pub devices: Vec<DeviceConfig>,
+    #[serde(default)]
+    pub api: ApiConfig,
+}
+
+/// The HTTP API of `graspdb serve`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ApiConfig {
+    /// Address and port to listen on; loopback by default (put a reverse proxy in front
+    /// to reach it from elsewhere).
+    pub listen: std::net::SocketAddr,
+    /// Bearer tokens accepted by the API. Empty: `serve` generates one into the data
+    /// directory (`api-token`) on first start and uses it from then on.
+    pub tokens: Vec<String>,
+}
+
+impl Default for ApiConfig {
+    fn default() -> Self {
+        Self { listen: std::net::SocketAddr::from(([127, 0, 0, 1], 8080)), tokens: Vec::new() }
+    }
 }
 
 /// The emulated scene every emulated device observes: one seeded reach-to-grasp motion,
@@ -78,6 +98,167 @@ pub struct DeviceConfig {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum DeviceKind {
     Liberty(LibertyConfig),
+    Glove5dt(GloveConfig),
+    Forceboard(ForceConfig),
+    Tobii(TobiiConfig),
+    Camera(CameraConfig),
+}
+
+impl DeviceKind {
+    /// The kind as written in the config (`kind = "..."`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Liberty(_) => "liberty",
+            Self::Glove5dt(_) => "glove5dt",
+            Self::Forceboard(_) => "forceboard",
+            Self::Tobii(_) => "tobii",
+            Self::Camera(_) => "camera",
+        }
+    }
+
+    pub fn emulated(&self) -> bool {
+        match self {
+            Self::Liberty(c) => c.emulated,
+            Self::Glove5dt(c) => c.emulated,
+            Self::Forceboard(c) => c.emulated,
+            Self::Tobii(c) => c.emulated,
+            Self::Camera(c) => c.emulated,
+        }
+    }
+
+    /// Where the real device is: a serial port, a V4L path or a network address.
+    pub fn address(&self) -> Option<&str> {
+        match self {
+            Self::Liberty(c) => c.port.as_deref(),
+            Self::Glove5dt(c) => c.port.as_deref(),
+            Self::Forceboard(c) => c.port.as_deref(),
+            Self::Tobii(c) => c.address.as_deref(),
+            Self::Camera(c) => c.path.as_deref(),
+        }
+    }
+}
+
+/// A 5DT Data Glove 5 (serial, 19200 8N1).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GloveConfig {
+    #[serde(default)]
+    pub port: Option<String>,
+    #[serde(default)]
+    pub emulated: bool,
+    #[serde(default = "glove_baud")]
+    pub baud: u32,
+    /// Streaming rate: the glove has no counter, so the sample index over this rate is
+    /// its clock (the emulator streams at exactly this rate).
+    #[serde(default = "glove_rate")]
+    pub rate_hz: f64,
+    #[serde(default = "yes")]
+    pub raw: bool,
+}
+
+/// A force board (serial, 115200): `N\n` starts N channels of `a0,…\n` lines.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceConfig {
+    #[serde(default)]
+    pub port: Option<String>,
+    #[serde(default)]
+    pub emulated: bool,
+    #[serde(default = "force_baud")]
+    pub baud: u32,
+    #[serde(default = "force_rate")]
+    pub rate_hz: f64,
+    /// 1–8 channels in board order, each with its linear calibration.
+    pub channels: Vec<ForceChannel>,
+    #[serde(default = "yes")]
+    pub raw: bool,
+}
+
+/// One force channel: `force_n = (counts - offset_counts) * newtons_per_count`.
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceChannel {
+    pub name: String,
+    /// Both or neither; an emulated board without them uses its own true calibration.
+    #[serde(default)]
+    pub offset_counts: Option<f64>,
+    #[serde(default)]
+    pub newtons_per_count: Option<f64>,
+}
+
+/// Tobii Pro Glasses 2, live data API over UDP.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TobiiConfig {
+    /// The glasses' address, e.g. `192.168.71.50:49152`.
+    #[serde(default)]
+    pub address: Option<String>,
+    #[serde(default)]
+    pub emulated: bool,
+    /// Nominal gaze rate (50 Hz on the Glasses 2), for stall detection.
+    #[serde(default = "gaze_rate")]
+    pub rate_hz: f64,
+}
+
+/// Which camera of a stereo rig.
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraSide {
+    #[default]
+    Left,
+    Right,
+}
+
+/// A camera: V4L2 (`path`, needs the `v4l` feature) or emulated.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// `/dev/videoN` or a udev name.
+    #[serde(default)]
+    pub path: Option<String>,
+    #[serde(default)]
+    pub emulated: bool,
+    /// Cameras with the same rig name form a stereo pair sharing one calibration.
+    #[serde(default)]
+    pub rig: Option<String>,
+    #[serde(default)]
+    pub side: CameraSide,
+    #[serde(default = "cam_width")]
+    pub width: u32,
+    #[serde(default = "cam_height")]
+    pub height: u32,
+    #[serde(default = "cam_fps")]
+    pub fps: f64,
+    #[serde(default = "cam_quality")]
+    pub jpeg_quality: u8,
+}
+
+fn glove_baud() -> u32 {
+    19_200
+}
+fn glove_rate() -> f64 {
+    75.0
+}
+fn force_baud() -> u32 {
+    115_200
+}
+fn force_rate() -> f64 {
+    100.0
+}
+fn gaze_rate() -> f64 {
+    50.0
+}
+fn cam_width() -> u32 {
+    640
+}
+fn cam_height() -> u32 {
+    480
+}
+fn cam_fps() -> f64 {
+    30.0
+}
+fn cam_quality() -> u8 {
+    85
 }
 
 /// A Polhemus Liberty (or Patriot/Latus, same protocol).
@@ -169,6 +350,23 @@ impl Config {
         let invalid = |message: String| ConfigError::Invalid { origin: origin.into(), message };
         let mut names = std::collections::BTreeSet::new();
         for d in &self.devices {
+            let one_source = |emulated: bool, has: bool, key: &str| {
+                if emulated == has {
+                    Err(invalid(format!(
+                        "device {:?}: set exactly one of `{key}` and `emulated = true`",
+                        d.name
+                    )))
+                } else {
+                    Ok(())
+                }
+            };
+            let rate = |hz: f64, max: f64| {
+                if hz > 0.0 && hz <= max {
+                    Ok(())
+                } else {
+                    Err(invalid(format!("device {:?}: rate {hz} out of (0, {max}]", d.name)))
+                }
+            };
             let valid_name = !d.name.is_empty()
                 && d.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
             if !valid_name {
@@ -178,6 +376,43 @@ impl Config {
                 return Err(invalid(format!("device name {:?} is used twice", d.name)));
             }
             match &d.kind {
+                DeviceKind::Glove5dt(g) => {
+                    one_source(g.emulated, g.port.is_some(), "port")?;
+                    rate(g.rate_hz, 213.0)?;
+                }
+                DeviceKind::Forceboard(f) => {
+                    one_source(f.emulated, f.port.is_some(), "port")?;
+                    rate(f.rate_hz, 1000.0)?;
+                    if !(1..=8).contains(&f.channels.len()) {
+                        return Err(invalid(format!(
+                            "device {:?}: 1 to 8 force channels, got {}",
+                            d.name,
+                            f.channels.len()
+                        )));
+                    }
+                    if let Some(c) =
+                        f.channels.iter().find(|c| c.offset_counts.is_some() != c.newtons_per_count.is_some())
+                    {
+                        return Err(invalid(format!(
+                            "device {:?}: channel {:?}: give both offset_counts and newtons_per_count",
+                            d.name, c.name
+                        )));
+                    }
+                }
+                DeviceKind::Tobii(t) => {
+                    one_source(t.emulated, t.address.is_some(), "address")?;
+                    rate(t.rate_hz, 200.0)?;
+                }
+                DeviceKind::Camera(c) => {
+                    one_source(c.emulated, c.path.is_some(), "path")?;
+                    rate(c.fps, 120.0)?;
+                    if c.width == 0 || c.height == 0 || c.jpeg_quality == 0 || c.jpeg_quality > 100 {
+                        return Err(invalid(format!(
+                            "device {:?}: width/height must be > 0, jpeg_quality 1..=100",
+                            d.name
+                        )));
+                    }
+                }
                 DeviceKind::Liberty(l) => {
                     if l.emulated == l.port.is_some() {
                         return Err(invalid(format!(
@@ -200,6 +435,14 @@ impl Config {
                 }
             }
         }
+        if let Some(t) =
+            self.api.tokens.iter().find(|t| t.len() < 16 || !t.chars().all(|c| c.is_ascii_graphic()))
+        {
+            let shown: String = t.chars().take(4).collect();
+            return Err(invalid(format!(
+                "api.tokens: token starting {shown:?} must be at least 16 printable ASCII characters without spaces"
+            )));
+        }
         if self.recorder.queue_capacity == 0 {
             return Err(invalid("recorder.queue_capacity must be at least 1".into()));
         }
@@ -217,9 +460,9 @@ mod tests {
     #[test]
     fn embedded_default_is_valid_and_emulated() {
         let c = Config::embedded().unwrap();
-        assert_eq!(c.devices.len(), 1);
-        let DeviceKind::Liberty(l) = &c.devices[0].kind;
-        assert!(l.emulated);
+        assert_eq!(c.devices.len(), 6);
+        assert!(c.devices.iter().all(|d| d.kind.emulated()));
+        let DeviceKind::Liberty(l) = &c.devices[0].kind else { panic!("tracker first") };
         assert_eq!(l.stations.len(), 6);
         assert_eq!(l.stations[5].role, "object");
     }
@@ -227,9 +470,11 @@ mod tests {
     #[test]
     fn the_documented_example_parses() {
         let c = Config::parse(include_str!("../deploy/graspdb.example.toml"), "example").unwrap();
-        let DeviceKind::Liberty(l) = &c.devices[0].kind;
+        let DeviceKind::Liberty(l) = &c.devices[0].kind else { panic!("tracker first") };
         assert_eq!(l.port.as_deref(), Some("/dev/graspdb-liberty"));
         assert_eq!(c.recorder.flush_interval_ms, 500);
+        assert_eq!(c.api.listen.to_string(), "127.0.0.1:8080");
+        assert!(c.api.tokens.is_empty());
     }
 
     #[test]
@@ -242,5 +487,9 @@ mod tests {
         assert!(err.to_string().contains("bogus"), "{err}");
         let two = "[[devices]]\nname='t'\nkind='liberty'\nemulated=true\n[[devices]]\nname='t'\nkind='liberty'\nemulated=true\n";
         assert!(Config::parse(two, "x").unwrap_err().to_string().contains("twice"));
+        let short = "[api]\ntokens = ['abc']\n";
+        assert!(Config::parse(short, "x").unwrap_err().to_string().contains("api.tokens"));
+        let typo = "[api]\nlisten = '127.0.0.1:9000'\ntoken = 'x'\n";
+        assert!(Config::parse(typo, "x").unwrap_err().to_string().contains("token"));
     }
 }

@@ -21,6 +21,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod api;
 pub mod archive;
 pub mod calibration;
 pub mod capture;
@@ -30,5 +31,6 @@ pub mod clock;
 pub mod config;
 pub mod datasets;
 pub mod encoding;
+pub mod jobs;
 pub mod paths;
 pub mod recognition;

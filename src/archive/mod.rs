@@ -1,7 +1,9 @@
 //! Reading archived sessions (MCAP), recovery of unfinished files.
 
+pub mod import;
 pub mod read;
 pub mod recover;
+pub mod trajectory;
 
 use std::io::Read;
 use std::path::Path;

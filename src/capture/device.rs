@@ -121,6 +121,8 @@ pub struct OpenDevice {
     pub streams: Vec<StreamDecl>,
     /// An emulator to keep alive while the device runs (dropped after the thread ends).
     pub emulator: Option<Box<dyn Send>>,
+    /// Fault injection into the emulator (tests, demos).
+    pub faults: Option<firmware_host::emu::FaultHandle>,
     pub body: Box<dyn Device>,
 }
 

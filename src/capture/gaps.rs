@@ -36,6 +36,10 @@ pub struct Gap {
     pub detail: String,
 }
 
+/// Shortest silence counted as a stall: 5 periods of a 240 Hz tracker are 21 ms, less than
+/// the scheduling hiccups of a busy host, which are not device faults.
+pub const MIN_STALL_NS: u64 = 50_000_000;
+
 /// Tracks one device's data flow and reports gaps.
 #[derive(Debug, Clone)]
 pub struct GapTracker {
@@ -45,9 +49,11 @@ pub struct GapTracker {
 }
 
 impl GapTracker {
-    /// `period_ns`: the nominal sample period; a stall is `stall_periods` of them.
+    /// `period_ns`: the nominal sample period; a stall is `stall_periods` of them, but
+    /// never less than [`MIN_STALL_NS`].
     pub fn new(period_ns: f64, stall_periods: f64) -> Self {
-        Self { stall_after_ns: (period_ns * stall_periods).round() as u64, last_data_ns: None, open: None }
+        let stall = ((period_ns * stall_periods).round() as u64).max(MIN_STALL_NS);
+        Self { stall_after_ns: stall, last_data_ns: None, open: None }
     }
 
     /// A sample arrived at `now_ns`: closes an open gap.
@@ -112,13 +118,15 @@ mod tests {
 
     #[test]
     fn stall_opens_after_threshold_and_closes_on_data() {
-        let mut g = GapTracker::new(1_000_000.0, 5.0);
+        let mut g = GapTracker::new(20_000_000.0, 5.0);
         assert!(g.on_data(10_000_000).is_none());
-        assert!(!g.on_idle(14_000_000));
-        assert!(g.on_idle(16_000_000));
-        assert!(!g.on_idle(17_000_000), "opens once");
-        let gap = g.on_data(30_000_000).unwrap();
-        assert_eq!((gap.start_ns, gap.end_ns, gap.cause), (10_000_000, 30_000_000, GapCause::Stall));
+        assert!(!g.on_idle(100_000_000));
+        assert!(g.on_idle(111_000_000));
+        assert!(!g.on_idle(117_000_000), "opens once");
+        let gap = g.on_data(130_000_000).unwrap();
+        assert_eq!((gap.start_ns, gap.end_ns, gap.cause), (10_000_000, 130_000_000, GapCause::Stall));
+        let fast = GapTracker::new(1e9 / 240.0, 5.0);
+        assert_eq!(fast.stall_after_ns, MIN_STALL_NS);
         assert!(!g.in_gap());
     }
 
@@ -126,7 +134,7 @@ mod tests {
     fn disconnect_keeps_the_start_of_a_stall() {
         let mut g = GapTracker::new(1_000_000.0, 5.0);
         g.on_data(1_000_000);
-        g.on_idle(20_000_000);
+        g.on_idle(60_000_000);
         g.on_disconnect(25_000_000, "port vanished".into());
         let gap = g.finish(40_000_000).unwrap();
         assert_eq!(gap.start_ns, 1_000_000);

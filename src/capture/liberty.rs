@@ -20,9 +20,11 @@ use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl}
 use super::gaps::GapTracker;
 use super::streams::{Payload, WriterGone};
 use super::CaptureError;
+use crate::catalog::Catalog;
 use crate::clock::{ClockFit, ClockFitParams};
 use crate::config::LibertyConfig;
-use crate::encoding::{Header, MessageType, TfMessage, TransformStamped};
+use crate::encoding::{GraspPosterior, Header, MessageType, TfMessage, TransformStamped};
+use crate::recognition::trajectory::{ClassifyParams, Model, OnlineEvent, OnlineRecogniser, SegmentParams};
 
 /// The parent frame of every station transform.
 pub const TRACKER_FRAME: &str = "tracker";
@@ -44,7 +46,12 @@ struct LibertyMeta {
 }
 
 /// Opens the port (starting the emulator first when configured), detects and configures.
-pub fn open(name: &str, cfg: &LibertyConfig, motion: &MotionConfig) -> Result<OpenDevice, CaptureError> {
+pub fn open(
+    name: &str,
+    cfg: &LibertyConfig,
+    motion: &MotionConfig,
+    trajectory_model: Option<&Model>,
+) -> Result<OpenDevice, CaptureError> {
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
     let emulator = if cfg.emulated {
         let stations = if cfg.stations.is_empty() {
@@ -64,7 +71,7 @@ pub fn open(name: &str, cfg: &LibertyConfig, motion: &MotionConfig) -> Result<Op
         None
     };
     let port = match (&emulator, &cfg.port) {
-        (Some(emu), _) => emu.port_path().display().to_string(),
+        (Some(emu), _) => emu.link_path().display().to_string(),
         (None, Some(p)) => p.clone(),
         (None, None) => return Err(device_err("no port configured".into())),
     };
@@ -97,12 +104,18 @@ pub fn open(name: &str, cfg: &LibertyConfig, motion: &MotionConfig) -> Result<Op
     if cfg.raw {
         streams.push(StreamDecl { suffix: "raw", message_type: MessageType::RawBytes });
     }
+    let live = trajectory_model.and_then(|m| LiveRecognition::new(name, m, streams.len()));
+    if live.is_some() {
+        streams.push(StreamDecl { suffix: "grasp_posterior", message_type: MessageType::GraspPosterior });
+    }
     let body = LibertyDevice {
         driver: Some(driver),
         port,
         baud: cfg.baud,
         period_ns: 1e9 / cfg.rate_hz,
         meta: LibertyMeta { active, roles },
+        raw: cfg.raw,
+        live,
     };
     Ok(OpenDevice {
         name: name.to_string(),
@@ -111,6 +124,7 @@ pub fn open(name: &str, cfg: &LibertyConfig, motion: &MotionConfig) -> Result<Op
         serial,
         info,
         streams,
+        faults: emulator.as_ref().map(|e| e.faults()),
         emulator: emulator.map(|e| Box::new(e) as Box<dyn Send>),
         body: Box::new(body),
     })
@@ -148,6 +162,8 @@ struct LibertyDevice {
     baud: u32,
     period_ns: f64,
     meta: LibertyMeta,
+    raw: bool,
+    live: Option<LiveRecognition>,
 }
 
 /// Frames of one sample (same frame count) gathered across stations.
@@ -166,6 +182,7 @@ struct Streamer {
     last: Option<(u32, u64)>,
     group: Option<Group>,
     report: DeviceReport,
+    live: Option<LiveRecognition>,
 }
 
 impl Device for LibertyDevice {
@@ -179,8 +196,9 @@ impl Device for LibertyDevice {
             last: None,
             group: None,
             report: DeviceReport::default(),
+            live: self.live.take(),
         };
-        let raw = s.ctx.streams.get(RAW).copied();
+        let raw = self.raw.then(|| s.ctx.stream(RAW));
         let mut buf = vec![0u8; 8192];
         let mut offset = 0u64;
         let mut backoff = BACKOFF_MIN;
@@ -336,8 +354,15 @@ impl Streamer {
             }
         }
         self.last = Some((g.frame_count, stamp));
-        let transforms = g.records.iter().map(|r| station_transform(r, &self.meta.roles, stamp)).collect();
+        let transforms: Vec<TransformStamped> =
+            g.records.iter().map(|r| station_transform(r, &self.meta.roles, stamp)).collect();
         self.report.samples += 1;
+        if let Some(live) = self.live.as_mut() {
+            for m in live.push(&transforms, stamp) {
+                let stream = self.ctx.stream(live.stream);
+                self.ctx.send(stream, g.host_ns, stamp, Payload::GraspPosterior(m))?;
+            }
+        }
         self.ctx.send(tf, g.host_ns, stamp, Payload::Tf(TfMessage { transforms }))
     }
 }
@@ -353,5 +378,94 @@ fn station_transform(r: &StationRecord, roles: &BTreeMap<u8, String>, stamp_ns: 
         child_frame_id: child,
         translation_m: [f64::from(p[0]) * metres, f64::from(p[1]) * metres, f64::from(p[2]) * metres],
         rotation_xyzw: [f64::from(q[1]), f64::from(q[2]), f64::from(q[3]), f64::from(q[0])],
+    }
+}
+
+/// The scenario's attached trajectory model, if any (a broken one is logged and left out, so
+/// that recording still works).
+pub fn attached_trajectory_model(catalog: &Catalog, scenario: &str) -> Option<Model> {
+    match catalog.scenario_model(scenario, "trajectory") {
+        Ok(None) => None,
+        Ok(Some(row)) => match serde_json::from_value::<Model>(row.data) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                tracing::error!(
+                    scenario,
+                    model = row.id,
+                    "attached trajectory model unreadable: {e}; no live recognition"
+                );
+                None
+            }
+        },
+        Err(e) => {
+            tracing::error!(scenario, "attached trajectory model: {e}; no live recognition");
+            None
+        }
+    }
+}
+
+/// Live reach-to-grasp recognition on the tracker samples: the posterior after each part.
+struct LiveRecognition {
+    device: String,
+    recogniser: OnlineRecogniser,
+    /// Index of the `grasp_posterior` stream among the device's streams.
+    stream: usize,
+    t0_ns: Option<u64>,
+    /// Reaches started so far (the current reach is `reaches - 1`).
+    reaches: u32,
+}
+
+impl LiveRecognition {
+    fn new(device: &str, model: &Model, stream: usize) -> Option<Self> {
+        match OnlineRecogniser::new(model.clone(), SegmentParams::default(), ClassifyParams::default()) {
+            Ok(recogniser) => {
+                Some(Self { device: device.to_string(), recogniser, stream, t0_ns: None, reaches: 0 })
+            }
+            Err(e) => {
+                tracing::error!(device, "trajectory model unusable for live recognition: {e}");
+                None
+            }
+        }
+    }
+
+    /// Feeds one sample; returns the posterior messages of the parts it completed.
+    fn push(&mut self, transforms: &[TransformStamped], stamp_ns: u64) -> Vec<GraspPosterior> {
+        let t0 = *self.t0_ns.get_or_insert(stamp_ns);
+        let t_s = stamp_ns.saturating_sub(t0) as f64 / 1e9;
+        let positions: BTreeMap<String, [f64; 3]> =
+            transforms.iter().map(|t| (t.child_frame_id.clone(), t.translation_m)).collect();
+        let events = match self.recogniser.push(t_s, &positions) {
+            Ok(ev) => ev,
+            Err(e) => {
+                tracing::debug!(device = %self.device, "live recognition skipped a sample: {e}");
+                return Vec::new();
+            }
+        };
+        let mut out = Vec::new();
+        for ev in events {
+            match ev {
+                OnlineEvent::ReachStarted { .. } => self.reaches += 1,
+                OnlineEvent::PartCompleted { part, posterior, decision, .. } => out.push(GraspPosterior {
+                    header: Header::new(stamp_ns, self.device.clone()),
+                    trial: self.reaches.saturating_sub(1),
+                    part: u32::try_from(part).unwrap_or(u32::MAX),
+                    classes: self.recogniser.classes().to_vec(),
+                    posterior,
+                    decision: decision.as_ref().map(|d| d.label.clone()).unwrap_or_default(),
+                    decision_part: decision
+                        .as_ref()
+                        .map_or(-1, |d| i32::try_from(d.part).unwrap_or(i32::MAX)),
+                }),
+                OnlineEvent::ReachEnded { accepted, classification, .. } => tracing::info!(
+                    device = %self.device,
+                    trial = self.reaches.saturating_sub(1),
+                    accepted,
+                    class = %classification.final_label,
+                    "reach recognised"
+                ),
+                OnlineEvent::MovementIgnored { .. } => {}
+            }
+        }
+        out
     }
 }

@@ -5,10 +5,17 @@
 //! writer thread. [`ActiveSession::stop`] stops the devices, lets the writer drain and
 //! finish the file, and closes the catalog row with counts, size and SHA-256.
 
+pub mod camera;
+pub mod cpu;
 pub mod device;
+pub mod force;
 pub mod gaps;
+pub mod glove;
 pub mod liberty;
+pub mod serial;
 pub mod streams;
+pub mod supervisor;
+pub mod tobii;
 pub mod writer;
 
 use std::collections::BTreeMap;
@@ -77,6 +84,9 @@ pub struct SessionReport {
     pub sha256: String,
     pub streams: Vec<StreamStats>,
     pub error: Option<String>,
+    /// CPU seconds of this process's threads up to the stop: the recorder's own (device
+    /// threads, writer, main) and everything else (emulators on this machine).
+    pub cpu: cpu::CpuSplit,
 }
 
 struct RunningDevice {
@@ -84,6 +94,7 @@ struct RunningDevice {
     thread: JoinHandle<DeviceReport>,
     /// Dropped after the device thread has stopped the stream.
     emulator: Option<Box<dyn Send>>,
+    faults: Option<firmware_host::emu::FaultHandle>,
 }
 
 /// A session being recorded.
@@ -121,7 +132,9 @@ pub fn start(
     };
     let setup = SessionSetup {
         motion: scene_motion(config, request)?,
+        scene_start: std::time::Instant::now(),
         calibrations: catalog.calibrations_in_force(known_subject)?,
+        trajectory_model: liberty::attached_trajectory_model(&catalog, &request.scenario),
     };
     let mut opened = Vec::new();
     for d in &config.devices {
@@ -246,9 +259,9 @@ pub fn start(
             tx: SampleSender::new(tx.clone(), counters.clone(), specs.clone()),
             stop: stop.clone(),
         };
-        let OpenDevice { name, body, emulator, .. } = dev;
+        let OpenDevice { name, body, emulator, faults, .. } = dev;
         let thread = spawn(&format!("dev-{name}"), move || body.run(ctx))?;
-        devices.push(RunningDevice { name, thread, emulator });
+        devices.push(RunningDevice { name, thread, emulator, faults });
     }
     tracing::info!(session = %id, file = %mcap_path.display(), "recording");
     Ok(ActiveSession {
@@ -270,15 +283,80 @@ pub fn start(
 pub struct SessionSetup {
     /// The motion every emulated device observes.
     pub motion: MotionConfig,
+    /// When the emulated scene's motion starts (emulators sample it from here).
+    pub scene_start: std::time::Instant,
     /// Calibrations in force for this session (rig-wide and the subject's own).
     pub calibrations: Vec<Calibration>,
+    /// The scenario's attached reach-to-grasp model: the tracker then publishes the live posterior.
+    pub trajectory_model: Option<crate::recognition::trajectory::Model>,
 }
 
 impl SessionSetup {
+    /// No calibrations, the default scene, now.
+    pub fn empty() -> Self {
+        Self {
+            motion: MotionConfig::default(),
+            scene_start: std::time::Instant::now(),
+            calibrations: Vec::new(),
+            trajectory_model: None,
+        }
+    }
+
     /// The calibration in force of a kind for a device, if any.
     pub fn calibration(&self, kind: &str, device: &str) -> Option<&Calibration> {
         self.calibrations.iter().find(|c| c.kind == kind && c.device == device)
     }
+}
+
+/// What `devices probe` found for one configured device.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProbeResult {
+    pub device: String,
+    pub kind: String,
+    pub ok: bool,
+    pub model: String,
+    pub serial: String,
+    pub info: serde_json::Value,
+    pub error: Option<String>,
+}
+
+/// Opens every configured device as a session would (emulators included), reports what
+/// each said about itself, and closes them again. Nothing is recorded.
+pub fn probe(config: &Config) -> Vec<ProbeResult> {
+    let request = SessionRequest { scenario: "probe".into(), subject: "probe".into(), ..Default::default() };
+    let setup = match scene_motion(config, &request) {
+        Ok(motion) => SessionSetup {
+            motion,
+            scene_start: std::time::Instant::now(),
+            calibrations: Vec::new(),
+            ..SessionSetup::empty()
+        },
+        Err(_) => SessionSetup::empty(),
+    };
+    config
+        .devices
+        .iter()
+        .map(|d| match open_device(d, &setup) {
+            Ok(dev) => ProbeResult {
+                device: d.name.clone(),
+                kind: dev.kind.to_string(),
+                ok: true,
+                model: dev.model.clone(),
+                serial: dev.serial.clone(),
+                info: dev.info.clone(),
+                error: None,
+            },
+            Err(e) => ProbeResult {
+                device: d.name.clone(),
+                kind: d.kind.name().to_string(),
+                ok: false,
+                model: String::new(),
+                serial: String::new(),
+                info: serde_json::Value::Null,
+                error: Some(e.to_string()),
+            },
+        })
+        .collect()
 }
 
 /// The catalog kind of a tracker -> stereo camera extrinsic calibration.
@@ -341,7 +419,13 @@ fn motion_seed(base: u64, subject: &str) -> u64 {
 /// Opens one configured device (starting its emulator where configured).
 fn open_device(d: &DeviceConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     match &d.kind {
-        DeviceKind::Liberty(cfg) => liberty::open(&d.name, cfg, &setup.motion),
+        DeviceKind::Liberty(cfg) => {
+            liberty::open(&d.name, cfg, &setup.motion, setup.trajectory_model.as_ref())
+        }
+        DeviceKind::Glove5dt(cfg) => glove::open(&d.name, cfg, setup),
+        DeviceKind::Forceboard(cfg) => force::open(&d.name, cfg, setup),
+        DeviceKind::Tobii(cfg) => tobii::open(&d.name, cfg, setup),
+        DeviceKind::Camera(cfg) => camera::open(&d.name, cfg, setup),
     }
 }
 
@@ -439,6 +523,11 @@ impl ActiveSession {
         self.writer.as_ref().is_none_or(|w| w.is_finished())
     }
 
+    /// The fault-injection handle of an emulated device (unplug, stall, garbage, ...).
+    pub fn emulator_faults(&self, device: &str) -> Option<firmware_host::emu::FaultHandle> {
+        self.devices.iter().find(|d| d.name == device).and_then(|d| d.faults.clone())
+    }
+
     /// True when every device thread has ended on its own (all devices failed).
     pub fn devices_ended(&self) -> bool {
         self.devices.iter().all(|d| d.thread.is_finished())
@@ -446,6 +535,7 @@ impl ActiveSession {
 
     /// Stops the devices, finishes the file and closes the catalog row.
     pub fn stop(mut self) -> Result<SessionReport, CaptureError> {
+        let cpu = cpu::split();
         self.stop.store(true, Ordering::Relaxed);
         let mut device_errors = Vec::new();
         let mut events = Vec::new();
@@ -496,6 +586,7 @@ impl ActiveSession {
                 sha256: session.sha256.unwrap_or_default(),
                 streams,
                 error: Some(e.to_string()),
+                cpu,
             });
         }
         let sha256 = archive::sha256_file(&self.mcap_path)
@@ -522,6 +613,7 @@ impl ActiveSession {
             sha256,
             streams: report.streams,
             error,
+            cpu,
         })
     }
 }

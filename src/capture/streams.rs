@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Sender, TrySendError};
 
 use crate::encoding::{
-    CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample, JointState, MessageType,
-    RawBytes, TfMessage,
+    CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample, GraspPosterior,
+    JointState, MessageType, RawBytes, TfMessage,
 };
 
 /// Index of a stream in the session's stream table.
@@ -45,6 +45,7 @@ pub enum Payload {
     Glove(GloveSample),
     Force(ForceSample),
     Gaze(Gaze),
+    GraspPosterior(GraspPosterior),
 }
 
 /// Counters a device thread owns; the writer owns messages and bytes.

@@ -183,6 +183,7 @@ impl SessionWriter {
             Payload::Glove(m) => m.encode(cdr),
             Payload::Force(m) => m.encode(cdr),
             Payload::Gaze(m) => m.encode(cdr),
+            Payload::GraspPosterior(m) => m.encode(cdr),
         }
         let Some(&channel_id) = self.channel_ids.get(sample.stream) else {
             return Ok(());

@@ -4,9 +4,12 @@
 //! timeout, so the recorder's checkpoints, the CLI and the API can share the file.
 //! Migrations in `migrations/` are embedded at compile time and applied in order.
 
+mod api;
 mod calibrations;
 mod entities;
+mod jobs;
 mod models;
+mod scenario_models;
 mod sessions;
 
 use std::path::Path;
@@ -14,8 +17,10 @@ use std::time::Duration;
 
 use rusqlite::{Connection, OptionalExtension};
 
+pub use api::{DeviceHistory, DeviceTotals, ScenarioPatch, SessionDevice, SessionQuery, SessionSummary};
 pub use calibrations::{Calibration, NewCalibration};
 pub use entities::{Device, Scenario, Subject};
+pub use jobs::{Job, JobResult, JobState};
 pub use models::{ModelRow, ModelSummary};
 pub use sessions::{
     AnnotationRow, NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats,
@@ -25,6 +30,7 @@ pub use sessions::{
 const MIGRATIONS: &[(&str, &str)] = &[
     ("0001_initial", include_str!("../../migrations/0001_initial.sql")),
     ("0002_session_events", include_str!("../../migrations/0002_session_events.sql")),
+    ("0003_scenario_models", include_str!("../../migrations/0003_scenario_models.sql")),
 ];
 
 /// Errors of the catalog boundary.

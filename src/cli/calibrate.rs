@@ -20,6 +20,21 @@ use crate::capture::TRACKER_CAMERA;
 pub enum CalibrateCommand {
     /// Tracker -> stereo camera extrinsics by Arun's method, from point correspondences.
     TrackerCamera(TrackerCameraArgs),
+    /// A subject's glove ranges: stream while the hand opens fully and makes a fist.
+    Glove(GloveArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct GloveArgs {
+    /// Subject code (registered if new); the range is stored for this subject.
+    #[arg(long)]
+    pub subject: String,
+    /// The glove device of the config (default: the first `glove5dt`).
+    #[arg(long)]
+    pub device: Option<String>,
+    /// How long to capture; open the hand fully and make a fist, several times.
+    #[arg(long, default_value = "6s", value_parser = humantime::parse_duration)]
+    pub duration: std::time::Duration,
 }
 
 #[derive(Debug, Args)]
@@ -85,10 +100,91 @@ fn read(path: &Path) -> anyhow::Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
 }
 
-pub fn run(cmd: &CalibrateCommand, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+pub fn run(
+    cmd: &CalibrateCommand,
+    data: &DataDir,
+    config: Option<&Path>,
+    out: &Output,
+) -> anyhow::Result<()> {
     match cmd {
         CalibrateCommand::TrackerCamera(args) => tracker_camera(args, data, out),
+        CalibrateCommand::Glove(args) => glove(args, data, config, out),
     }
+}
+
+fn glove(args: &GloveArgs, data: &DataDir, config: Option<&Path>, out: &Output) -> anyhow::Result<()> {
+    use crate::capture::glove::{emulator_and_port, FINGERS, GLOVE_RANGE};
+    use crate::config::{Config, DeviceKind};
+    use firmware_host::glove5dt::calibration::GloveRange;
+    use firmware_host::glove5dt::codec::Event;
+    use firmware_host::glove5dt::driver::GloveDriver;
+
+    let config = Config::load(config)?;
+    let (name, cfg) = config
+        .devices
+        .iter()
+        .find_map(|d| match &d.kind {
+            DeviceKind::Glove5dt(g) if args.device.as_deref().is_none_or(|n| n == d.name) => {
+                Some((d.name.clone(), g))
+            }
+            _ => None,
+        })
+        .ok_or_else(|| {
+            anyhow::anyhow!("no glove5dt device {} in the config", args.device.as_deref().unwrap_or(""))
+        })?;
+    let motion = firmware_host::motion::MotionConfig::default();
+    let (_emulator, port) = emulator_and_port(&name, cfg, &motion)?;
+    let mut driver = GloveDriver::open(&port, cfg.baud).with_context(|| port.clone())?;
+    driver.configure().with_context(|| format!("{port}: info block"))?;
+    driver.start().with_context(|| format!("{port}: start streaming"))?;
+    if !out.json {
+        eprintln!(
+            "calibrating {name} for {}: open the hand fully, then make a fist; repeat for {} s",
+            args.subject,
+            args.duration.as_secs()
+        );
+    }
+    let deadline = std::time::Instant::now() + args.duration;
+    let mut samples = Vec::new();
+    let mut events = Vec::new();
+    while std::time::Instant::now() < deadline {
+        events.clear();
+        driver.read_events(&mut events).with_context(|| format!("{port}: read"))?;
+        samples.extend(events.iter().filter_map(|e| match e {
+            Event::Sample(s) => Some(s.fingers),
+            _ => None,
+        }));
+    }
+    if let Err(e) = driver.stop() {
+        tracing::warn!("stopping the glove stream: {e}");
+    }
+    let n = samples.len();
+    let range = GloveRange::learn(samples).context("glove calibration failed, nothing stored")?;
+    let mut catalog = Catalog::open(&data.catalog())?;
+    let subject = catalog.ensure_subject(&args.subject)?;
+    let params = serde_json::json!({ "min": range.min, "max": range.max, "fingers": FINGERS });
+    let inputs =
+        serde_json::json!({ "samples": n, "duration_secs": args.duration.as_secs_f64(), "port": port });
+    let quality = serde_json::json!({ "span": range.max.iter().zip(range.min).map(|(a, b)| a.saturating_sub(b)).collect::<Vec<_>>() });
+    let stored = catalog.add_calibration(&NewCalibration {
+        kind: GLOVE_RANGE,
+        device: &name,
+        subject_id: Some(subject.id),
+        params: &params,
+        inputs: &inputs,
+        quality: &quality,
+    })?;
+    out.emit(&stored, || {
+        let mut s = format!("{name} for {}: {n} samples\n  finger  min  max\n", args.subject);
+        for (i, f) in FINGERS.iter().enumerate() {
+            s.push_str(&format!("  {f:<6} {:>4} {:>4}\n", range.min[i], range.max[i]));
+        }
+        s.push_str(&format!(
+            "stored as calibration {} (v{}), applied to this subject's next sessions\n",
+            stored.id, stored.version
+        ));
+        s
+    })
 }
 
 fn tracker_camera(args: &TrackerCameraArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {

@@ -4,8 +4,13 @@
 
 mod calibrate;
 mod decode;
+mod devices;
+mod posture;
+mod recognition;
 mod record;
+mod serve;
 mod sessions;
+mod trajectory;
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -52,6 +57,28 @@ pub enum Command {
     /// List, show and invalidate stored calibrations.
     #[command(subcommand)]
     Calibrations(calibrate::CalibrationsCommand),
+    /// Run the appliance: HTTP API, dashboard and job worker (Ctrl-C / SIGTERM stop it).
+    Serve(serve::ServeArgs),
+    /// Print the OpenAPI document of the HTTP API (`graspdb openapi > schema/openapi.json`).
+    Openapi,
+    /// Train a recognition model and store it in the catalog.
+    #[command(subcommand)]
+    Train(recognition::TrainCommand),
+    /// Evaluate a recogniser on a named data set and print its figures.
+    #[command(subcommand)]
+    Eval(recognition::EvalCommand),
+    /// Run a stored model over archived sessions.
+    #[command(subcommand)]
+    Recognize(recognition::RecognizeCommand),
+    /// Turn external data into archived sessions.
+    #[command(subcommand)]
+    Import(recognition::ImportCommand),
+    /// List and export stored models.
+    #[command(subcommand)]
+    Models(recognition::ModelsCommand),
+    /// Serial ports and cameras on this machine; probe the configured devices.
+    #[command(subcommand)]
+    Devices(devices::DevicesCommand),
 }
 
 /// Sets up logging to stderr.
@@ -85,11 +112,25 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Calibrate(cmd) => {
             let data = open_data_dir(&cli)?;
-            calibrate::run(cmd, &data, &out)
+            calibrate::run(cmd, &data, cli.config.as_deref(), &out)
         }
         Command::Calibrations(cmd) => {
             let data = open_data_dir(&cli)?;
             calibrate::run_calibrations(cmd, &data, &out)
+        }
+        Command::Train(cmd) => recognition::train(cmd, &open_data_dir(&cli)?, &out),
+        Command::Eval(cmd) => recognition::eval(cmd, &open_data_dir(&cli)?, &out),
+        Command::Recognize(cmd) => recognition::recognize(cmd, &open_data_dir(&cli)?, &out),
+        Command::Import(cmd) => recognition::import(cmd, &open_data_dir(&cli)?, &out),
+        Command::Devices(cmd) => devices::run(cmd, cli.config.as_deref(), &out),
+        Command::Models(cmd) => recognition::models(cmd, &open_data_dir(&cli)?, &out),
+        Command::Serve(args) => {
+            let data = open_data_dir(&cli)?;
+            serve::run(args, &cli, &data, &out)
+        }
+        Command::Openapi => {
+            print!("{}", crate::api::openapi::to_json());
+            Ok(())
         }
     }
 }
@@ -161,12 +202,12 @@ pub(crate) fn format_bytes(n: u64) -> String {
 /// A per-stream table for people.
 pub(crate) fn streams_table(streams: &[crate::catalog::StreamStats]) -> String {
     let mut s = format!(
-        "  {:<18} {:<28} {:>9} {:>9} {:>7} {:>8} {:>6} {:>10}\n",
+        "  {:<26} {:<32} {:>9} {:>9} {:>7} {:>8} {:>6} {:>10}\n",
         "topic", "type", "messages", "rate Hz", "drops", "dec.err", "gaps", "bytes"
     );
     for st in streams {
         s.push_str(&format!(
-            "  {:<18} {:<28} {:>9} {:>9.1} {:>7} {:>8} {:>6} {:>10}\n",
+            "  {:<26} {:<32} {:>9} {:>9.1} {:>7} {:>8} {:>6} {:>10}\n",
             st.topic,
             st.message_type,
             st.messages,

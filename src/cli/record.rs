@@ -98,6 +98,14 @@ pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow
             s.push_str(&format!("error    {e}\n"));
         }
         s.push_str(&streams_table(&report.streams));
+        let secs = report.duration_secs.max(1e-9);
+        s.push_str(&format!(
+            "cpu      recorder {:.2} s ({:.1} % of one core), emulators {:.2} s ({:.1} %)\n",
+            report.cpu.recorder_secs,
+            100.0 * report.cpu.recorder_secs / secs,
+            report.cpu.emulator_secs,
+            100.0 * report.cpu.emulator_secs / secs
+        ));
         s
     })
 }

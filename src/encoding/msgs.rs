@@ -594,3 +594,67 @@ mod sensor_tests {
         );
     }
 }
+
+/// `graspdb_msgs/msg/GraspPosterior`: the live grasp posterior after one part of a reach.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GraspPosterior {
+    pub header: Header,
+    pub trial: u32,
+    pub part: u32,
+    pub classes: Vec<String>,
+    pub posterior: Vec<f64>,
+    /// Empty while undecided.
+    pub decision: String,
+    /// -1 while undecided.
+    pub decision_part: i32,
+}
+
+impl GraspPosterior {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u32(self.trial);
+        w.u32(self.part);
+        string_seq(w, &self.classes);
+        f64_seq(w, &self.posterior);
+        w.string(&self.decision);
+        w.i32(self.decision_part);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self {
+            header: Header::decode(&mut r)?,
+            trial: r.u32()?,
+            part: r.u32()?,
+            classes: read_string_seq(&mut r)?,
+            posterior: read_f64_seq(&mut r)?,
+            decision: r.string()?,
+            decision_part: r.i32()?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod grasp_posterior_tests {
+    use super::*;
+
+    #[test]
+    fn grasp_posterior_round_trips_and_rejects_truncation() {
+        let m = GraspPosterior {
+            header: Header::new(1_797_120_000_000_000_001, "tracker"),
+            trial: 2,
+            part: 3,
+            classes: vec!["side".into(), "top".into()],
+            posterior: vec![0.25, 0.75],
+            decision: "top".into(),
+            decision_part: 3,
+        };
+        let mut w = CdrWriter::new();
+        m.encode(&mut w);
+        let bytes = w.into_bytes();
+        assert_eq!(GraspPosterior::decode(&bytes).ok(), Some(m));
+        for cut in 0..bytes.len() {
+            assert!(GraspPosterior::decode(&bytes[..cut]).is_err(), "cut at {cut}");
+        }
+    }
+}

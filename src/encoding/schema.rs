@@ -38,10 +38,11 @@ pub enum MessageType {
     GloveSample,
     ForceSample,
     Gaze,
+    GraspPosterior,
 }
 
 impl MessageType {
-    pub const ALL: [MessageType; 10] = [
+    pub const ALL: [MessageType; 11] = [
         Self::TfMessage,
         Self::RawBytes,
         Self::ClockModel,
@@ -52,6 +53,7 @@ impl MessageType {
         Self::GloveSample,
         Self::ForceSample,
         Self::Gaze,
+        Self::GraspPosterior,
     ];
 
     pub fn name(self) -> &'static str {
@@ -66,6 +68,7 @@ impl MessageType {
             Self::GloveSample => "graspdb_msgs/msg/GloveSample",
             Self::ForceSample => "graspdb_msgs/msg/ForceSample",
             Self::Gaze => "graspdb_msgs/msg/Gaze",
+            Self::GraspPosterior => "graspdb_msgs/msg/GraspPosterior",
         }
     }
 
@@ -102,6 +105,9 @@ impl MessageType {
                 (include_str!("../../schema/graspdb_msgs/msg/ForceSample.msg"), header.to_vec())
             }
             Self::Gaze => (include_str!("../../schema/graspdb_msgs/msg/Gaze.msg"), header.to_vec()),
+            Self::GraspPosterior => {
+                (include_str!("../../schema/graspdb_msgs/msg/GraspPosterior.msg"), header.to_vec())
+            }
         }
     }
 

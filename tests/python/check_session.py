@@ -29,6 +29,10 @@ def main():
     ap.add_argument("--stamp-tolerance-ms", type=float, default=0.5)
     ap.add_argument("--expect-interrupted", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--nominal", action="append", default=[], metavar="TOPIC=HZ",
+                    help="check the topic's rate is within --rate-tolerance of HZ")
+    ap.add_argument("--rate-tolerance", type=float, default=0.01)
+    ap.add_argument("--jpeg", action="store_true", help="decode every CompressedImage with Pillow")
     args = ap.parse_args()
 
     failures = []
@@ -47,12 +51,24 @@ def main():
         station_logs = defaultdict(list)
         first_log = None
         final_log = None
+        topic_first = {}
+        jpegs = 0
+        if args.jpeg:
+            import io
+            from PIL import Image
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             topic = channel.topic
             counts[topic] += 1
             if topic in last_log and message.log_time < last_log[topic]:
                 log_decreases[topic] += 1
             last_log[topic] = message.log_time
+            topic_first.setdefault(topic, message.log_time)
+            if args.jpeg and schema.name == "sensor_msgs/msg/CompressedImage":
+                img = Image.open(io.BytesIO(bytes(decoded.data)))
+                img.load()
+                if img.format != "JPEG" or img.size[0] == 0:
+                    failures.append(f"{topic}: image is {img.format} {img.size}")
+                jpegs += 1
             first_log = message.log_time if first_log is None else min(first_log, message.log_time)
             final_log = message.log_time if final_log is None else max(final_log, message.log_time)
             if schema.name == "tf2_msgs/msg/TFMessage":
@@ -79,6 +95,17 @@ def main():
         failures.append("no device metadata record")
     if args.expect_interrupted and "recovery" not in metadata:
         failures.append("expected a recovered file (metadata 'recovery')")
+
+    rates = {}
+    for spec in args.nominal:
+        topic, hz = spec.split("=")
+        hz = float(hz)
+        n = counts.get(topic, 0)
+        span = (last_log.get(topic, 0) - topic_first.get(topic, 0)) / 1e9
+        rate = (n - 1) / span if n > 1 and span > 0 else 0.0
+        rates[topic] = round(rate, 3)
+        if abs(rate - hz) > args.rate_tolerance * hz:
+            failures.append(f"{topic}: {rate:.3f} Hz, nominal {hz} Hz (tolerance {args.rate_tolerance:.0%})")
 
     stations = {}
     for role, stamps in station_stamps.items():
@@ -109,6 +136,8 @@ def main():
         "first_log_ns": first_log,
         "last_log_ns": final_log,
         "stations": stations,
+        "rates_hz": rates,
+        "jpegs_decoded": jpegs if args.jpeg else None,
         "metadata": sorted(metadata),
         "failures": failures,
     }
@@ -116,6 +145,10 @@ def main():
         print(json.dumps(report, indent=2))
     else:
         print(f"{args.file}: {total} messages on {len(counts)} channels, span {report['span_s']:.2f} s")
+        for topic, rate in sorted(rates.items()):
+            print(f"  {topic:<24} {rate:.3f} Hz")
+        if args.jpeg:
+            print(f"  {jpegs} JPEG images decoded")
         for role, s in sorted(stations.items()):
             print(f"  {role:<8} frames {s['frames']:>6}  stamp dev {s['stamp_worst_deviation_ms']:.4f} ms  log dev {s['log_time_worst_deviation_ms']:.3f} ms")
     for f_ in failures:

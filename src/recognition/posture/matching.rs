@@ -10,13 +10,13 @@
 //! * cost `D(n₁−1, n₂−1)`; the number of matched points is the number of diagonal steps on the
 //!   traced-back path.
 //!
-//! Speed: the search over shifts runs 8 shifts at a time in `f32` lanes (the compiler vectorises
-//! the `[f32; 8]` arithmetic) and abandons a group of shifts as soon as its best partial row cost
-//! plus a lower bound of the remaining rows (each remaining row costs at least
-//! `min(τ, min_j A(i, j))`) cannot beat the best cost found so far; shift groups are tried in the
-//! order of a cheap diagonal score so a good bound comes early. The winning shift (and any shift
-//! within 1e-4 relative of it) is recomputed exactly in `f64` with trace-back. Result: identical to
-//! the plain search (checked in the tests), several times faster.
+//! Speed: [`best_shift`] gets the cost of every shift from [`all_shift_costs`], a divide and
+//! conquer over shifts on the doubled cost matrix (optimal paths of different shifts need not
+//! cross, so each shift's DP is confined between the paths of its neighbours: `O(n₁ n₂ log n₂)`),
+//! then recomputes the best shift (and any within 1e-9 of it) exactly in `f64` with trace-back.
+//! Results equal the plain search (tests; all 9 801 Kimia-99 pairs: cost difference 0).
+//! [`fast_min_over_shifts`] is the previous search (8 shifts per `[f32; 8]` lane group with
+//! pruning), kept for comparison.
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
@@ -97,7 +97,8 @@ pub fn dp_fixed_start(c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -
     if n1 == 0 || n2 == 0 {
         return (tau * (n1 + n2) as f64, 0);
     }
-    let a = |i: usize, j: usize| c[i * n2 + (j + shift) % n2] as f64;
+    let cols: Vec<usize> = (0..n2).map(|j| (j + shift) % n2).collect();
+    let a = |i: usize, j: usize| c[i * n2 + cols[j]] as f64;
     let mut d = vec![0f64; n1 * n2];
     // link: 1 diagonal (match), 2 vertical (skip shape-1 point), 3 horizontal (skip shape-2 point)
     let mut link = vec![0u8; n1 * n2];
@@ -271,14 +272,174 @@ pub fn fast_min_over_shifts(c: &[f32], n1: usize, n2: usize, tau: f32) -> Vec<(f
     results
 }
 
+/// Costs of every shift by divide and conquer over shifts (Maes 1990), exact up to rounding.
+///
+/// All shifts are shortest paths in one grid of corners `(i, k)`, `0 ≤ i ≤ n₁`, `0 ≤ k ≤ 2n₂`
+/// (the cost matrix repeated twice side by side): shift `s` runs from corner `(0, s)` to
+/// `(n₁, s + n₂)` with diagonal edges `(i, k) → (i+1, k+1)` of weight `A(i, k mod n₂)` and
+/// horizontal / vertical edges of weight τ. The reference's boundary (`D(0,0) = min(A(0,0), τ)`)
+/// becomes the row-0 weight `min(A(0, k), τ)` for every `k`: for the shift that starts at `k` it
+/// is the boundary rule, and for any other shift the cheaper edge never helps (entering row 0 at
+/// aligned column `j` through it costs `(j+1)·τ`, which the own start reaches anyway). The weights
+/// are then shared by all shifts, so optimal paths of shifts `l < s < r` can be chosen not to
+/// cross: the path of `s` lies between those of `l` and `r`, and each level of the bisection
+/// over shifts visits about `n₁·n₂` corners, `O(n₁ n₂ log n₂)` in all instead of `O(n₁ n₂²)`.
+pub fn all_shift_costs(c: &[f32], n1: usize, n2: usize, tau: f64) -> Vec<f64> {
+    if n1 == 0 || n2 == 0 {
+        return vec![tau * (n1 + n2) as f64; n2];
+    }
+    let mut dc = ShiftSearch::new(c, n1, n2, tau);
+    let mut costs = vec![0f64; n2];
+    let mut paths: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n2 + 1];
+    // shift 0 over its whole window
+    let lo0 = vec![0u32; n1 + 1];
+    let hi0 = vec![n2 as u32; n1 + 1];
+    let mut p0 = vec![(0u32, 0u32); n1 + 1];
+    costs[0] = dc.run(0, &lo0, &hi0, &mut p0);
+    paths[n2] = p0.iter().map(|&(a, b)| (a + n2 as u32, b + n2 as u32)).collect();
+    paths[0] = p0;
+    let mut stack = vec![(0usize, n2)];
+    let mut lo = vec![0u32; n1 + 1];
+    let mut hi = vec![0u32; n1 + 1];
+    while let Some((l, r)) = stack.pop() {
+        if r - l < 2 {
+            continue;
+        }
+        let m = (l + r) / 2;
+        for i in 0..=n1 {
+            lo[i] = paths[l][i].0;
+            hi[i] = paths[r][i].1;
+        }
+        let mut pm = vec![(0u32, 0u32); n1 + 1];
+        costs[m] = dc.run(m, &lo, &hi, &mut pm);
+        paths[m] = pm;
+        stack.push((m, r));
+        stack.push((l, m));
+    }
+    costs
+}
+
+/// Work space of [`all_shift_costs`]: the corner grid (row-major, `2n₂ + 1` columns).
+struct ShiftSearch<'a> {
+    c: &'a [f32],
+    n1: usize,
+    n2: usize,
+    tau: f64,
+    width: usize,
+    d: Vec<f64>,
+    /// 1 diagonal, 2 vertical, 3 horizontal, 0 start.
+    link: Vec<u8>,
+}
+
+impl<'a> ShiftSearch<'a> {
+    fn new(c: &'a [f32], n1: usize, n2: usize, tau: f64) -> Self {
+        let width = 2 * n2 + 1;
+        Self {
+            c,
+            n1,
+            n2,
+            tau,
+            width,
+            d: vec![f64::INFINITY; (n1 + 1) * width],
+            link: vec![0u8; (n1 + 1) * width],
+        }
+    }
+
+    /// Shortest path of shift `s` inside columns `lo[i]..=hi[i]` of corner row `i`; writes the
+    /// path's column span per row into `path` and returns its cost.
+    fn run(&mut self, s: usize, lo: &[u32], hi: &[u32], path: &mut [(u32, u32)]) -> f64 {
+        let (n1, n2, w, tau) = (self.n1, self.n2, self.width, self.tau);
+        let inf = f64::INFINITY;
+        let mut prev_lo = 0usize;
+        let mut prev_hi = 0usize;
+        for i in 0..=n1 {
+            let l = (lo[i] as usize).max(s);
+            let h = (hi[i] as usize).min(s + n2);
+            let row = i * w;
+            if i == 0 {
+                self.d[row + l] = 0.0;
+                self.link[row + l] = 0;
+                let mut v = 0.0;
+                for k in l + 1..=h {
+                    v += tau;
+                    self.d[row + k] = v;
+                    self.link[row + k] = 3;
+                }
+            } else {
+                let prow = row - w;
+                // the previous row outside its range reads as unreachable
+                for k in prev_hi + 1..=h.min(w - 1) {
+                    self.d[prow + k] = inf;
+                }
+                if l > 0 && l - 1 < prev_lo {
+                    self.d[prow + l - 1] = inf;
+                }
+                let crow = &self.c[(i - 1) * n2..i * n2];
+                let mut left = inf;
+                for k in l..=h {
+                    let mut best = inf;
+                    let mut link = 0u8;
+                    if k > 0 {
+                        let kk = if k > n2 { k - 1 - n2 } else { k - 1 };
+                        let mut a = crow[kk] as f64;
+                        if i == 1 && a > tau {
+                            a = tau;
+                        }
+                        best = self.d[prow + k - 1] + a;
+                        link = 1;
+                    }
+                    let t2 = self.d[prow + k] + tau;
+                    if t2 < best {
+                        best = t2;
+                        link = 2;
+                    }
+                    let t3 = left + tau;
+                    if t3 < best {
+                        best = t3;
+                        link = 3;
+                    }
+                    self.d[row + k] = best;
+                    self.link[row + k] = link;
+                    left = best;
+                }
+            }
+            prev_lo = l;
+            prev_hi = h;
+        }
+        let cost = self.d[n1 * w + s + n2];
+        // trace back, recording the column span per row
+        let (mut i, mut k) = (n1, s + n2);
+        for p in path.iter_mut() {
+            *p = (u32::MAX, 0);
+        }
+        loop {
+            let e = &mut path[i];
+            e.0 = e.0.min(k as u32);
+            e.1 = e.1.max(k as u32);
+            match self.link[i * w + k] {
+                1 => {
+                    i -= 1;
+                    k -= 1;
+                }
+                2 => i -= 1,
+                3 => k -= 1,
+                _ => break,
+            }
+        }
+        cost
+    }
+}
+
 /// The best shift for the cost matrix `c` (`n1 × n2`): `(cost, shift, matched)`, exact (f64).
 pub fn best_shift(c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
     if n1 == 0 || n2 == 0 {
         return (tau * (n1 + n2) as f64, 0, 0);
     }
-    let cands = fast_min_over_shifts(c, n1, n2, tau as f32);
+    let costs = all_shift_costs(c, n1, n2, tau);
+    let min = costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+    let slack = 1e-9 * (1.0 + min.abs());
     let mut best = (f64::INFINITY, 0, 0);
-    for (_, s) in cands {
+    for s in (0..n2).filter(|&s| costs[s] <= min + slack) {
         let (cost, m) = dp_fixed_start(c, n1, n2, s, tau);
         if cost < best.0 || (cost == best.0 && s < best.1) {
             best = (cost, s, m);
@@ -450,6 +611,91 @@ mod tests {
             let b = best_shift_plain(&c, n1, n2, 0.6);
             assert!((a.0 - b.0).abs() < 1e-9, "{a:?} vs {b:?}");
         }
+    }
+
+    #[test]
+    fn divide_and_conquer_equals_every_fixed_start() {
+        let mut cases: Vec<(Vec<f32>, usize, usize)> = Vec::new();
+        for (seed, n1, n2) in
+            [(5u64, 30, 30), (6, 41, 37), (7, 13, 20), (8, 20, 13), (9, 100, 100), (10, 1, 5)]
+        {
+            cases.push((lcg_matrix(n1, n2, seed), n1, n2));
+        }
+        // ties everywhere: constant and 0/1 matrices, and cheap rows (most moves are skips)
+        cases.push((vec![0.3; 24 * 24], 24, 24));
+        cases.push(((0..25 * 25).map(|k| ((k * 7) % 3) as f32 * 0.5).collect(), 25, 25));
+        cases.push((lcg_matrix(30, 30, 11).iter().map(|v| v * 4.0).collect(), 30, 30));
+        for (c, n1, n2) in &cases {
+            let costs = all_shift_costs(c, *n1, *n2, 0.6);
+            for (s, &v) in costs.iter().enumerate() {
+                let exact = dp_fixed_start(c, *n1, *n2, s, 0.6).0;
+                assert!((v - exact).abs() < 1e-9, "{n1}x{n2} shift {s}: {v} vs {exact}");
+            }
+            let a = best_shift(c, *n1, *n2, 0.6);
+            assert_eq!(a, best_shift_plain(c, *n1, *n2, 0.6));
+        }
+    }
+
+    /// Every ordered Kimia-99 pair: the divide-and-conquer search against the plain search (slow
+    /// in debug builds): `cargo test --release --lib kimia99_search -- --ignored`.
+    #[test]
+    #[ignore]
+    fn kimia99_search_equals_plain_search() {
+        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
+        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
+        let p = super::super::IdscParams::default();
+        let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
+        let mut worst = 0f64;
+        for a in &descs {
+            for b in &descs {
+                let c = cost_matrix(a, b).unwrap();
+                let x = best_shift(&c, a.n_points(), b.n_points(), 0.6);
+                let y = best_shift_plain(&c, a.n_points(), b.n_points(), 0.6);
+                worst = worst.max((x.0 - y.0).abs());
+                assert!((x.0 - y.0).abs() < 1e-9 && x.2 == y.2, "{x:?} vs {y:?}");
+            }
+        }
+        eprintln!("99 x 99 pairs, largest cost difference {worst:e}");
+    }
+
+    /// Timing split (release): `cargo test --release --lib matching_timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn matching_timing() {
+        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
+        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
+        let p = super::super::IdscParams::default();
+        let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
+        let pairs: Vec<(usize, usize)> = (0..200).map(|k| (k * 5 % 99, (k * 7 + 3) % 99)).collect();
+        let mats: Vec<Vec<f32>> =
+            pairs.iter().map(|&(a, b)| cost_matrix(&descs[a], &descs[b]).unwrap()).collect();
+        let t = std::time::Instant::now();
+        for &(a, b) in &pairs {
+            std::hint::black_box(cost_matrix(&descs[a], &descs[b]).unwrap());
+        }
+        let tc = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        let t = std::time::Instant::now();
+        for c in &mats {
+            std::hint::black_box(all_shift_costs(c, 100, 100, 0.6));
+        }
+        let td = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        let t = std::time::Instant::now();
+        for c in &mats {
+            std::hint::black_box(fast_min_over_shifts(c, 100, 100, 0.6));
+        }
+        let tf = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        let t = std::time::Instant::now();
+        for c in &mats {
+            std::hint::black_box(best_shift(c, 100, 100, 0.6));
+        }
+        let tb = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        eprintln!(
+            "cost matrix {:.1} us, divide and conquer {:.1} us, lanes+pruning {:.1} us, best_shift {:.1} us",
+            tc * 1e6,
+            td * 1e6,
+            tf * 1e6,
+            tb * 1e6
+        );
     }
 
     #[test]

@@ -1,0 +1,456 @@
+//! `GET /api/v1/datasets`: one tar archive of the sessions a query matches, streamed.
+//!
+//! The archive holds `manifest.json` (sessions, subjects, scenarios, labels, devices,
+//! calibrations and the SHA-256 of every file), `sessions.csv`, and either each session's
+//! `.mcap` (`format=mcap`, under `mcap/`) or its tracker and glove streams as BIDS-Motion
+//! (`format=bids-motion`: `dataset_description.json`, `participants.tsv`,
+//! `sub-*/ses-*/motion/*`). A writer thread produces the tar into a bounded channel the
+//! response body drains; MCAP files are copied from disk in 64 KiB pieces, BIDS files are
+//! spooled to `<data>/exports/` first (so their checksums can open the archive) and removed
+//! afterwards. Nothing is built whole in memory.
+
+pub mod bids;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write;
+use std::path::{Component, Path, PathBuf};
+
+use axum::body::{Body, Bytes};
+use axum::extract::State;
+use axum::http::{header, HeaderValue};
+use axum::response::Response;
+use axum::routing::get;
+use axum::Router;
+use serde::Deserialize;
+use serde_json::{json, Value};
+use tokio::sync::mpsc;
+use utoipa::{IntoParams, ToSchema};
+
+use super::sessions::session_query;
+use super::{ApiError, ApiQuery, AppState};
+use crate::catalog::{Calibration, SessionDevice, SessionState, SessionSummary, StreamStats};
+use crate::paths::DataDir;
+
+const MAX_SESSIONS: u32 = 10_000;
+const CHUNK: usize = 64 * 1024;
+
+/// What each session is exported as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DatasetFormat {
+    /// The session files as recorded.
+    Mcap,
+    /// Tracker (and glove) streams as BIDS-Motion TSV with sidecars.
+    BidsMotion,
+}
+
+/// The state of a finished session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum FinishedState {
+    Complete,
+    Interrupted,
+    Failed,
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct DatasetQuery {
+    /// Scenario name.
+    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
+    pub scenario: Option<String>,
+    /// Subject code.
+    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
+    pub subject: Option<String>,
+    /// `key=value`.
+    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f]{1,200}$")]
+    pub label: Option<String>,
+    /// Default: complete and interrupted.
+    pub state: Option<FinishedState>,
+    /// `mcap` (default) or `bids-motion`.
+    pub format: Option<DatasetFormat>,
+}
+
+pub fn routes() -> Router<AppState> {
+    Router::new().route("/datasets", get(download))
+}
+
+/// A catalog-relative session path resolved under the data directory; refuses anything
+/// that could leave it (absolute paths, `..`).
+pub fn session_file(data: &DataDir, rel: &str) -> Result<PathBuf, ApiError> {
+    let p = Path::new(rel);
+    let plain = p.components().all(|c| matches!(c, Component::Normal(_)));
+    if !plain || rel.is_empty() {
+        return Err(ApiError::internal(format!("catalog path {rel:?} is not inside the data directory")));
+    }
+    Ok(data.resolve(rel))
+}
+
+/// Everything exported about one session.
+struct Item {
+    summary: SessionSummary,
+    streams: Vec<StreamStats>,
+    devices: Vec<SessionDevice>,
+    calibrations: Vec<Calibration>,
+    annotations: Vec<(i64, String)>,
+    path: PathBuf,
+    bytes: u64,
+}
+
+/// A dataset of sessions as one tar archive (see the module docs for the layout).
+#[utoipa::path(get, path = "/api/v1/datasets", tag = "datasets", params(DatasetQuery),
+    responses((status = 200, description = "A tar archive", content_type = "application/x-tar", body = Vec<u8>)))]
+pub async fn download(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<DatasetQuery>,
+) -> Result<Response, ApiError> {
+    let format = q.format.unwrap_or(DatasetFormat::Mcap);
+    let mut query = session_query(q.scenario.as_ref(), q.subject.as_ref(), q.label.as_ref())?;
+    let wanted_state: Option<SessionState> = q.state.map(|s| match s {
+        FinishedState::Complete => SessionState::Complete,
+        FinishedState::Interrupted => SessionState::Interrupted,
+        FinishedState::Failed => SessionState::Failed,
+    });
+    query.state = wanted_state;
+    query.limit = Some(MAX_SESSIONS + 1);
+    let data = state.data().clone();
+    let (items, scenarios, subjects) = state
+        .db(move |c| {
+            let mut found = c.query_sessions(&query)?;
+            found.retain(|s| match wanted_state {
+                Some(st) => s.session.state == st,
+                None => matches!(s.session.state, SessionState::Complete | SessionState::Interrupted),
+            });
+            if found.len() > MAX_SESSIONS as usize {
+                return Err(ApiError::unprocessable(format!(
+                    "the query matches more than {MAX_SESSIONS} sessions; narrow it"
+                )));
+            }
+            if found.is_empty() {
+                return Err(ApiError::not_found("no finished session matches the query"));
+            }
+            found.reverse(); // oldest first
+            let mut items = Vec::new();
+            let mut scenarios = BTreeMap::new();
+            let mut subjects = BTreeMap::new();
+            for s in found {
+                let id = s.session.id.clone();
+                let path = session_file(&data, &s.session.mcap_path)?;
+                let bytes = std::fs::metadata(&path)
+                    .map_err(|e| ApiError::not_found(format!("the file of session {id} is missing: {e}")))?
+                    .len();
+                if !scenarios.contains_key(&s.session.scenario) {
+                    let sc = c.scenario_by_name(&s.session.scenario)?;
+                    scenarios.insert(s.session.scenario.clone(), sc);
+                }
+                if !subjects.contains_key(&s.session.subject) {
+                    let su = c.subject_by_code(&s.session.subject)?;
+                    subjects.insert(s.session.subject.clone(), su);
+                }
+                items.push(Item {
+                    streams: c.session_streams(&id)?,
+                    devices: c.session_devices(&id)?,
+                    calibrations: c.session_calibrations(&id)?,
+                    annotations: c.annotations(&id)?.into_iter().map(|a| (a.time_ns, a.label)).collect(),
+                    summary: s,
+                    path,
+                    bytes,
+                });
+            }
+            Ok((items, scenarios, subjects))
+        })
+        .await?;
+    let (tx, mut rx) = mpsc::channel::<Result<Bytes, std::io::Error>>(8);
+    let exports = state.data().root().join("exports");
+    let name =
+        format!("graspdb-dataset-{}.tar", if format == DatasetFormat::Mcap { "mcap" } else { "bids-motion" });
+    std::thread::Builder::new()
+        .name("dataset".into())
+        .spawn(move || {
+            let out = ChannelWriter { tx: tx.clone(), buf: Vec::with_capacity(CHUNK) };
+            if let Err(e) = write_archive(out, format, &items, &scenarios, &subjects, &exports) {
+                if e.kind() == std::io::ErrorKind::BrokenPipe {
+                    tracing::info!("dataset download abandoned by the client");
+                } else {
+                    tracing::error!(
+                        "dataset archive failed mid-stream (the client gets a truncated tar): {e}"
+                    );
+                    let _ = tx.blocking_send(Err(e));
+                }
+            }
+        })
+        .map_err(|e| ApiError::internal(format!("cannot start the dataset writer: {e}")))?;
+    let stream = futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx));
+    let mut r = Response::new(Body::from_stream(stream));
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/x-tar"));
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{name}\"")) {
+        r.headers_mut().insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok(r)
+}
+
+/// `Write` into the response body: 64 KiB pieces into a bounded channel (back-pressure:
+/// the writer thread waits for the client).
+struct ChannelWriter {
+    tx: mpsc::Sender<Result<Bytes, std::io::Error>>,
+    buf: Vec<u8>,
+}
+
+impl ChannelWriter {
+    fn send(&mut self) -> std::io::Result<()> {
+        if self.buf.is_empty() {
+            return Ok(());
+        }
+        let piece = Bytes::from(std::mem::replace(&mut self.buf, Vec::with_capacity(CHUNK)));
+        self.tx.blocking_send(Ok(piece)).map_err(|_| std::io::Error::from(std::io::ErrorKind::BrokenPipe))
+    }
+}
+
+impl Write for ChannelWriter {
+    fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
+        let room = CHUNK - self.buf.len();
+        let n = room.min(data.len());
+        self.buf.extend_from_slice(&data[..n]);
+        if self.buf.len() >= CHUNK {
+            self.send()?;
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.send()
+    }
+}
+
+/// A spool directory removed when dropped.
+struct Spool(PathBuf);
+
+impl Drop for Spool {
+    fn drop(&mut self) {
+        if let Err(e) = std::fs::remove_dir_all(&self.0) {
+            tracing::warn!("cannot remove the spool {}: {e}", self.0.display());
+        }
+    }
+}
+
+fn header(size: u64) -> tar::Header {
+    let mut h = tar::Header::new_gnu();
+    h.set_size(size);
+    h.set_mode(0o644);
+    h.set_entry_type(tar::EntryType::Regular);
+    let now =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    h.set_mtime(now);
+    h
+}
+
+fn append_bytes<W: Write>(b: &mut tar::Builder<W>, name: &str, data: &[u8]) -> std::io::Result<()> {
+    b.append_data(&mut header(data.len() as u64), name, data)
+}
+
+fn append_file<W: Write>(b: &mut tar::Builder<W>, name: &str, path: &Path, size: u64) -> std::io::Result<()> {
+    let file = std::fs::File::open(path)?;
+    // Exactly `size` bytes: a file that grew since would otherwise corrupt the archive.
+    let reader = std::io::Read::take(file, size);
+    b.append_data(&mut header(size), name, reader)
+}
+
+/// One CSV field (RFC 4180 quoting).
+fn csv(field: &str) -> String {
+    if field.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", field.replace('"', "\"\""))
+    } else {
+        field.to_string()
+    }
+}
+
+fn sessions_csv(items: &[Item]) -> String {
+    let mut s = String::from(
+        "id,scenario,subject,state,started_ns,stopped_ns,duration_secs,messages,bytes,sha256,labels\n",
+    );
+    for it in items {
+        let x = &it.summary.session;
+        let labels: Vec<String> = x.labels.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let duration =
+            x.stopped_ns.map(|t| format!("{:.3}", (t - x.started_ns) as f64 / 1e9)).unwrap_or_default();
+        let row = [
+            x.id.clone(),
+            x.scenario.clone(),
+            x.subject.clone(),
+            x.state.as_str().to_string(),
+            x.started_ns.to_string(),
+            x.stopped_ns.map(|v| v.to_string()).unwrap_or_default(),
+            duration,
+            it.summary.messages.to_string(),
+            x.bytes.to_string(),
+            x.sha256.clone().unwrap_or_default(),
+            labels.join(";"),
+        ];
+        s.push_str(&row.iter().map(|f| csv(f)).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    s
+}
+
+fn write_archive<W: Write>(
+    out: W,
+    format: DatasetFormat,
+    items: &[Item],
+    scenarios: &BTreeMap<String, crate::catalog::Scenario>,
+    subjects: &BTreeMap<String, crate::catalog::Subject>,
+    exports: &Path,
+) -> std::io::Result<()> {
+    let mut files: Vec<Value> = Vec::new();
+    let mut spooled: Vec<bids::SpooledFile> = Vec::new();
+    let mut notes: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    let _spool;
+    match format {
+        DatasetFormat::Mcap => {
+            for it in items {
+                let x = &it.summary.session;
+                files.push(json!({ "path": format!("mcap/{}.mcap", x.id), "session": x.id, "bytes": it.bytes, "sha256": x.sha256 }));
+            }
+        }
+        DatasetFormat::BidsMotion => {
+            let dir = exports.join(format!("spool-{}", uuid::Uuid::now_v7()));
+            std::fs::create_dir_all(&dir)?;
+            _spool = Spool(dir.clone());
+            for it in items {
+                let x = &it.summary.session;
+                let task = scenarios.get(&x.scenario).map_or("", |s| s.task.as_str());
+                let info = bids::SessionInfo {
+                    id: &x.id,
+                    subject: &x.subject,
+                    scenario: &x.scenario,
+                    task_description: task,
+                    devices: &it.devices,
+                    annotations: &it.annotations,
+                };
+                let (made, n) =
+                    bids::convert_session(&it.path, &dir, &info).map_err(std::io::Error::other)?;
+                if !n.is_empty() {
+                    notes.insert(x.id.clone(), n);
+                }
+                for f in &made {
+                    files.push(
+                        json!({ "path": f.name, "session": x.id, "bytes": f.bytes, "sha256": f.sha256 }),
+                    );
+                }
+                spooled.extend(made);
+            }
+        }
+    }
+    let csv_text = sessions_csv(items);
+    let manifest = manifest(format, items, scenarios, subjects, &files, &notes);
+    let mut b = tar::Builder::new(out);
+    append_bytes(&mut b, "manifest.json", manifest.as_bytes())?;
+    append_bytes(&mut b, "sessions.csv", csv_text.as_bytes())?;
+    match format {
+        DatasetFormat::Mcap => {
+            for it in items {
+                append_file(&mut b, &format!("mcap/{}.mcap", it.summary.session.id), &it.path, it.bytes)?;
+            }
+        }
+        DatasetFormat::BidsMotion => {
+            let description = json!({
+                "Name": "graspdb export",
+                "BIDSVersion": "1.10.0",
+                "DatasetType": "raw",
+                "GeneratedBy": [{ "Name": "graspdb", "Version": env!("CARGO_PKG_VERSION") }],
+            });
+            append_bytes(
+                &mut b,
+                "dataset_description.json",
+                serde_json::to_string_pretty(&description)?.as_bytes(),
+            )?;
+            let mut participants = String::from("participant_id\n");
+            let codes: BTreeSet<String> =
+                items.iter().map(|i| bids::label(&i.summary.session.subject)).collect();
+            for c in codes {
+                participants.push_str(&format!("sub-{c}\n"));
+            }
+            append_bytes(&mut b, "participants.tsv", participants.as_bytes())?;
+            append_bytes(&mut b, ".bidsignore", b"manifest.json\nsessions.csv\n")?;
+            for f in &spooled {
+                append_file(&mut b, &f.name, &f.path, f.bytes)?;
+            }
+        }
+    }
+    let mut out = b.into_inner()?;
+    out.flush()
+}
+
+fn manifest(
+    format: DatasetFormat,
+    items: &[Item],
+    scenarios: &BTreeMap<String, crate::catalog::Scenario>,
+    subjects: &BTreeMap<String, crate::catalog::Subject>,
+    files: &[Value],
+    notes: &BTreeMap<String, Vec<String>>,
+) -> String {
+    let mut labels: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
+    let mut devices: BTreeMap<&str, Value> = BTreeMap::new();
+    let mut calibrations: BTreeMap<i64, Value> = BTreeMap::new();
+    let sessions: Vec<Value> = items
+        .iter()
+        .map(|it| {
+            let x = &it.summary.session;
+            for (k, v) in &x.labels {
+                labels.entry(k).or_default().insert(v);
+            }
+            for d in &it.devices {
+                devices.insert(&d.name, json!({ "name": d.name, "kind": d.kind, "model": d.model, "serial": d.serial }));
+            }
+            for c in &it.calibrations {
+                calibrations.insert(c.id, serde_json::to_value(c).unwrap_or(Value::Null));
+            }
+            json!({
+                "id": x.id,
+                "scenario": x.scenario,
+                "subject": x.subject,
+                "state": x.state.as_str(),
+                "labels": x.labels,
+                "started_ns": x.started_ns,
+                "stopped_ns": x.stopped_ns,
+                "bytes": it.bytes,
+                "sha256": x.sha256,
+                "messages": it.summary.messages,
+                "streams": it.streams,
+                "devices": it.devices,
+                "calibrations": it.calibrations.iter().map(|c| c.id).collect::<Vec<_>>(),
+                "annotations": it.annotations.iter().map(|(t, l)| json!({"time_ns": t, "label": l})).collect::<Vec<_>>(),
+                "notes": notes.get(&x.id),
+            })
+        })
+        .collect();
+    let m = json!({
+        "graspdb_version": env!("CARGO_PKG_VERSION"),
+        "format": if format == DatasetFormat::Mcap { "mcap" } else { "bids-motion" },
+        "created_ns": crate::catalog::now_ns(),
+        "sessions": sessions,
+        "scenarios": scenarios.values().collect::<Vec<_>>(),
+        "subjects": subjects.values().collect::<Vec<_>>(),
+        "labels": labels,
+        "devices": devices.into_values().collect::<Vec<_>>(),
+        "calibrations": calibrations.into_values().collect::<Vec<_>>(),
+        "files": files,
+    });
+    serde_json::to_string_pretty(&m).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_stay_inside_and_csv_quotes() {
+        let d = DataDir::create(std::env::temp_dir().join("graspdb-ds-test")).unwrap();
+        assert!(session_file(&d, "sessions/2026/01/x.mcap").is_ok());
+        for bad in ["/etc/passwd", "../x.mcap", "sessions/../../x", ""] {
+            assert!(session_file(&d, bad).is_err(), "{bad}");
+        }
+        assert_eq!(csv("a,b"), "\"a,b\"");
+        assert_eq!(csv("say \"hi\""), "\"say \"\"hi\"\"\"");
+        assert_eq!(csv("plain"), "plain");
+    }
+}

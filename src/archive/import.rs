@@ -1,0 +1,401 @@
+//! Writing an external trajectory (CSV) as an archived session: the same MCAP layout as a
+//! recording (`/<device>/tf` TFMessage in the `tracker` frame, `session` and `device.<name>`
+//! metadata, ros2 profile, zstd chunks) plus the catalog rows of a complete session.
+//!
+//! CSV: a header line `t_s,<role>_x,<role>_y,<role>_z[,<role>_qw,<role>_qx,<role>_qy,<role>_qz]...`
+//! for any of the roles thumb, index, middle, ring, little, wrist, object; metres and seconds;
+//! empty lines and lines starting with `#` are ignored.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use crate::catalog::{Catalog, CatalogError, NewSession, SessionState, StreamStats};
+use crate::encoding::{
+    CdrWriter, Header, MessageType, TfMessage, TransformStamped, MESSAGE_ENCODING, SCHEMA_ENCODING,
+};
+use crate::paths::DataDir;
+use crate::recognition::trajectory::{Trajectory, FINGERTIP_ROLES, OBJECT_ROLE, WRIST_ROLE};
+
+/// The device name of imported tracker data.
+pub const IMPORT_DEVICE: &str = "tracker";
+/// Parent frame of the transforms (as the Liberty writes them).
+pub const TRACKER_FRAME: &str = "tracker";
+
+/// Errors of an import.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{path} line {line}: {message}")]
+    Csv { path: String, line: usize, message: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error("MCAP write to {path} failed: {source}")]
+    Mcap { path: String, source: mcap::McapError },
+    #[error(transparent)]
+    Catalog(#[from] CatalogError),
+}
+
+/// A parsed trajectory CSV.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrajectoryCsv {
+    pub t_s: Vec<f64>,
+    pub positions: BTreeMap<String, Vec<[f64; 3]>>,
+    /// Orientation w, x, y, z per role (only the roles with `_qw.._qz` columns).
+    pub quaternions: BTreeMap<String, Vec<[f64; 4]>>,
+}
+
+impl TrajectoryCsv {
+    pub fn to_trajectory(&self, object: Option<[f64; 3]>) -> Trajectory {
+        Trajectory { t_s: self.t_s.clone(), roles: self.positions.clone(), object }
+    }
+}
+
+fn known_role(r: &str) -> bool {
+    FINGERTIP_ROLES.contains(&r) || r == WRIST_ROLE || r == OBJECT_ROLE
+}
+
+/// Parses trajectory CSV text (see the module docs); `path` only names the file in errors.
+pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
+    let err = |line: usize, message: String| ImportError::Csv { path: path.to_string(), line, message };
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    let Some((hline, header)) = lines.next() else {
+        return Err(err(1, "empty file: expected a header line starting with t_s".into()));
+    };
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols.first() != Some(&"t_s") {
+        return Err(err(
+            hline,
+            format!("the first column must be t_s, found {:?}", cols.first().unwrap_or(&"")),
+        ));
+    }
+    // column -> (role, slot): slot 0..3 position x,y,z; 3..7 quaternion w,x,y,z
+    let mut map: Vec<(String, usize)> = Vec::with_capacity(cols.len());
+    let mut seen: BTreeMap<String, [bool; 7]> = BTreeMap::new();
+    for c in &cols[1..] {
+        let Some((role, axis)) = c.rsplit_once('_') else {
+            return Err(err(hline, format!("column {c:?} is not <role>_<x|y|z|qw|qx|qy|qz>")));
+        };
+        if !known_role(role) {
+            return Err(err(
+                hline,
+                format!(
+                    "column {c:?}: unknown role {role:?} (thumb, index, middle, ring, little, wrist, object)"
+                ),
+            ));
+        }
+        let slot = match axis {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            "qw" => 3,
+            "qx" => 4,
+            "qy" => 5,
+            "qz" => 6,
+            _ => {
+                return Err(err(
+                    hline,
+                    format!("column {c:?}: unknown axis {axis:?} (x, y, z, qw, qx, qy, qz)"),
+                ))
+            }
+        };
+        let s = seen.entry(role.to_string()).or_default();
+        if s[slot] {
+            return Err(err(hline, format!("column {c:?} appears twice")));
+        }
+        s[slot] = true;
+        map.push((role.to_string(), slot));
+    }
+    let mut out = TrajectoryCsv::default();
+    let mut has_quat = BTreeMap::new();
+    for (role, s) in &seen {
+        if !(s[0] && s[1] && s[2]) {
+            return Err(err(hline, format!("role {role:?} needs all of {role}_x, {role}_y, {role}_z")));
+        }
+        let q = s[3..].iter().filter(|b| **b).count();
+        if q != 0 && q != 4 {
+            return Err(err(hline, format!("role {role:?} needs all four of _qw, _qx, _qy, _qz or none")));
+        }
+        out.positions.insert(role.clone(), Vec::new());
+        if q == 4 {
+            out.quaternions.insert(role.clone(), Vec::new());
+        }
+        has_quat.insert(role.clone(), q == 4);
+    }
+    if out.positions.is_empty() {
+        return Err(err(hline, "no position column (<role>_x, _y, _z)".into()));
+    }
+    for (line, l) in lines {
+        let fields: Vec<&str> = l.split(',').map(str::trim).collect();
+        if fields.len() != cols.len() {
+            return Err(err(line, format!("{} fields, the header has {}", fields.len(), cols.len())));
+        }
+        let mut vals = Vec::with_capacity(fields.len());
+        for (i, f) in fields.iter().enumerate() {
+            let v: f64 =
+                f.parse().map_err(|_| err(line, format!("column {}: {f:?} is not a number", cols[i])))?;
+            if !v.is_finite() {
+                return Err(err(line, format!("column {}: {f:?} is not finite", cols[i])));
+            }
+            vals.push(v);
+        }
+        let t = vals[0];
+        if out.t_s.last().is_some_and(|&p| t <= p) {
+            return Err(err(
+                line,
+                format!("t_s {t} does not increase (previous {})", out.t_s.last().copied().unwrap_or(0.0)),
+            ));
+        }
+        out.t_s.push(t);
+        let mut pos: BTreeMap<&str, [f64; 3]> = BTreeMap::new();
+        let mut quat: BTreeMap<&str, [f64; 4]> = BTreeMap::new();
+        for ((role, slot), v) in map.iter().zip(&vals[1..]) {
+            if *slot < 3 {
+                pos.entry(role).or_insert([0.0; 3])[*slot] = *v;
+            } else {
+                quat.entry(role).or_insert([0.0; 4])[*slot - 3] = *v;
+            }
+        }
+        for (role, p) in pos {
+            if let Some(v) = out.positions.get_mut(role) {
+                v.push(p);
+            }
+        }
+        for (role, q) in quat {
+            let n = (q.iter().map(|c| c * c).sum::<f64>()).sqrt();
+            if n < 1e-9 {
+                return Err(err(line, format!("role {role:?}: zero quaternion")));
+            }
+            if let Some(v) = out.quaternions.get_mut(role) {
+                v.push([q[0] / n, q[1] / n, q[2] / n, q[3] / n]);
+            }
+        }
+    }
+    if out.t_s.len() < 2 {
+        return Err(err(hline, "fewer than two samples".into()));
+    }
+    Ok(out)
+}
+
+/// What to import.
+#[derive(Debug, Clone)]
+pub struct ImportRequest<'a> {
+    pub file: &'a Path,
+    pub scenario: &'a str,
+    pub subject: &'a str,
+    pub labels: BTreeMap<String, String>,
+    /// Fixed object position (metres) when the CSV has no object columns.
+    pub object: Option<[f64; 3]>,
+}
+
+/// An imported session.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ImportReport {
+    pub session: String,
+    pub file: PathBuf,
+    pub samples: usize,
+    pub roles: Vec<String>,
+    pub sha256: String,
+    pub source_sha256: String,
+}
+
+/// Reads the CSV and writes the session (MCAP + catalog rows, state complete).
+pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<ImportReport, ImportError> {
+    let src = req.file.display().to_string();
+    let io = |path: &Path| {
+        let p = path.display().to_string();
+        move |source| ImportError::Io { path: p, source }
+    };
+    let text = std::fs::read_to_string(req.file).map_err(io(req.file))?;
+    let source_sha256 = super::sha256_file(req.file).map_err(io(req.file))?;
+    let csv = parse_csv(&text, &src)?;
+    if !csv.positions.contains_key(OBJECT_ROLE) && req.object.is_none() {
+        return Err(ImportError::Invalid(format!(
+            "{src}: no object position: add object_x/_y/_z columns or give --object x,y,z"
+        )));
+    }
+    if !csv.positions.keys().any(|r| r != OBJECT_ROLE) {
+        return Err(ImportError::Invalid(format!(
+            "{src}: no hand role (thumb, index, middle, ring, little, wrist)"
+        )));
+    }
+    if let Some(o) = req.object {
+        if !o.iter().all(|v| v.is_finite()) {
+            return Err(ImportError::Invalid("--object must be finite".into()));
+        }
+    }
+    let catalog = Catalog::open(&data.catalog())?;
+    let scenario = catalog.ensure_scenario(req.scenario)?;
+    let subject = catalog.ensure_subject(req.subject)?;
+    let started_ns = u64::try_from(crate::catalog::now_ns()).unwrap_or(0);
+    let id = uuid::Uuid::now_v7().to_string();
+    let rel = DataDir::session_rel_path(&id, started_ns);
+    let path = data.root().join(&rel);
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(io(parent))?;
+    }
+    let mut session_meta = BTreeMap::from([
+        ("session_id".to_string(), id.clone()),
+        ("scenario".to_string(), req.scenario.to_string()),
+        ("subject".to_string(), req.subject.to_string()),
+        ("started_ns".to_string(), started_ns.to_string()),
+        ("graspdb_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+        ("labels".to_string(), serde_json::to_string(&req.labels).unwrap_or_default()),
+        ("source".to_string(), "import".to_string()),
+    ]);
+    for (k, v) in &req.labels {
+        session_meta.insert(format!("label.{k}"), v.clone());
+    }
+    if let Some(o) = req.object {
+        session_meta.insert("object".to_string(), serde_json::json!(o).to_string());
+    }
+    let roles: Vec<String> = csv.positions.keys().cloned().collect();
+    let spec = serde_json::json!({
+        "imported_from": src,
+        "source_sha256": source_sha256,
+        "roles": roles,
+        "units": "m",
+        "samples": csv.t_s.len(),
+        "object": req.object,
+    });
+    let device_meta = BTreeMap::from([
+        ("name".to_string(), IMPORT_DEVICE.to_string()),
+        ("kind".to_string(), "import".to_string()),
+        ("model".to_string(), "imported trajectory".to_string()),
+        ("serial".to_string(), String::new()),
+        ("imported_from".to_string(), src.clone()),
+        ("sha256".to_string(), source_sha256.clone()),
+        ("spec".to_string(), spec.to_string()),
+    ]);
+    catalog.create_session(&NewSession {
+        id: &id,
+        scenario_id: scenario.id,
+        subject_id: subject.id,
+        labels: &req.labels,
+        started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
+        mcap_path: &rel.to_string_lossy(),
+    })?;
+    let stats = match write_mcap(&path, &csv, started_ns, &session_meta, &device_meta) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = catalog.fail_session(&id, crate::catalog::now_ns(), &e.to_string());
+            return Err(e);
+        }
+    };
+    let bytes = std::fs::metadata(&path).map(|m| m.len()).map_err(io(&path))?;
+    let sha256 = super::sha256_file(&path).map_err(io(&path))?;
+    let stopped_ns = i64::try_from(stats.last_log_ns.unwrap_or(started_ns)).unwrap_or(i64::MAX);
+    let mut catalog = catalog;
+    catalog.finish_session(&id, SessionState::Complete, stopped_ns, bytes, &sha256, &[stats], None)?;
+    Ok(ImportReport { session: id, file: path, samples: csv.t_s.len(), roles, sha256, source_sha256 })
+}
+
+fn write_mcap(
+    path: &Path,
+    csv: &TrajectoryCsv,
+    started_ns: u64,
+    session_meta: &BTreeMap<String, String>,
+    device_meta: &BTreeMap<String, String>,
+) -> Result<StreamStats, ImportError> {
+    let shown = path.display().to_string();
+    let mcap_err = |source| ImportError::Mcap { path: shown.clone(), source };
+    let file = File::create_new(path).map_err(|source| ImportError::Io { path: shown.clone(), source })?;
+    let mut writer = mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(concat!("graspdb ", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(1 << 20))
+        .create(BufWriter::with_capacity(1 << 16, file))
+        .map_err(mcap_err)?;
+    let ty = MessageType::TfMessage;
+    let schema =
+        writer.add_schema(ty.name(), SCHEMA_ENCODING, ty.schema_text().as_bytes()).map_err(mcap_err)?;
+    let topic = format!("/{IMPORT_DEVICE}/tf");
+    let meta = BTreeMap::from([("device".to_string(), IMPORT_DEVICE.to_string())]);
+    let channel = writer.add_channel(schema, &topic, MESSAGE_ENCODING, &meta).map_err(mcap_err)?;
+    for (name, m) in [("session", session_meta), (format!("device.{IMPORT_DEVICE}").as_str(), device_meta)] {
+        writer
+            .write_metadata(&mcap::records::Metadata { name: name.to_string(), metadata: m.clone() })
+            .map_err(mcap_err)?;
+    }
+    let t0 = csv.t_s.first().copied().unwrap_or(0.0);
+    let mut stats = StreamStats {
+        topic: topic.clone(),
+        device: IMPORT_DEVICE.to_string(),
+        message_type: ty.name().to_string(),
+        ..StreamStats::default()
+    };
+    let mut cdr = CdrWriter::with_capacity(1024);
+    for (i, t) in csv.t_s.iter().enumerate() {
+        let stamp = started_ns.saturating_add(((t - t0) * 1e9).round().max(0.0) as u64);
+        let transforms = csv
+            .positions
+            .iter()
+            .filter_map(|(role, v)| {
+                let p = v.get(i)?;
+                let q =
+                    csv.quaternions.get(role).and_then(|q| q.get(i)).copied().unwrap_or([1.0, 0.0, 0.0, 0.0]);
+                Some(TransformStamped {
+                    header: Header::new(stamp, TRACKER_FRAME),
+                    child_frame_id: role.clone(),
+                    translation_m: *p,
+                    rotation_xyzw: [q[1], q[2], q[3], q[0]],
+                })
+            })
+            .collect();
+        cdr.reset();
+        TfMessage { transforms }.encode(&mut cdr);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: u32::try_from(i + 1).unwrap_or(u32::MAX),
+            log_time: stamp,
+            publish_time: stamp,
+        };
+        writer.write_to_known_channel(&header, cdr.as_bytes()).map_err(mcap_err)?;
+        stats.messages += 1;
+        stats.bytes += cdr.as_bytes().len() as u64;
+        stats.first_log_ns.get_or_insert(stamp);
+        stats.last_log_ns = Some(stamp);
+    }
+    writer.finish().map_err(mcap_err)?;
+    let mut inner = writer.into_inner();
+    use std::io::Write;
+    inner.flush().map_err(|source| ImportError::Io { path: shown.clone(), source })?;
+    inner.get_ref().sync_all().map_err(|source| ImportError::Io { path: shown.clone(), source })?;
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_errors_name_the_line() {
+        let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,1,x,0\n", "f.csv").err();
+        assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+        let e = parse_csv("t_s,index_x,index_y\n0,0,0\n", "f.csv").err();
+        assert!(matches!(e, Some(ImportError::Csv { line: 1, .. })), "{e:?}");
+        let e = parse_csv("t_s,foot_x,foot_y,foot_z\n", "f.csv").err();
+        assert!(matches!(e, Some(ImportError::Csv { line: 1, .. })), "{e:?}");
+        let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0,1,1,1\n", "f.csv").err();
+        assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+        let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,1,1\n", "f.csv").err();
+        assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+    }
+
+    #[test]
+    fn csv_parses_positions_and_quaternions() {
+        let text = "# comment\nt_s,index_x,index_y,index_z,index_qw,index_qx,index_qy,index_qz\n0,1,2,3,2,0,0,0\n0.5,4,5,6,1,0,0,0\n";
+        let c = parse_csv(text, "f.csv").ok();
+        let c = c.as_ref();
+        assert_eq!(c.map(|c| c.t_s.clone()), Some(vec![0.0, 0.5]));
+        assert_eq!(c.map(|c| c.positions["index"][1]), Some([4.0, 5.0, 6.0]));
+        assert_eq!(c.map(|c| c.quaternions["index"][0]), Some([1.0, 0.0, 0.0, 0.0]));
+    }
+}

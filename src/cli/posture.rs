@@ -1,0 +1,926 @@
+//! `graspdb train posture|skin`, `eval posture|skin|idsc|keypoints`, `recognize posture`.
+//!
+//! Models live in the catalog: kind `skin` (a [`GaussianSkinModel`]) and kind `posture`
+//! (a [`PostureModel`] plus how its images were turned into masks).
+//!
+//! Image inputs of `train posture` / `eval posture`:
+//! * `--images DIR`: one sub-folder per class (PNG, JPEG, BMP, GIF, PBM/PGM/PPM). Colour images
+//!   go through a skin model (`--skin-model ID`, or the newest `skin` model); with `--silhouette`
+//!   the images are masks already (or a dark hand on a light background: `--foreground dark`),
+//!   thresholded at `--threshold`;
+//! * `--silhouettes-pbm DIR`: the hand-silhouette data set folder as it ships
+//!   (`derived/{train_9724,test_667}_images_64x64.pbm` + label files), split `--split train|test`
+//!   (default: train for `train`, test for `eval`), optionally `--per-class N` first images of
+//!   each class.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+
+use super::Output;
+use crate::archive::read_messages;
+use crate::catalog::Catalog;
+use crate::datasets::images::{self, Foreground, ImageSet};
+use crate::datasets::{silhouettes, skin_uci};
+use crate::encoding::CompressedImage;
+use crate::paths::DataDir;
+use crate::recognition::keypoints::{self, body, Gallery, KeypointParams};
+use crate::recognition::posture::classify::TrainingSummary;
+use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
+use crate::recognition::posture::eval::{
+    classification_report, evaluate_skin, BinaryMetrics, ClassificationReport,
+};
+use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
+use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams, RgbImage};
+use crate::recognition::posture::{PostureModel, PostureParams};
+
+/// Catalog kind of skin models.
+pub const SKIN_KIND: &str = "skin";
+/// Catalog kind of posture models.
+pub const POSTURE_KIND: &str = "posture";
+/// ROS type of camera frames.
+pub const IMAGE_TYPE: &str = "sensor_msgs/msg/CompressedImage";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FgArg {
+    /// Bright shape on a dark background (masks, Kimia, MPEG-7).
+    Light,
+    /// Dark shape on a light background.
+    Dark,
+}
+
+impl From<FgArg> for Foreground {
+    fn from(f: FgArg) -> Self {
+        match f {
+            FgArg::Light => Foreground::Light,
+            FgArg::Dark => Foreground::Dark,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SplitArg {
+    Train,
+    Test,
+}
+
+/// Where the labelled images come from (shared by `train posture` and `eval posture`).
+#[derive(Debug, Args)]
+pub struct ImageSource {
+    /// Folder with one sub-folder per class.
+    #[arg(long, conflicts_with = "silhouettes_pbm")]
+    pub images: Option<PathBuf>,
+    /// The hand-silhouette data set folder (PBM records + label files).
+    #[arg(long)]
+    pub silhouettes_pbm: Option<PathBuf>,
+    /// Split of `--silhouettes-pbm` (default: train for training, test for evaluation).
+    #[arg(long, value_enum)]
+    pub split: Option<SplitArg>,
+    /// Use at most N images per class (the first N in file order).
+    #[arg(long)]
+    pub per_class: Option<usize>,
+    /// The images are silhouettes (masks), not colour frames.
+    #[arg(long)]
+    pub silhouette: bool,
+    /// Luma threshold of silhouettes.
+    #[arg(long, default_value_t = 127)]
+    pub threshold: u8,
+    /// Which side of the threshold is the hand.
+    #[arg(long, value_enum, default_value = "light")]
+    pub foreground: FgArg,
+    /// Skin model for colour images (default: the newest `skin` model in the catalog).
+    #[arg(long)]
+    pub skin_model: Option<i64>,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub source: ImageSource,
+    /// Model name in the catalog.
+    #[arg(long, default_value = "posture")]
+    pub name: String,
+    /// Orientation bins (0–180°).
+    #[arg(long)]
+    pub orientation_bins: Option<usize>,
+    /// Minimum samples per orientation bin (bins borrow from neighbours below this).
+    #[arg(long)]
+    pub min_per_bin: Option<usize>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct SkinTrainArgs {
+    /// UCI-style pixel file (`B G R label` rows, label 1 skin, 2 non-skin).
+    #[arg(long, conflicts_with = "masks", required_unless_present = "masks")]
+    pub pixels: Option<PathBuf>,
+    /// Folder of image + mask pairs: `<name>.<ext>` and `<name>_mask.<ext>` (mask: white = skin).
+    #[arg(long)]
+    pub masks: Option<PathBuf>,
+    /// Prior probability of skin in the MAP decision.
+    #[arg(long, default_value_t = 0.5)]
+    pub prior: f64,
+    #[arg(long, default_value = "skin")]
+    pub name: String,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Posture model id.
+    #[arg(long)]
+    pub model: i64,
+    #[command(flatten)]
+    pub source: ImageSource,
+}
+
+#[derive(Debug, Args)]
+pub struct SkinEvalArgs {
+    /// UCI-style pixel file (default: the UCI file under the shared data folder).
+    #[arg(long)]
+    pub pixels: Option<PathBuf>,
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 0.7)]
+    pub train_fraction: f64,
+    #[arg(long, default_value_t = 0.5)]
+    pub prior: f64,
+    /// Bins per axis of the histogram model.
+    #[arg(long, default_value_t = 32)]
+    pub bins: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct IdscEvalArgs {
+    /// Shape folder: one sub-folder per class, or flat `<class>-<n>.<ext>` / `<class>_<n>.<ext>` files.
+    #[arg(long)]
+    pub retrieval: PathBuf,
+    /// Also match mirrored shapes.
+    #[arg(long)]
+    pub mirror: bool,
+    #[arg(long, default_value_t = 127)]
+    pub threshold: u8,
+    #[arg(long, value_enum, default_value = "light")]
+    pub foreground: FgArg,
+    /// Worker threads of the distance matrix (default: available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+pub struct KeypointsEvalArgs {
+    /// Detection radius, pixels.
+    #[arg(long, default_value_t = 10.0)]
+    pub radius: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Training (gallery) bodies, arms-down family.
+    #[arg(long, default_value_t = 150)]
+    pub train: usize,
+    /// Test bodies per family.
+    #[arg(long, default_value_t = 100)]
+    pub test: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct RecognizeArgs {
+    /// Session id.
+    pub session: String,
+    /// Posture model id.
+    #[arg(long)]
+    pub model: i64,
+    /// Skin model id (default: the one the posture model was trained with, else the newest).
+    #[arg(long)]
+    pub skin_model: Option<i64>,
+    /// Classify every N-th frame of each camera topic.
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// Camera topics (default: every `sensor_msgs/msg/CompressedImage` stream of the session).
+    #[arg(long)]
+    pub topic: Vec<String>,
+    /// Write an overlay PNG for each classified frame into this folder.
+    #[arg(long)]
+    pub overlay_dir: Option<PathBuf>,
+}
+
+// ---------------------------------------------------------------------------------------------
+// models in the catalog
+
+/// How a posture model turns images into masks (stored with the model).
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct InputMode {
+    pub silhouette: bool,
+    pub threshold: u8,
+    pub foreground: FgArg,
+    pub skin_model: Option<i64>,
+}
+
+/// The stored posture model.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct StoredPosture {
+    pub input: InputMode,
+    pub model: PostureModel,
+}
+
+fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, GaussianSkinModel)> {
+    let id = match id {
+        Some(id) => id,
+        None => catalog.list_models(Some(SKIN_KIND))?.first().map(|m| m.id).context(
+            "no skin model in the catalog: train one with `graspdb train skin` or pass --silhouette",
+        )?,
+    };
+    let row = catalog.model_of_kind(id, SKIN_KIND)?;
+    let m = serde_json::from_value(row.data).with_context(|| format!("skin model {id} does not parse"))?;
+    Ok((id, m))
+}
+
+fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<StoredPosture> {
+    let row = catalog.model_of_kind(id, POSTURE_KIND)?;
+    serde_json::from_value(row.data).with_context(|| format!("posture model {id} does not parse"))
+}
+
+// ---------------------------------------------------------------------------------------------
+// labelled inputs
+
+/// Labelled masks ready for the classifier (`None` = the image gave no hand).
+struct Inputs {
+    classes: Vec<String>,
+    masks: Vec<Option<Mask>>,
+    labels: Vec<usize>,
+    files: Vec<String>,
+}
+
+fn limit_per_class(labels: &[usize], per_class: Option<usize>) -> Vec<usize> {
+    let mut count: BTreeMap<usize, usize> = BTreeMap::new();
+    (0..labels.len())
+        .filter(|&i| {
+            let c = count.entry(labels[i]).or_default();
+            *c += 1;
+            per_class.is_none_or(|n| *c <= n)
+        })
+        .collect()
+}
+
+fn load_inputs(
+    src: &ImageSource,
+    default_split: SplitArg,
+    skin: Option<&GaussianSkinModel>,
+    params: &PostureParams,
+) -> anyhow::Result<Inputs> {
+    if let Some(dir) = &src.silhouettes_pbm {
+        let d = dir.join("derived");
+        let split = match src.split.unwrap_or(default_split) {
+            SplitArg::Train => {
+                silhouettes::load_split(&d.join("train_9724_images_64x64.pbm"), &d.join("train_labels.txt"))?
+            }
+            SplitArg::Test => {
+                silhouettes::load_split(&d.join("test_667_images_64x64.pbm"), &d.join("test_labels.txt"))?
+            }
+        };
+        let keep = limit_per_class(&split.labels, src.per_class);
+        let classes: Vec<String> = silhouettes::CLASS_NAMES.iter().map(|s| s.to_string()).collect();
+        if split.labels.iter().any(|&l| l >= classes.len()) {
+            bail!("{}: labels outside 0..{}", dir.display(), classes.len());
+        }
+        return Ok(Inputs {
+            classes,
+            masks: keep.iter().map(|&i| Some(split.masks[i].clone())).collect(),
+            labels: keep.iter().map(|&i| split.labels[i]).collect(),
+            files: keep.iter().map(|&i| format!("record {i}")).collect(),
+        });
+    }
+    let Some(dir) = &src.images else { bail!("give --images DIR or --silhouettes-pbm DIR") };
+    if !dir.is_dir() {
+        bail!("{} is not a folder", dir.display());
+    }
+    let set = images::image_folder(dir)?;
+    if set.files.is_empty() {
+        bail!(
+            "{}: no images (expected one sub-folder per class holding PNG/JPEG/BMP/GIF/PBM/PGM files)",
+            dir.display()
+        );
+    }
+    let keep = limit_per_class(&set.labels, src.per_class);
+    let mut masks = Vec::with_capacity(keep.len());
+    for &i in &keep {
+        let f = &set.files[i];
+        let m = if src.silhouette {
+            Some(images::load_mask(f, src.threshold, src.foreground.into())?)
+        } else {
+            let skin = skin.context("colour images need a skin model")?;
+            let rgb = images::load_rgb(f)?;
+            crate::recognition::posture::skin::segment_hand(&rgb, skin, &params.segment).ok().map(|r| r.mask)
+        };
+        masks.push(m);
+    }
+    Ok(Inputs {
+        classes: set.classes.clone(),
+        masks,
+        labels: keep.iter().map(|&i| set.labels[i]).collect(),
+        files: keep.iter().map(|&i| set.files[i].display().to_string()).collect(),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// train
+
+#[derive(Debug, Serialize)]
+struct TrainReport {
+    model: i64,
+    name: String,
+    classes: Vec<String>,
+    images: usize,
+    no_hand: usize,
+    summary: TrainingSummary,
+    seconds: f64,
+}
+
+pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let catalog = Catalog::open(&data.catalog())?;
+    let mut params = PostureParams { seed: a.seed, ..PostureParams::default() };
+    if let Some(b) = a.orientation_bins {
+        params.n_orientation_bins = b;
+    }
+    if let Some(m) = a.min_per_bin {
+        params.min_per_bin = m;
+    }
+    let colour = a.source.images.is_some() && !a.source.silhouette;
+    let skin = if colour { Some(load_skin(&catalog, a.source.skin_model)?) } else { None };
+    let t = std::time::Instant::now();
+    let inputs = load_inputs(&a.source, SplitArg::Train, skin.as_ref().map(|s| &s.1), &params)?;
+    if inputs.classes.len() < 2 {
+        bail!("need at least 2 classes, found {}", inputs.classes.len());
+    }
+    let mut masks = Vec::new();
+    let mut labels = Vec::new();
+    for (m, &l) in inputs.masks.iter().zip(&inputs.labels) {
+        if let Some(m) = m {
+            masks.push(m.clone());
+            labels.push(l);
+        }
+    }
+    let no_hand = inputs.masks.len() - masks.len();
+    if masks.is_empty() {
+        bail!("no hand found in any of the {} images", inputs.masks.len());
+    }
+    let (model, summary) = PostureModel::train(&masks, &labels, inputs.classes.clone(), params.clone())?;
+    let stored = StoredPosture {
+        input: InputMode {
+            silhouette: !colour,
+            threshold: a.source.threshold,
+            foreground: a.source.foreground,
+            skin_model: skin.as_ref().map(|s| s.0),
+        },
+        model,
+    };
+    let source =
+        a.source.images.as_ref().or(a.source.silhouettes_pbm.as_ref()).map(|p| p.display().to_string());
+    let training = serde_json::json!({
+        "source": source,
+        "images": inputs.masks.len(),
+        "no_hand": no_hand,
+        "summary": summary,
+    });
+    let id = catalog.add_model(
+        POSTURE_KIND,
+        &a.name,
+        &serde_json::to_value(&params)?,
+        &serde_json::to_value(&stored)?,
+        &training,
+    )?;
+    let report = TrainReport {
+        model: id,
+        name: a.name.clone(),
+        classes: inputs.classes,
+        images: inputs.masks.len(),
+        no_hand,
+        summary,
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    out.emit(&report, || {
+        format!(
+            "posture model {id} ({}): {} classes {:?}, {} images ({} without a hand, {} duplicates dropped), {:.1} s\n",
+            report.name,
+            report.classes.len(),
+            report.classes,
+            report.images,
+            report.no_hand,
+            report.summary.duplicates_dropped,
+            report.seconds
+        )
+    })
+}
+
+/// Image + mask pairs of a folder: `<name>.<ext>` with `<name>_mask.<ext>` (any image extension).
+pub fn mask_pairs(dir: &Path) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    let stem = |p: &Path| p.file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string();
+    let mut pairs = Vec::new();
+    for m in files.iter().filter(|p| stem(p).ends_with("_mask")) {
+        let base = stem(m).trim_end_matches("_mask").to_string();
+        if let Some(img) = files.iter().find(|p| stem(p) == base) {
+            pairs.push((img.clone(), m.clone()));
+        }
+    }
+    Ok(pairs)
+}
+
+pub fn train_skin(a: &SkinTrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let catalog = Catalog::open(&data.catalog())?;
+    let (pixels, source): (Vec<LabelledPixel>, String) = if let Some(p) = &a.pixels {
+        (skin_uci::load(p)?, p.display().to_string())
+    } else if let Some(dir) = &a.masks {
+        let pairs = mask_pairs(dir)?;
+        if pairs.is_empty() {
+            bail!("{}: no <name>.<ext> + <name>_mask.<ext> pairs", dir.display());
+        }
+        let mut loaded = Vec::with_capacity(pairs.len());
+        for (img, mask) in &pairs {
+            let rgb = images::load_rgb(img)?;
+            let m = images::load_mask(mask, 127, Foreground::Light)?;
+            if (m.width, m.height) != (rgb.width, rgb.height) {
+                bail!("{}: mask size differs from {}", mask.display(), img.display());
+            }
+            loaded.push((rgb, m));
+        }
+        (crate::recognition::posture::skin::pixels_from_images(&loaded)?, dir.display().to_string())
+    } else {
+        bail!("give --pixels FILE or --masks DIR");
+    };
+    let n_skin = pixels.iter().filter(|p| p.skin).count();
+    let model = GaussianSkinModel::train(&pixels, a.prior)?;
+    let train_fit = BinaryMetrics::from_pairs(pixels.iter().map(|p| {
+        (p.skin, {
+            use crate::recognition::posture::skin::SkinClassifier;
+            model.is_skin(p.rgb)
+        })
+    }));
+    let id = catalog.add_model(
+        SKIN_KIND,
+        &a.name,
+        &serde_json::json!({"prior_skin": a.prior}),
+        &serde_json::to_value(&model)?,
+        &serde_json::json!({"source": source, "pixels": pixels.len(), "skin_pixels": n_skin, "training_fit": train_fit}),
+    )?;
+    let v = serde_json::json!({"model": id, "pixels": pixels.len(), "skin_pixels": n_skin, "training_fit": train_fit});
+    out.emit(&v, || {
+        format!(
+            "skin model {id}: {} pixels ({} skin), training accuracy {:.2} %\n",
+            pixels.len(),
+            n_skin,
+            100.0 * train_fit.accuracy
+        )
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// eval
+
+#[derive(Debug, Serialize)]
+struct PostureEval {
+    model: i64,
+    accuracy: f64,
+    n: usize,
+    /// Images without a usable hand (counted as errors).
+    failed: usize,
+    classes: Vec<String>,
+    recall: Vec<f64>,
+    /// `confusion[true][predicted]`, in `classes` order.
+    confusion: Vec<Vec<usize>>,
+}
+
+pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let catalog = Catalog::open(&data.catalog())?;
+    let stored = load_posture(&catalog, a.model)?;
+    let model = &stored.model;
+    let colour = a.source.images.is_some() && !a.source.silhouette;
+    let skin = if colour {
+        Some(load_skin(&catalog, a.source.skin_model.or(stored.input.skin_model))?.1)
+    } else {
+        None
+    };
+    let inputs = load_inputs(&a.source, SplitArg::Test, skin.as_ref(), &model.params)?;
+    // map the folder's classes onto the model's by name
+    let mut to_model = Vec::with_capacity(inputs.classes.len());
+    for c in &inputs.classes {
+        let Some(k) = model.class_names.iter().position(|n| n == c) else {
+            bail!("class {c:?} of the images is not a class of model {} ({:?})", a.model, model.class_names);
+        };
+        to_model.push(k);
+    }
+    let pairs: Vec<(usize, Option<usize>)> = inputs
+        .masks
+        .iter()
+        .zip(&inputs.labels)
+        .map(|(m, &l)| (to_model[l], m.as_ref().and_then(|m| model.predict_mask(m).ok()).map(|p| p.class)))
+        .collect();
+    if pairs.is_empty() {
+        bail!("no images to evaluate");
+    }
+    let r: ClassificationReport = classification_report(&model.class_names, &pairs);
+    let _ = &inputs.files;
+    let e = PostureEval {
+        model: a.model,
+        accuracy: r.accuracy,
+        n: r.n,
+        failed: r.failed,
+        classes: r.class_names.clone(),
+        recall: r.recall.clone(),
+        confusion: r.confusion.clone(),
+    };
+    out.emit(&e, || {
+        let mut s = format!(
+            "model {}: accuracy {:.2} % on {} images ({} without a hand)\n",
+            e.model,
+            100.0 * e.accuracy,
+            e.n,
+            e.failed
+        );
+        s.push_str(&format!("{:>10} {:>7}  confusion (row = true, column = predicted)\n", "class", "recall"));
+        for (i, c) in e.classes.iter().enumerate() {
+            s.push_str(&format!("{c:>10} {:>6.1}%  {:?}\n", 100.0 * e.recall[i], e.confusion[i]));
+        }
+        s
+    })
+}
+
+pub fn eval_skin(a: &SkinEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let path = a
+        .pixels
+        .clone()
+        .unwrap_or_else(|| crate::datasets::default_data_dir().join("skin-uci/Skin_NonSkin.txt"));
+    let pixels = skin_uci::load(&path)?;
+    let r = evaluate_skin(&pixels, a.train_fraction, a.seed, a.prior, a.bins)?;
+    let v = serde_json::json!({
+        "pixels": path.display().to_string(),
+        "seed": r.seed,
+        "train_fraction": r.train_fraction,
+        "n_train": r.n_train,
+        "n_test": r.n_test,
+        "gaussian": r.gaussian,
+        "histogram": r.histogram,
+        "histogram_bins": r.histogram_bins,
+    });
+    out.emit(&v, || {
+        let mut s = format!("{} train / {} test pixels (seed {})\n", r.n_train, r.n_test, r.seed);
+        for (name, m) in
+            [("gaussian MAP", &r.gaussian), (&format!("histogram {}²", r.histogram_bins)[..], &r.histogram)]
+        {
+            s.push_str(&format!(
+                "{name:14} accuracy {:.2} %  TPR {:.2} %  FPR {:.2} %\n",
+                100.0 * m.accuracy,
+                100.0 * m.tpr,
+                100.0 * m.fpr
+            ));
+        }
+        s
+    })
+}
+
+/// A shape folder in any of the supported layouts.
+pub fn shape_folder(dir: &Path) -> anyhow::Result<ImageSet> {
+    if !dir.is_dir() {
+        bail!("{} is not a folder", dir.display());
+    }
+    let set = images::image_folder(dir)?;
+    if !set.files.is_empty() {
+        return Ok(set);
+    }
+    let set = images::flat_folder(dir, &['-'])?;
+    if !set.files.is_empty() {
+        return Ok(set);
+    }
+    let set = images::flat_folder(dir, &['_'])?;
+    if set.files.is_empty() {
+        bail!(
+            "{}: no shapes (one sub-folder per class, or <class>-<n>.<ext> / <class>_<n>.<ext> files)",
+            dir.display()
+        );
+    }
+    Ok(set)
+}
+
+pub fn eval_idsc(a: &IdscEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let set = shape_folder(&a.retrieval)?;
+    if set.classes.len() < 2 {
+        bail!("{}: need at least 2 classes, found {}", a.retrieval.display(), set.classes.len());
+    }
+    let p = IdscParams::default();
+    let t = std::time::Instant::now();
+    let mut descs = Vec::with_capacity(set.files.len());
+    for f in &set.files {
+        let m = images::load_mask(f, a.threshold, a.foreground.into())?;
+        descs.push(idsc::describe(&m, &p).with_context(|| format!("{}: no shape", f.display()))?);
+    }
+    let t_desc = t.elapsed().as_secs_f64();
+    let threads =
+        a.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let mp = MatchParams { mirror: a.mirror, ..MatchParams::default() };
+    let t = std::time::Instant::now();
+    let d = matching::distance_matrix(&descs, &mp, threads)?;
+    let t_match = t.elapsed().as_secs_f64();
+    let k_max = 10.min(set.files.len() - 1);
+    let r = matching::retrieval_report(&d, &set.labels, k_max)?;
+    let v = serde_json::json!({
+        "shapes": r.n_shapes,
+        "classes": set.classes.len(),
+        "mirror": a.mirror,
+        "bullseye": r.bullseye_percent,
+        "top_k": r.top_k,
+        "top_k_sum": r.top_k_sum,
+        "nn1": r.nn1_percent,
+        "descriptor_seconds": t_desc,
+        "matching_seconds": t_match,
+    });
+    out.emit(&v, || {
+        format!(
+            "{} shapes in {} classes (mirror {}): bullseye {:.2} %, 1-NN {:.2} %\ntop-1..{k_max}: {:?} (sum {})\n\
+             descriptors {:.2} s, matching {:.2} s on {threads} thread(s)\n",
+            r.n_shapes,
+            set.classes.len(),
+            a.mirror,
+            r.bullseye_percent,
+            r.nn1_percent,
+            r.top_k,
+            r.top_k_sum,
+            t_desc,
+            t_match
+        )
+    })
+}
+
+pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    if a.train == 0 || a.test == 0 {
+        bail!("--train and --test must be positive");
+    }
+    let rp = body::RenderParams::default();
+    let split = |v: &[body::BodySample]| -> (Vec<Mask>, Vec<_>) {
+        (v.iter().map(|s| s.mask.clone()).collect(), v.iter().map(|s| s.keypoints).collect())
+    };
+    let train = body::generate(body::PoseFamily::ArmsDown, a.train, a.seed, &rp);
+    let (tm, tt) = split(&train);
+    let g = Gallery::build(&tm, &tt, KeypointParams::default())?;
+    let mut reports = Vec::new();
+    for (name, fam, seed) in [
+        ("train_family", body::PoseFamily::ArmsDown, a.seed.wrapping_add(1)),
+        ("held_out_family", body::PoseFamily::ArmsRaised, a.seed.wrapping_add(2)),
+    ] {
+        let test = body::generate(fam, a.test, seed, &rp);
+        let (em, et) = split(&test);
+        reports.push((name, keypoints::evaluate(&g, &em, &et, a.radius)?));
+    }
+    let v = serde_json::json!({
+        "radius_px": a.radius,
+        "seed": a.seed,
+        "train": a.train,
+        "test": a.test,
+        "train_family": reports[0].1,
+        "held_out_family": reports[1].1,
+    });
+    out.emit(&v, || {
+        let mut s = format!("gallery: {} arms-down bodies; detection within {} px\n", a.train, a.radius);
+        s.push_str(&format!("{:16} {:>12} {:>16}\n", "keypoint", "train family", "held-out family"));
+        for (k0, k1) in reports[0].1.per_keypoint.iter().zip(&reports[1].1.per_keypoint) {
+            s.push_str(&format!(
+                "{:16} {:>11.1}% {:>15.1}%\n",
+                k0.keypoint.name(),
+                100.0 * k0.rate,
+                100.0 * k1.rate
+            ));
+        }
+        s.push_str(&format!(
+            "{:16} {:>11.1}% {:>15.1}%\n",
+            "overall",
+            100.0 * reports[0].1.overall_rate,
+            100.0 * reports[1].1.overall_rate
+        ));
+        s
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// recognize
+
+/// Options of [`recognize_session`].
+#[derive(Debug, Clone)]
+pub struct RecognizeOptions {
+    /// Classify every N-th frame per topic (≥ 1).
+    pub every: usize,
+    /// Overlay PNGs of the classified frames go here.
+    pub overlay_dir: Option<PathBuf>,
+}
+
+/// One classified (or failed) frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameRecognition {
+    pub topic: String,
+    pub sequence: u32,
+    pub log_time_ns: u64,
+    pub class: Option<String>,
+    pub probability: Option<f64>,
+    pub orientation_deg: Option<f64>,
+    /// Why no class (no hand, undecodable image).
+    pub error: Option<String>,
+    pub overlay: Option<String>,
+}
+
+/// A run of consecutive frames with the same class.
+#[derive(Debug, Clone, Serialize)]
+pub struct ClassSegment {
+    pub class: Option<String>,
+    pub start_ns: u64,
+    pub end_ns: u64,
+    pub frames: usize,
+    pub mean_probability: f64,
+}
+
+/// Per-topic summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct TopicSummary {
+    pub topic: String,
+    pub frames_in_file: usize,
+    pub frames_classified: usize,
+    pub frames_failed: usize,
+    pub class_counts: BTreeMap<String, usize>,
+    pub segments: Vec<ClassSegment>,
+}
+
+/// Result of [`recognize_session`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionRecognition {
+    pub file: String,
+    pub damage: Option<String>,
+    pub topics: Vec<TopicSummary>,
+    pub frames: Vec<FrameRecognition>,
+}
+
+/// Classifies the camera frames of a session file (`topics`: `sensor_msgs/msg/CompressedImage`
+/// topics; empty = every such topic in the file).
+pub fn recognize_session(
+    path: &Path,
+    topics: &[String],
+    model: &PostureModel,
+    skin: &GaussianSkinModel,
+    opts: &RecognizeOptions,
+) -> anyhow::Result<SessionRecognition> {
+    let want: Vec<&str> = topics.iter().map(|s| s.as_str()).collect();
+    let (msgs, damage) = read_messages(path, if want.is_empty() { None } else { Some(&want) })
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    if let Some(dir) = &opts.overlay_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let every = opts.every.max(1);
+    let mut per_topic: BTreeMap<String, usize> = BTreeMap::new();
+    let mut frames = Vec::new();
+    let style = DrawStyle::default();
+    for m in msgs.iter().filter(|m| m.schema_name == IMAGE_TYPE) {
+        let k = per_topic.entry(m.topic.clone()).or_default();
+        *k += 1;
+        if !(*k - 1).is_multiple_of(every) {
+            continue;
+        }
+        let mut fr = FrameRecognition {
+            topic: m.topic.clone(),
+            sequence: m.sequence,
+            log_time_ns: m.log_time_ns,
+            class: None,
+            probability: None,
+            orientation_deg: None,
+            error: None,
+            overlay: None,
+        };
+        match decode_frame(&m.data) {
+            Err(e) => fr.error = Some(e),
+            Ok(rgb) => match model.predict_frame(&rgb, skin) {
+                Err(e) => fr.error = Some(e.to_string()),
+                Ok(r) => {
+                    fr.class = Some(r.prediction.class_name.clone());
+                    fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
+                    fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
+                    if let Some(dir) = &opts.overlay_dir {
+                        let img = draw_frame_result(&rgb, &r, &style);
+                        let name: String = m
+                            .topic
+                            .trim_matches('/')
+                            .chars()
+                            .map(|c| if c.is_alphanumeric() { c } else { '_' })
+                            .collect();
+                        let p = dir.join(format!("{name}_{:08}.png", m.sequence));
+                        images::save_png(&img, &p)?;
+                        fr.overlay = Some(p.display().to_string());
+                    }
+                }
+            },
+        }
+        frames.push(fr);
+    }
+    let mut summaries = Vec::new();
+    for (topic, &n) in &per_topic {
+        let mine: Vec<&FrameRecognition> = frames.iter().filter(|f| &f.topic == topic).collect();
+        let mut class_counts = BTreeMap::new();
+        let mut segments: Vec<ClassSegment> = Vec::new();
+        for f in &mine {
+            if let Some(c) = &f.class {
+                *class_counts.entry(c.clone()).or_insert(0) += 1;
+            }
+            match segments.last_mut() {
+                Some(s) if s.class == f.class => {
+                    s.end_ns = f.log_time_ns;
+                    s.mean_probability += f.probability.unwrap_or(0.0);
+                    s.frames += 1;
+                }
+                _ => segments.push(ClassSegment {
+                    class: f.class.clone(),
+                    start_ns: f.log_time_ns,
+                    end_ns: f.log_time_ns,
+                    frames: 1,
+                    mean_probability: f.probability.unwrap_or(0.0),
+                }),
+            }
+        }
+        for s in &mut segments {
+            s.mean_probability /= s.frames as f64;
+        }
+        let classified = mine.iter().filter(|f| f.class.is_some()).count();
+        summaries.push(TopicSummary {
+            topic: topic.clone(),
+            frames_in_file: n,
+            frames_classified: classified,
+            frames_failed: mine.len() - classified,
+            class_counts,
+            segments,
+        });
+    }
+    Ok(SessionRecognition { file: path.display().to_string(), damage, topics: summaries, frames })
+}
+
+fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
+    let msg = CompressedImage::decode(cdr).map_err(|e| format!("CompressedImage does not decode: {e}"))?;
+    let img = image::load_from_memory(&msg.data)
+        .map_err(|e| format!("{} image does not decode: {e}", msg.format))?;
+    let im = img.to_rgb8();
+    Ok(RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() })
+}
+
+pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let catalog = Catalog::open(&data.catalog())?;
+    let stored = load_posture(&catalog, a.model)?;
+    let (skin_id, skin) = load_skin(&catalog, a.skin_model.or(stored.input.skin_model))?;
+    let session = catalog.session(&a.session)?;
+    let topics: Vec<String> = if a.topic.is_empty() {
+        catalog
+            .session_streams(&a.session)?
+            .into_iter()
+            .filter(|s| s.message_type == IMAGE_TYPE)
+            .map(|s| s.topic)
+            .collect()
+    } else {
+        a.topic.clone()
+    };
+    let path = data.resolve(&session.mcap_path);
+    let opts = RecognizeOptions { every: a.every, overlay_dir: a.overlay_dir.clone() };
+    let r = recognize_session(&path, &topics, &stored.model, &skin, &opts)?;
+    let v = serde_json::json!({
+        "session": a.session,
+        "model": a.model,
+        "skin_model": skin_id,
+        "every": opts.every.max(1),
+        "result": r,
+    });
+    out.emit(&v, || {
+        let mut s = format!("session {} with posture model {} (skin model {skin_id})\n", a.session, a.model);
+        if r.topics.is_empty() {
+            s.push_str("no camera frames (sensor_msgs/msg/CompressedImage) in the session\n");
+        }
+        for t in &r.topics {
+            s.push_str(&format!(
+                "{}: {} frames, {} classified, {} without a hand; classes {:?}\n",
+                t.topic, t.frames_in_file, t.frames_classified, t.frames_failed, t.class_counts
+            ));
+            for seg in &t.segments {
+                s.push_str(&format!(
+                    "  {:>10.3} s – {:>10.3} s  {:<10} {:>5} frames  p̄ {:.2}\n",
+                    seg.start_ns.saturating_sub(session_start(&r)) as f64 * 1e-9,
+                    seg.end_ns.saturating_sub(session_start(&r)) as f64 * 1e-9,
+                    seg.class.as_deref().unwrap_or("-"),
+                    seg.frames,
+                    seg.mean_probability
+                ));
+            }
+        }
+        s
+    })
+}
+
+fn session_start(r: &SessionRecognition) -> u64 {
+    r.frames.iter().map(|f| f.log_time_ns).min().unwrap_or(0)
+}

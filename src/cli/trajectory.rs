@@ -1,0 +1,631 @@
+//! `graspdb train|eval|recognize|import trajectory`: the reach-to-grasp recogniser on archived
+//! sessions (the algorithms live in `recognition::trajectory`, the reading in `archive`).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::Args;
+use serde::Serialize;
+use serde_json::json;
+
+use super::Output;
+use crate::archive::import::{import_trajectory_csv, ImportRequest};
+use crate::archive::trajectory::read_trajectory;
+use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
+use crate::paths::DataDir;
+use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
+use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation};
+use crate::recognition::trajectory::svg::colour;
+use crate::recognition::trajectory::{
+    classify, evaluate_dtw_loso, evaluate_loso, extract_features, train as train_model, ClassifyParams,
+    DtwParams, EvalTrial, FeatureParams, LosoReport, Model, SegmentParams, TrainParams, Trajectory,
+    TrajectoryFeatures,
+};
+
+/// The catalog kind of trajectory models.
+pub const MODEL_KIND: &str = "trajectory";
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Scenario whose sessions are used (and to which `--attach` attaches the model).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Session label holding the class (e.g. `grasp` for grasp=top / grasp=side).
+    #[arg(long, default_value = "grasp")]
+    pub label_key: String,
+    /// Train on these sessions only (repeatable); default: the scenario's complete or
+    /// interrupted sessions that carry the label.
+    #[arg(long = "session")]
+    pub sessions: Vec<String>,
+    /// Attach the model to the scenario: its recordings then publish the live posterior.
+    #[arg(long)]
+    pub attach: bool,
+    /// Where the SVG heatmaps go (default `<data>/models/<id>/`).
+    #[arg(long)]
+    pub svg_dir: Option<PathBuf>,
+    /// Model name (default `trajectory-<scenario>`).
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Cohort: subjects.
+    #[arg(long, default_value_t = 10)]
+    pub subjects: usize,
+    /// Cohort: trials per subject and class.
+    #[arg(long, default_value_t = 20)]
+    pub trials: usize,
+    /// Cohort: between-subject spread (1 = the motion model's own variability).
+    #[arg(long, default_value_t = 2.0)]
+    pub spread: f64,
+    /// Cohort seed.
+    #[arg(long, default_value_t = 2024)]
+    pub seed: u64,
+    /// Evaluate on this scenario's archived sessions instead of a generated cohort.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Session label holding the class (with `--scenario`).
+    #[arg(long, default_value = "grasp")]
+    pub label_key: String,
+    /// Decision threshold.
+    #[arg(long, default_value_t = 0.7)]
+    pub threshold: f64,
+    /// Write the posterior table trial and the tables of a model trained on everything as SVG.
+    #[arg(long)]
+    pub svg_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct RecognizeArgs {
+    /// Sessions to recognise.
+    #[arg(required = true)]
+    pub sessions: Vec<String>,
+    /// Trajectory model id.
+    #[arg(long)]
+    pub model: i64,
+    /// Posterior needed for a decision.
+    #[arg(long, default_value_t = 0.7)]
+    pub threshold: f64,
+}
+
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The CSV: header `t_s,<role>_x,<role>_y,<role>_z,...` (metres, seconds).
+    pub file: PathBuf,
+    #[arg(long)]
+    pub scenario: String,
+    #[arg(long)]
+    pub subject: String,
+    /// A session label, KEY=VALUE; repeatable (e.g. grasp=top).
+    #[arg(long = "label", value_parser = parse_label)]
+    pub labels: Vec<(String, String)>,
+    /// Fixed object position x,y,z (metres) when the CSV has no object columns.
+    #[arg(long, value_parser = parse_point)]
+    pub object: Option<[f64; 3]>,
+}
+
+fn parse_label(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s.split_once('=').ok_or_else(|| format!("label {s:?} is not KEY=VALUE"))?;
+    if k.is_empty() || v.is_empty() {
+        return Err(format!("label {s:?}: key and value must not be empty"));
+    }
+    Ok((k.to_string(), v.to_string()))
+}
+
+fn parse_point(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("{x:?} is not a number")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+        _ => Err(format!("{s:?}: expected three finite numbers x,y,z (metres)")),
+    }
+}
+
+/// The segmentation used with a model: default parameters, the model's hand point.
+fn segment_params(model: &Model) -> SegmentParams {
+    SegmentParams { hand: model.features.hand.clone(), ..SegmentParams::default() }
+}
+
+/// One reach of a session: its trajectory slice and times.
+struct Reach {
+    trial: usize,
+    t_start_s: f64,
+    t_end_s: f64,
+    trajectory: Trajectory,
+}
+
+fn session_reaches(data: &DataDir, s: &Session, segment: &SegmentParams) -> anyhow::Result<Vec<Reach>> {
+    let path = data.resolve(&s.mcap_path);
+    let st = read_trajectory(&path, None).with_context(|| format!("session {}", s.id))?;
+    let moves = crate::recognition::trajectory::segment_reaches(&st.trajectory, segment)
+        .with_context(|| format!("session {}: segmenting reaches", s.id))?;
+    Ok(moves
+        .iter()
+        .filter(|m| m.is_reach)
+        .enumerate()
+        .map(|(trial, m)| Reach {
+            trial,
+            t_start_s: m.t_start_s,
+            t_end_s: m.t_end_s,
+            trajectory: st.trajectory.slice(m.start, m.end),
+        })
+        .collect())
+}
+
+/// The recognition of one reach, as `recognize trajectory --json` prints it.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReachRecognition {
+    pub session: String,
+    pub trial: usize,
+    pub t_start_s: f64,
+    pub t_end_s: f64,
+    pub parts: Vec<PartPosterior>,
+    pub decision: Option<String>,
+    pub decision_part: Option<usize>,
+    pub final_posterior: BTreeMap<String, f64>,
+    pub final_class: String,
+    pub orientation_used: bool,
+}
+
+/// The posterior after one part.
+#[derive(Debug, Clone, Serialize)]
+pub struct PartPosterior {
+    pub part: usize,
+    pub posterior: BTreeMap<String, f64>,
+}
+
+fn named(classes: &[String], p: &[f64]) -> BTreeMap<String, f64> {
+    classes.iter().cloned().zip(p.iter().copied()).collect()
+}
+
+/// Recognises every reach of an archived session with `model`.
+pub fn recognize_session(
+    data: &DataDir,
+    catalog: &Catalog,
+    session_id: &str,
+    model: &Model,
+    params: &ClassifyParams,
+) -> anyhow::Result<Vec<ReachRecognition>> {
+    let s = catalog.session(session_id)?;
+    let mut out = Vec::new();
+    for r in session_reaches(data, &s, &segment_params(model))? {
+        let f = extract_features(&r.trajectory, &model.features)
+            .with_context(|| format!("session {session_id} reach {}: features", r.trial))?;
+        let c =
+            classify(model, &f, params).with_context(|| format!("session {session_id} reach {}", r.trial))?;
+        out.push(ReachRecognition {
+            session: s.id.clone(),
+            trial: r.trial,
+            t_start_s: r.t_start_s,
+            t_end_s: r.t_end_s,
+            parts: c
+                .posteriors
+                .iter()
+                .enumerate()
+                .map(|(k, p)| PartPosterior { part: k + 1, posterior: named(&c.classes, p) })
+                .collect(),
+            decision: c.decision.as_ref().map(|d| d.label.clone()),
+            decision_part: c.decision.as_ref().map(|d| d.part),
+            final_posterior: named(&c.classes, c.final_posterior()),
+            final_class: c.final_label.clone(),
+            orientation_used: c.orientation_used,
+        });
+    }
+    Ok(out)
+}
+
+/// Loads a stored trajectory model.
+pub fn load_model(catalog: &Catalog, id: i64) -> anyhow::Result<Model> {
+    let row = catalog.model_of_kind(id, MODEL_KIND)?;
+    serde_json::from_value(row.data)
+        .with_context(|| format!("model {id}: stored data is not a trajectory model"))
+}
+
+fn training_sessions(catalog: &Catalog, args: &TrainArgs) -> anyhow::Result<Vec<Session>> {
+    if !args.sessions.is_empty() {
+        return args.sessions.iter().map(|id| Ok(catalog.session(id)?)).collect();
+    }
+    let Some(scenario) = &args.scenario else {
+        bail!("give --scenario S (its labelled sessions are used) or --session ID...");
+    };
+    catalog.scenario_by_name(scenario)?;
+    Ok(catalog
+        .list_sessions(&SessionFilter { scenario: Some(scenario.clone()), ..SessionFilter::default() })?
+        .into_iter()
+        .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
+        .filter(|s| s.labels.contains_key(&args.label_key))
+        .collect())
+}
+
+pub fn train(args: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let catalog = Catalog::open(&data.catalog())?;
+    if args.attach && args.scenario.is_none() {
+        bail!("--attach needs --scenario");
+    }
+    let sessions = training_sessions(&catalog, args)?;
+    if sessions.is_empty() {
+        bail!(
+            "no session to train on: scenario {:?} has no complete or interrupted session labelled {}=...",
+            args.scenario.as_deref().unwrap_or(""),
+            args.label_key
+        );
+    }
+    let features = FeatureParams::default();
+    let segment = SegmentParams { hand: features.hand.clone(), ..SegmentParams::default() };
+    let mut examples: Vec<(String, TrajectoryFeatures)> = Vec::new();
+    let mut used = Vec::new();
+    let mut skipped: Vec<serde_json::Value> = Vec::new();
+    for s in &sessions {
+        let Some(label) = s.labels.get(&args.label_key) else {
+            bail!("session {} has no label {}", s.id, args.label_key);
+        };
+        let reaches = session_reaches(data, s, &segment)?;
+        let mut n = 0;
+        for r in &reaches {
+            match extract_features(&r.trajectory, &features) {
+                Ok(f) => {
+                    examples.push((label.clone(), f));
+                    n += 1;
+                }
+                Err(e) => skipped.push(json!({"session": s.id, "trial": r.trial, "error": e.to_string()})),
+            }
+        }
+        if n == 0 {
+            skipped.push(json!({"session": s.id, "error": "no reach detected"}));
+        }
+        used.push(json!({"session": s.id, "label": label, "reaches": n}));
+    }
+    let refs: Vec<(&str, &TrajectoryFeatures)> = examples.iter().map(|(l, f)| (l.as_str(), f)).collect();
+    let train_params = TrainParams::default();
+    let model = train_model(&refs, &features, &train_params).context("training")?;
+    if model.classes.len() < 2 {
+        bail!(
+            "only one class ({:?}) in the training reaches: label the sessions with at least two values",
+            model.classes
+        );
+    }
+    let mut per_class = BTreeMap::new();
+    for (c, n) in model.classes.iter().zip(&model.trials_per_class) {
+        per_class.insert(c.clone(), *n);
+    }
+    let name = args
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("trajectory-{}", args.scenario.as_deref().unwrap_or("sessions")));
+    let params =
+        json!({"features": features, "train": train_params, "segment": segment, "label_key": args.label_key});
+    let training = json!({
+        "scenario": args.scenario,
+        "label_key": args.label_key,
+        "sessions": used,
+        "reaches_per_class": per_class,
+        "skipped": skipped,
+    });
+    let id = catalog.add_model(MODEL_KIND, &name, &params, &serde_json::to_value(&model)?, &training)?;
+    if args.attach {
+        if let Some(sc) = &args.scenario {
+            catalog.attach_scenario_model(sc, MODEL_KIND, id)?;
+        }
+    }
+    let dir = args.svg_dir.clone().unwrap_or_else(|| data.root().join("models").join(id.to_string()));
+    let files = write_model_svgs(&model, &dir)?;
+    out.emit(&json!({"model": id, "name": name, "reaches_per_class": per_class, "attached": args.attach, "svg": files}), || {
+        let mut t = format!("model {id} ({name}): {} sessions, reaches per class:", used.len());
+        for (c, n) in &per_class {
+            let _ = write!(t, " {c}={n}");
+        }
+        t.push('\n');
+        if args.attach {
+            let _ = writeln!(t, "attached to scenario {}", args.scenario.as_deref().unwrap_or(""));
+        }
+        let _ = writeln!(t, "heatmaps in {}", dir.display());
+        for s in &skipped {
+            let _ = writeln!(t, "skipped: {s}");
+        }
+        t
+    })
+}
+
+/// One heatmap (rows: feature values, columns: parts).
+fn heatmap_svg(title: &str, rows: &[&str], values: &[Vec<f64>]) -> String {
+    let parts = values.len();
+    let vmax = values.iter().flatten().copied().fold(1e-12, f64::max);
+    let (left, top, cw, ch) = (80.0, 40.0, 36.0, 22.0);
+    let width = left + parts as f64 * cw + 20.0;
+    let height = top + rows.len() as f64 * ch + 40.0;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" font-family=\"sans-serif\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"10\" y=\"22\" font-size=\"14\" font-weight=\"bold\">{}</text>\n",
+        title.replace('&', "&amp;").replace('<', "&lt;")
+    );
+    for (r, label) in rows.iter().enumerate() {
+        let y = top + r as f64 * ch;
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.0}\" y=\"{:.1}\" font-size=\"11\" text-anchor=\"end\">{label}</text>",
+            left - 6.0,
+            y + 15.0
+        );
+        for (k, col) in values.iter().enumerate() {
+            let v = col.get(r).copied().unwrap_or(0.0);
+            let x = left + k as f64 * cw;
+            let _ = writeln!(
+                s,
+                "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw}\" height=\"{ch}\" fill=\"{}\"><title>{v:.3}</title></rect>",
+                colour(v / vmax)
+            );
+        }
+    }
+    for k in 0..parts {
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"11\" text-anchor=\"middle\">{}</text>",
+            left + (k as f64 + 0.5) * cw,
+            top + rows.len() as f64 * ch + 16.0,
+            k + 1
+        );
+    }
+    let _ = writeln!(
+        s,
+        "<text x=\"{left}\" y=\"{:.1}\" font-size=\"11\">part (max {vmax:.3})</text>\n</svg>",
+        height - 6.0
+    );
+    s
+}
+
+/// Writes `<class>_curvature.svg`, `<class>_orientation.svg` per class and `tables.svg` (all).
+fn write_model_svgs(model: &Model, dir: &std::path::Path) -> anyhow::Result<Vec<String>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let curv: Vec<&str> = CurvatureFeature::ALL.iter().map(|c| c.label()).collect();
+    let orient: Vec<&str> = HandOrientation::ALL.iter().map(|c| c.label()).collect();
+    let mut files = Vec::new();
+    let safe = |c: &str| {
+        c.chars().map(|ch| if ch.is_ascii_alphanumeric() || ch == '-' { ch } else { '_' }).collect::<String>()
+    };
+    for (g, class) in model.classes.iter().enumerate() {
+        let (Some(ct), Some(ot)) = (model.curvature.get(g), model.orientation.get(g)) else { continue };
+        let c: Vec<Vec<f64>> = ct.iter().map(|t| t.to_vec()).collect();
+        let o: Vec<Vec<f64>> = ot.iter().map(|t| t.to_vec()).collect();
+        for (feature, rows, vals) in [("curvature", &curv, &c), ("orientation", &orient, &o)] {
+            let path = dir.join(format!("{}_{feature}.svg", safe(class)));
+            let title =
+                format!("{class}: P({} | {class}, part)", if feature == "curvature" { "C" } else { "O" });
+            std::fs::write(&path, heatmap_svg(&title, rows, vals))
+                .with_context(|| format!("writing {}", path.display()))?;
+            files.push(path.display().to_string());
+        }
+    }
+    let path = dir.join("tables.svg");
+    std::fs::write(&path, crate::recognition::trajectory::svg::model_heatmaps_svg(model))
+        .with_context(|| format!("writing {}", path.display()))?;
+    files.push(path.display().to_string());
+    Ok(files)
+}
+
+pub fn recognize(args: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    if !(args.threshold.is_finite() && args.threshold > 0.0 && args.threshold <= 1.0) {
+        bail!("--threshold must be in (0, 1]");
+    }
+    let catalog = Catalog::open(&data.catalog())?;
+    let model = load_model(&catalog, args.model)?;
+    let params = ClassifyParams { decision_threshold: args.threshold, ..ClassifyParams::default() };
+    let mut all = Vec::new();
+    for id in &args.sessions {
+        all.extend(recognize_session(data, &catalog, id, &model, &params)?);
+    }
+    out.emit(&all, || {
+        let mut t = String::new();
+        for r in &all {
+            let _ = writeln!(
+                t,
+                "session {} trial {} ({:.2}-{:.2} s)",
+                r.session, r.trial, r.t_start_s, r.t_end_s
+            );
+            let _ = write!(t, "  part");
+            for c in &model.classes {
+                let _ = write!(t, " {c:>8}");
+            }
+            t.push('\n');
+            for p in &r.parts {
+                let _ = write!(t, "  {:>4}", p.part);
+                for c in &model.classes {
+                    let _ = write!(t, " {:>7.1}%", 100.0 * p.posterior.get(c).copied().unwrap_or(0.0));
+                }
+                t.push('\n');
+            }
+            match (&r.decision, r.decision_part) {
+                (Some(d), Some(k)) => {
+                    let _ = writeln!(t, "  decision: {d} after part {k} (final {})", r.final_class);
+                }
+                _ => {
+                    let _ = writeln!(
+                        t,
+                        "  decision: none at {:.2} (final argmax {})",
+                        args.threshold, r.final_class
+                    );
+                }
+            }
+        }
+        if all.is_empty() {
+            t.push_str("no reach detected\n");
+        }
+        t
+    })
+}
+
+pub fn import(args: &ImportArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let labels: BTreeMap<String, String> = args.labels.iter().cloned().collect();
+    if labels.len() != args.labels.len() {
+        bail!("a label key is given twice");
+    }
+    let report = import_trajectory_csv(
+        data,
+        &ImportRequest {
+            file: &args.file,
+            scenario: &args.scenario,
+            subject: &args.subject,
+            labels,
+            object: args.object,
+        },
+    )?;
+    out.emit(&json!({"session": report.session, "file": report.file, "samples": report.samples, "roles": report.roles, "sha256": report.sha256}), || {
+        format!(
+            "session {}\nfile    {}\nsamples {} ({})\nsha256  {}\n",
+            report.session,
+            report.file.display(),
+            report.samples,
+            report.roles.join(", "),
+            report.sha256
+        )
+    })
+}
+
+fn report_summary(r: &LosoReport) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        o.remove("outcomes");
+    }
+    v
+}
+
+pub fn eval(args: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+    let command: String = std::env::args().collect::<Vec<_>>().join(" ");
+    let features = FeatureParams::default();
+    let segment = SegmentParams { hand: features.hand.clone(), ..SegmentParams::default() };
+    let (trials, source, detection) = match &args.scenario {
+        None => {
+            if args.subjects < 2 || args.trials == 0 {
+                bail!("leave-one-subject-out needs --subjects >= 2 and --trials >= 1");
+            }
+            let p = CohortParams {
+                subjects: args.subjects,
+                trials_per_class: args.trials,
+                spread: args.spread,
+                seed: args.seed,
+                ..CohortParams::default()
+            };
+            let cohort = generate_cohort(&p);
+            let (trials, rep) = cut_reaches(&cohort, &segment).context("cutting the cohort's reaches")?;
+            let src =
+                json!({"cohort": p, "generator": "firmware_host::motion (the emulator's motion model)"});
+            (trials, src, serde_json::to_value(rep)?)
+        }
+        Some(sc) => {
+            let catalog = Catalog::open(&data.catalog())?;
+            catalog.scenario_by_name(sc)?;
+            let sessions: Vec<Session> = catalog
+                .list_sessions(&SessionFilter { scenario: Some(sc.clone()), ..SessionFilter::default() })?
+                .into_iter()
+                .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
+                .filter(|s| s.labels.contains_key(&args.label_key))
+                .collect();
+            let mut trials = Vec::new();
+            for s in &sessions {
+                let label = s.labels.get(&args.label_key).cloned().unwrap_or_default();
+                for r in session_reaches(data, s, &segment)? {
+                    trials.push(EvalTrial {
+                        id: format!("{}#{}", s.id, r.trial),
+                        subject: s.subject.clone(),
+                        label: label.clone(),
+                        trajectory: r.trajectory,
+                    });
+                }
+            }
+            let src = json!({"scenario": sc, "label_key": args.label_key, "sessions": sessions.len()});
+            let n = trials.len();
+            (trials, src, json!({"reaches": n}))
+        }
+    };
+    let subjects: std::collections::BTreeSet<&str> = trials.iter().map(|t| t.subject.as_str()).collect();
+    if subjects.len() < 2 {
+        bail!("leave-one-subject-out needs reaches of at least two subjects (found {})", subjects.len());
+    }
+    let classify_params = ClassifyParams { decision_threshold: args.threshold, ..ClassifyParams::default() };
+    let bayes =
+        evaluate_loso(&trials, &features, &TrainParams::default(), &classify_params).context("LOSO")?;
+    let dtw = evaluate_dtw_loso(&trials, &features, &DtwParams::default()).context("DTW LOSO")?;
+    let classes = bayes.confusion.classes.clone();
+    let table =
+        bayes.outcomes.iter().find(|o| o.label == "side").or_else(|| bayes.outcomes.first()).map(|o| {
+            json!({
+                "trial": o.id,
+                "label": o.label,
+                "classes": classes,
+                "rows": o.posteriors.iter().enumerate().map(|(k, p)| {
+                    let mut row = json!({"part": k + 1});
+                    for (c, v) in classes.iter().zip(p) { row[c] = json!(100.0 * v); }
+                    row
+                }).collect::<Vec<_>>(),
+                "decision": o.decision,
+            })
+        });
+    if let Some(dir) = &args.svg_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let prepared: Vec<(String, TrajectoryFeatures)> = trials
+            .iter()
+            .filter_map(|t| extract_features(&t.trajectory, &features).ok().map(|f| (t.label.clone(), f)))
+            .collect();
+        let refs: Vec<(&str, &TrajectoryFeatures)> = prepared.iter().map(|(l, f)| (l.as_str(), f)).collect();
+        let model = train_model(&refs, &features, &TrainParams::default())?;
+        write_model_svgs(&model, dir)?;
+    }
+    let value = json!({
+        "command": command,
+        "source": source,
+        "detection": detection,
+        "bayes": report_summary(&bayes),
+        "dtw": report_summary(&dtw),
+        "posterior_table": table,
+    });
+    out.emit(&value, || {
+        let mut t = format!("$ {command}\n");
+        let _ =
+            writeln!(t, "trials {} from {} subjects; detection: {detection}", bayes.trials, bayes.subjects);
+        for r in [&bayes, &dtw] {
+            let _ = writeln!(t, "{:<18} LOSO accuracy {:.1} %", r.method, 100.0 * r.accuracy);
+        }
+        let _ = writeln!(t, "confusion (rows true, columns predicted; {}):", classes.join(", "));
+        for (c, row) in classes.iter().zip(&bayes.confusion.counts) {
+            let _ = writeln!(t, "  {c:>6} {row:?}");
+        }
+        if let (Some(f), Some(a)) = (bayes.decided_fraction, bayes.decision_accuracy) {
+            let _ = writeln!(
+                t,
+                "decided at {:.2}: {:.1} % of trials, {:.1} % correct, mean part {:.2}",
+                args.threshold,
+                100.0 * f,
+                100.0 * a,
+                bayes.mean_decision_part.unwrap_or(f64::NAN)
+            );
+        }
+        let _ = writeln!(t, "early decision: part  argmax-acc  decided  decided-acc");
+        for e in &bayes.early {
+            let _ = writeln!(
+                t,
+                "  {:>4}  {:>8.1} %  {:>5.1} %  {}",
+                e.part,
+                100.0 * e.accuracy_argmax,
+                100.0 * e.fraction_decided,
+                e.accuracy_decided.map_or("-".to_string(), |a| format!("{:.1} %", 100.0 * a))
+            );
+        }
+        if let Some(tb) = &table {
+            let _ = writeln!(t, "posterior table of trial {} (label {}):", tb["trial"], tb["label"]);
+            let _ = writeln!(t, "  part {}", classes.iter().map(|c| format!("{c:>8}")).collect::<String>());
+            if let Some(rows) = tb["rows"].as_array() {
+                for r in rows {
+                    let _ = write!(t, "  {:>4}", r["part"]);
+                    for c in &classes {
+                        let _ = write!(t, " {:>7.1}%", r[c].as_f64().unwrap_or(f64::NAN));
+                    }
+                    t.push('\n');
+                }
+            }
+        }
+        t
+    })
+}

@@ -1,0 +1,193 @@
+//! The reach-to-grasp recogniser through the binary: CSV import, training, recognition,
+//! emulated recordings and the live posterior channel.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use common::{graspdb, json_of};
+use graspdb::encoding::GraspPosterior;
+use graspdb::recognition::trajectory::cohort::{generate_cohort, CohortParams};
+use graspdb::recognition::trajectory::Trajectory;
+
+fn write_csv(path: &Path, t: &Trajectory, with_object: bool) {
+    let roles: Vec<&String> = t.roles.keys().filter(|r| with_object || r.as_str() != "object").collect();
+    let mut s = String::from("t_s");
+    for r in &roles {
+        let _ = write!(s, ",{r}_x,{r}_y,{r}_z");
+    }
+    s.push('\n');
+    for (i, ts) in t.t_s.iter().enumerate() {
+        let _ = write!(s, "{ts:.6}");
+        for r in &roles {
+            let p = t.roles[*r][i];
+            let _ = write!(s, ",{:.6},{:.6},{:.6}", p[0], p[1], p[2]);
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+fn s(v: &str) -> String {
+    v.to_string()
+}
+
+#[test]
+fn csv_round_trip_import_train_recognise() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cohort =
+        generate_cohort(&CohortParams { subjects: 3, trials_per_class: 3, ..CohortParams::default() });
+    let mut sessions: Vec<(String, String)> = Vec::new();
+    for (i, tr) in cohort.iter().enumerate() {
+        let csv = d.join(format!("trial{i}.csv"));
+        // Every fourth trial without object columns: the object comes from --object.
+        let fixed = i % 4 == 3;
+        write_csv(&csv, &tr.recording, !fixed);
+        let subject = format!("s{:02}", tr.subject);
+        let label = format!("grasp={}", tr.label);
+        let mut args = vec![
+            s("--json"),
+            s("import"),
+            s("trajectory"),
+            csv.display().to_string(),
+            s("--scenario"),
+            s("csv"),
+            s("--subject"),
+            subject,
+            s("--label"),
+            label,
+        ];
+        if fixed {
+            let o = tr.recording.roles["object"][0];
+            args.push(s("--object"));
+            args.push(format!("{},{},{}", o[0], o[1], o[2]));
+        }
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let v = json_of(&graspdb(d, &refs));
+        let id = v["session"].as_str().unwrap().to_string();
+        sessions.push((id, tr.label.clone()));
+    }
+    // A bad CSV names its line.
+    let bad = d.join("bad.csv");
+    std::fs::write(&bad, "t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,0,zero,0\n").unwrap();
+    let out = graspdb(
+        d,
+        &[
+            "import",
+            "trajectory",
+            bad.to_str().unwrap(),
+            "--scenario",
+            "csv",
+            "--subject",
+            "x",
+            "--object",
+            "1,0,0",
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("line 3"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let svg = d.join("svg");
+    let v = json_of(&graspdb(
+        d,
+        &[
+            "--json",
+            "train",
+            "trajectory",
+            "--scenario",
+            "csv",
+            "--label-key",
+            "grasp",
+            "--svg-dir",
+            svg.to_str().unwrap(),
+        ],
+    ));
+    let model = v["model"].as_i64().unwrap().to_string();
+    assert!(svg.join("top_curvature.svg").exists() && svg.join("side_orientation.svg").exists());
+
+    let mut args = vec!["--json", "recognize", "trajectory", "--model", &model];
+    args.extend(sessions.iter().map(|(id, _)| id.as_str()));
+    let v = json_of(&graspdb(d, &args));
+    let list = v.as_array().unwrap();
+    assert_eq!(list.len(), sessions.len(), "one reach per imported trial");
+    let mut right = 0;
+    for r in list {
+        let id = r["session"].as_str().unwrap();
+        let label = &sessions.iter().find(|(s, _)| s == id).unwrap().1;
+        assert_eq!(r["trial"], 0);
+        let parts = r["parts"].as_array().unwrap();
+        assert_eq!(parts.len(), 8);
+        for p in parts {
+            let sum: f64 = p["posterior"].as_object().unwrap().values().map(|x| x.as_f64().unwrap()).sum();
+            assert!((sum - 1.0).abs() < 1e-6);
+        }
+        assert!(r["final_posterior"].is_object());
+        assert!(r["decision"].is_null() || r["decision"].is_string());
+        assert!(r["decision_part"].is_null() || r["decision_part"].is_u64());
+        if r["final_class"].as_str() == Some(label.as_str()) {
+            right += 1;
+        }
+    }
+    assert!(right * 10 >= list.len() * 8, "{right} of {} right", list.len());
+}
+
+fn record(d: &Path, scenario: &str, label: &str, secs: u32) -> String {
+    let dur = format!("{secs}s");
+    let v = json_of(&graspdb(
+        d,
+        &[
+            "--json",
+            "record",
+            "--scenario",
+            scenario,
+            "--subject",
+            "e01",
+            "--label",
+            label,
+            "--duration",
+            &dur,
+        ],
+    ));
+    v["session"].as_str().unwrap().to_string()
+}
+
+#[test]
+fn emulated_sessions_have_several_reaches_and_live_posterior() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let top = record(d, "emu", "grasp=top", 13);
+    let side = record(d, "emu", "grasp=side", 13);
+    let v = json_of(&graspdb(d, &["--json", "train", "trajectory", "--scenario", "emu", "--attach"]));
+    let model = v["model"].as_i64().unwrap().to_string();
+    let v = json_of(&graspdb(d, &["--json", "recognize", "trajectory", &top, &side, "--model", &model]));
+    let list = v.as_array().unwrap();
+    for id in [&top, &side] {
+        let n = list.iter().filter(|r| r["session"] == id.as_str()).count();
+        assert!(n >= 2, "session {id}: {n} reaches: {v}");
+    }
+    let text = graspdb(d, &["recognize", "trajectory", &top, "--model", &model]);
+    assert!(text.status.success() && String::from_utf8_lossy(&text.stdout).contains("part"));
+
+    // Live: the scenario has the model attached, so the tracker publishes the posterior.
+    let live = record(d, "emu", "grasp=side", 7);
+    let v = json_of(&graspdb(d, &["--json", "sessions", "show", &live]));
+    let rel = v["mcap_path"].as_str().or(v["session"]["mcap_path"].as_str()).unwrap().to_string();
+    let (messages, damage) =
+        graspdb::archive::read_messages(&d.join(rel), Some(&["/tracker/grasp_posterior"])).unwrap();
+    assert!(damage.is_none());
+    assert!(!messages.is_empty(), "no /tracker/grasp_posterior message");
+    for m in &messages {
+        assert_eq!(m.schema_name, "graspdb_msgs/msg/GraspPosterior");
+        let p = GraspPosterior::decode(&m.data).unwrap();
+        assert_eq!(p.classes.len(), p.posterior.len());
+        assert!((p.posterior.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{p:?}");
+        assert!((1..=8).contains(&p.part));
+    }
+}
