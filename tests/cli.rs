@@ -36,7 +36,13 @@ fn record_list_show_and_decode_the_raw_channel() {
     assert_eq!(list[0]["labels"]["grasp"], "top");
     let show = common::json_of(&common::graspdb(dir.path(), &["--json", "sessions", "show", &id]));
     assert_eq!(show["state"], "complete");
-    assert_eq!(show["streams"].as_array().unwrap().len(), 4, "tf, clock, raw and /events");
+    let topics: Vec<&str> =
+        show["streams"].as_array().unwrap().iter().map(|s| s["topic"].as_str().unwrap()).collect();
+    for t in
+        ["/events", "/tracker/tf", "/tracker/clock", "/tracker/raw", "/glove/joints", "/camera_left/image"]
+    {
+        assert!(topics.contains(&t), "{t} missing from {topics:?}");
+    }
 
     // Text output says the same for people.
     let text = common::graspdb(dir.path(), &["sessions", "show", &id]);
