@@ -98,7 +98,9 @@ fn build(chunks: &[Chunk]) -> (Vec<u8>, Vec<GloveSample>, usize) {
             }
             Chunk::Corrupt(s) => {
                 let mut p = encode_sample(s);
-                p[8] = p[8].wrapping_add(1);
+                // A wrong checksum, but never the header byte 0x80 (that would make the
+                // damaged packet look like the start of another one: garbage, not a bad checksum).
+                p[8] = p[8].wrapping_add(if p[8].wrapping_add(1) == SAMPLE_HEADER { 2 } else { 1 });
                 bytes.extend(p);
                 damaged += 1;
             }
@@ -165,9 +167,17 @@ proptest! {
         prop_assert_eq!(decode_chunked(&bytes, 0, chunk), whole);
     }
 
-    /// Valid packets only, any values: decoding is exact.
+    /// Valid packets only: decoding is exact, except the documented ambiguity (module
+    /// doc): a 0x80 or `B` byte after the header (data or checksum) can start a second
+    /// candidate that also passes its checksum, and the boundary rule may pick it.
     #[test]
-    fn clean_stream_is_exact(ss in prop::collection::vec(arb_sample(255), 0..40), chunk in 1usize..50) {
+    fn clean_stream_is_exact(
+        ss in prop::collection::vec(arb_sample(255), 0..40)
+            .prop_filter("no header-like byte inside a packet", |ss| ss.iter().all(|s| {
+                !encode_sample(s)[1..].iter().any(|&x| x == SAMPLE_HEADER || x == b'B')
+            })),
+        chunk in 1usize..50,
+    ) {
         let bytes: Vec<u8> = ss.iter().flat_map(encode_sample).collect();
         let events = decode_chunked(&bytes, 0, chunk);
         prop_assert_eq!(events, ss.into_iter().map(Event::Sample).collect::<Vec<_>>());
@@ -177,7 +187,12 @@ proptest! {
     /// checksums only: recovery is exact and every damage is reported once.
     #[test]
     fn recovery_exact_small_values(
-        chunks in prop::collection::vec(arb_chunk(0x7f).prop_filter("no truncation", |c| !matches!(c, Chunk::Truncated(..))), 0..30),
+        chunks in prop::collection::vec(arb_chunk(0x7f).prop_filter("no truncation, no header-like checksum", |c| match c {
+            Chunk::Truncated(..) => false,
+            // A checksum of 0x80 or `B` is the documented ambiguity (see clean_stream_is_exact).
+            Chunk::Sample(s) | Chunk::Corrupt(s) => !encode_sample(s)[1..].iter().any(|&x| x == SAMPLE_HEADER || x == b'B'),
+            _ => true,
+        }), 0..30),
         chunk in 1usize..200,
     ) {
         let (bytes, expected, corrupt) = build(&chunks);
