@@ -23,6 +23,7 @@
 
 pub mod api;
 pub mod archive;
+pub mod calibrate;
 pub mod calibration;
 pub mod capture;
 pub mod catalog;

@@ -7,41 +7,8 @@ use graspdb::archive;
 use graspdb::calibration::{generate_scenario, ScenarioParams};
 use graspdb::encoding::TfMessage;
 
-const IDEAL_STEREO: &str = "%YAML:1.0
----
-image_width: 640
-image_height: 480
-K1: !!opencv-matrix
-   rows: 3
-   cols: 3
-   dt: d
-   data: [ 700., 0., 320., 0., 700., 240., 0., 0., 1. ]
-D1: !!opencv-matrix
-   rows: 1
-   cols: 5
-   dt: d
-   data: [ 0., 0., 0., 0., 0. ]
-K2: !!opencv-matrix
-   rows: 3
-   cols: 3
-   dt: d
-   data: [ 700., 0., 320., 0., 700., 240., 0., 0., 1. ]
-D2: !!opencv-matrix
-   rows: 1
-   cols: 5
-   dt: d
-   data: [ 0., 0., 0., 0., 0. ]
-R: !!opencv-matrix
-   rows: 3
-   cols: 3
-   dt: d
-   data: [ 1., 0., 0., 0., 1., 0., 0., 0., 1. ]
-T: !!opencv-matrix
-   rows: 3
-   cols: 1
-   dt: d
-   data: [ -0.09, 0., 0. ]
-";
+/// The emulator's rig: f = 700 px, 640×480, rectified, 9 cm baseline (OpenCV FileStorage).
+const IDEAL_STEREO: &str = include_str!("fixtures/calibration/ideal_stereo.yaml");
 
 fn rotation_error_deg(a: &[[f64; 3]; 3], b: &nalgebra::Matrix3<f64>) -> f64 {
     let a = nalgebra::Matrix3::from_fn(|i, j| a[i][j]);
@@ -148,4 +115,100 @@ fn degenerate_input_is_a_clear_error_and_stores_nothing() {
     }
     let list = common::json_of(&common::graspdb(dir.path(), &["--json", "calibrations", "list"]));
     assert!(list.as_array().unwrap().is_empty());
+}
+
+/// The issue's end-to-end check: a recorded calibration session of the emulated stereo pair
+/// and tracker (the taped `object` station held still at 18 positions) gives back the
+/// emulator's true camera_from_tracker; the calibration is then in force for the next
+/// session (its CameraInfo and /tf_static), and `calibrate project` draws that session with
+/// the marker where the calibration says.
+#[test]
+fn a_recorded_wand_session_recovers_the_emulators_transform() {
+    use firmware_host::camera::model::default_camera_from_tracker;
+    let dir = tempfile::tempdir().unwrap();
+    let rec = common::json_of(&common::graspdb(
+        dir.path(),
+        &[
+            "--json",
+            "record",
+            "--scenario",
+            "calibration",
+            "--subject",
+            "rig",
+            "--label",
+            "scene=wand",
+            "--label",
+            "wand_positions=18",
+            "--duration",
+            "24s",
+        ],
+    ));
+    let session = rec["session"].as_str().unwrap().to_string();
+    let out = common::json_of(&common::graspdb(
+        dir.path(),
+        &["--json", "calibrate", "tracker-camera", "--session", &session],
+    ));
+    let truth = default_camera_from_tracker();
+    let true_rotation = nalgebra::Matrix3::from_fn(|i, j| truth.rotation[i][j]);
+    let rotation: [[f64; 3]; 3] = serde_json::from_value(out["rotation"].clone()).unwrap();
+    let translation: [f64; 3] = serde_json::from_value(out["translation"].clone()).unwrap();
+    let rot_err = rotation_error_deg(&rotation, &true_rotation);
+    let t_err = (nalgebra::Vector3::from(translation) - nalgebra::Vector3::from(truth.translation)).norm();
+    eprintln!(
+        "emulator calibration: rotation error {rot_err:.4} deg, translation error {:.3} mm",
+        t_err * 1e3
+    );
+    assert!(rot_err < 0.6, "rotation off by {rot_err} deg");
+    assert!(t_err < 0.010, "translation off by {t_err} m");
+    let stills = out["session"]["stills"].as_array().unwrap();
+    let used = out["n_points"].as_u64().unwrap();
+    assert!(stills.len() >= 16 && used >= 16, "{} stills, {used} used", stills.len());
+    assert!(out["mean_error_px"].as_f64().unwrap() < 1.0, "{}", out["mean_error_px"]);
+    assert!(out["stereo_source"].as_str().unwrap().contains("CameraInfo"));
+    // AE against N falls with N, as in the reference work.
+    let table = out["error_vs_n"].as_array().unwrap();
+    let ae: Vec<f64> = table.iter().map(|r| r["mean_px"].as_f64().unwrap()).collect();
+    eprintln!("AE vs N: {table:?}");
+    assert_eq!(table.len(), 4);
+    assert!(ae.windows(2).all(|w| w[1] < w[0]), "AE does not fall with N: {ae:?}");
+    let cal_id = out["calibration"]["id"].as_i64().unwrap();
+
+    // The next session records it: CameraInfo from the calibration, /tf_static.
+    let next = common::json_of(&common::graspdb(
+        dir.path(),
+        &["--json", "record", "--scenario", "reach", "--subject", "s01", "--duration", "3s"],
+    ));
+    let file = std::path::PathBuf::from(next["file"].as_str().unwrap());
+    let (tf, _) = archive::read_messages(&file, Some(&["/tf_static"])).unwrap();
+    assert_eq!(tf.len(), 1);
+    let summary = archive::scan(&file).unwrap();
+    for cam in ["device.camera_left", "device.camera_right"] {
+        let spec =
+            summary.metadata.iter().find(|(n, _)| n == cam).map(|(_, m)| m["spec"].clone()).expect(cam);
+        let spec: serde_json::Value = serde_json::from_str(&spec).unwrap();
+        assert_eq!(spec["camera_info"]["source"]["calibration"], cal_id, "{cam}: {spec}");
+    }
+
+    // The overlay: the detected marker sits where the calibration projects the object station.
+    let png = dir.path().join("overlay.png");
+    let next_id = next["session"].as_str().unwrap();
+    let proj = common::json_of(&common::graspdb(
+        dir.path(),
+        &["--json", "calibrate", "project", next_id, "--out", png.to_str().unwrap()],
+    ));
+    assert_eq!(proj["calibration"], cal_id);
+    let err = proj["marker_error_px"].as_f64().expect("marker detected and projected");
+    assert!(err < 2.0, "marker {err} px from its projection");
+    assert_eq!(proj["stations"].as_array().unwrap().len(), 6);
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (640, 480));
+
+    // A reach session is no calibration session: one still position, a clear error.
+    let before = common::json_of(&common::graspdb(dir.path(), &["--json", "calibrations", "list"]));
+    let bad = common::graspdb(dir.path(), &["calibrate", "tracker-camera", "--session", next_id]);
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr).to_lowercase();
+    assert!(err.contains("3") && err.contains("point"), "{err}");
+    let after = common::json_of(&common::graspdb(dir.path(), &["--json", "calibrations", "list"]));
+    assert_eq!(before, after, "nothing stored");
 }

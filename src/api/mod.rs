@@ -22,6 +22,7 @@
 //! ```
 
 pub mod auth;
+mod calibrations;
 mod dashboard;
 mod datasets;
 mod devices;
@@ -191,6 +192,7 @@ impl Db {
 pub fn app(state: AppState) -> Router {
     let api = Router::new()
         .merge(scenarios::routes())
+        .merge(calibrations::routes())
         .merge(subjects::routes())
         .merge(devices::routes())
         .merge(sessions::routes())

@@ -8,7 +8,7 @@ use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
 use utoipa::{Modify, OpenApi};
 
-use super::{datasets, devices, jobs, metrics, scenarios, sessions, subjects, trajectory};
+use super::{calibrations, datasets, devices, jobs, metrics, scenarios, sessions, subjects, trajectory};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -29,6 +29,7 @@ use super::{datasets, devices, jobs, metrics, scenarios, sessions, subjects, tra
         sessions::list, sessions::start, sessions::show, sessions::stop, sessions::annotate,
         sessions::live, sessions::download, sessions::remove, trajectory::svg,
         datasets::download,
+        calibrations::list, calibrations::show, calibrations::run,
         jobs::submit, jobs::list, jobs::kinds, jobs::show, jobs::cancel,
     ),
     components(schemas(super::error::ErrorBody, datasets::DatasetFormat, datasets::FinishedState)),
@@ -39,6 +40,7 @@ use super::{datasets, devices, jobs, metrics, scenarios, sessions, subjects, tra
         (name = "subjects", description = "Participants, by code"),
         (name = "devices", description = "Configured devices and their live status"),
         (name = "sessions", description = "Recording sessions"),
+        (name = "calibrations", description = "Tracker-to-camera and glove calibrations"),
         (name = "datasets", description = "Bundles of sessions as tar archives"),
         (name = "jobs", description = "The durable job queue"),
         (name = "metrics", description = "Prometheus metrics"),

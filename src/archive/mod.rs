@@ -1,5 +1,6 @@
 //! Reading archived sessions (MCAP), recovery of unfinished files.
 
+pub mod calibration;
 pub mod import;
 pub mod read;
 pub mod recover;

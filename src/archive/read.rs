@@ -49,17 +49,35 @@ pub struct FileSummary {
     pub damage: Option<String>,
 }
 
+/// The longest record the reader will buffer. Every length in a file is untrusted: a
+/// damaged chunk can claim a record of 2^56 bytes, and without a limit the reader asks
+/// for that much memory and the process aborts. graspdb writes 1 MiB chunks and its
+/// largest message is one camera frame (well under 8 MiB even for an uncompressed
+/// 1920×1080 YUYV frame), so 64 MiB leaves room for other writers' files and still
+/// turns any absurd length into a "damaged" report.
+pub const RECORD_LENGTH_LIMIT: usize = 64 << 20;
+
 /// Every record of a file in order, with chunks opened; stops at the first damaged
 /// record and reports it (so an unfinished file yields all its complete records).
-pub fn for_each_record(path: &Path, mut f: impl FnMut(Record<'_>)) -> Result<Option<String>, ReadError> {
+pub fn for_each_record(path: &Path, f: impl FnMut(Record<'_>)) -> Result<Option<String>, ReadError> {
     let io_err = |source| ReadError::Io { path: path.display().to_string(), source };
-    let mut file = File::open(path).map_err(io_err)?;
-    let options = LinearReaderOptions::default().with_skip_end_magic(true);
+    let file = File::open(path).map_err(io_err)?;
+    for_each_record_in(file, f).map_err(io_err)
+}
+
+/// [`for_each_record`] over any byte source.
+fn for_each_record_in(
+    mut file: impl Read,
+    mut f: impl FnMut(Record<'_>),
+) -> Result<Option<String>, std::io::Error> {
+    let options = LinearReaderOptions::default()
+        .with_skip_end_magic(true)
+        .with_record_length_limit(RECORD_LENGTH_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(n)) => {
-                let read = file.read(reader.insert(n)).map_err(io_err)?;
+                let read = file.read(reader.insert(n))?;
                 reader.notify_read(read);
             }
             Ok(LinearReadEvent::Record { data, opcode }) => match mcap::parse_record(opcode, data) {
@@ -153,4 +171,88 @@ pub fn read_messages(
         }
     })?;
     Ok((out, damage))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small session-like file: two channels, `n` messages, the given compression.
+    fn sample_file(compression: Option<mcap::Compression>, n: u32) -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        {
+            let mut w = mcap::WriteOptions::new()
+                .compression(compression)
+                .chunk_size(Some(4096))
+                .create(&mut out)
+                .unwrap();
+            let schema = w.add_schema("graspdb_msgs/msg/RawBytes", "ros2msg", b"uint8[] data").unwrap();
+            let a = w.add_channel(schema, "/a", "cdr", &BTreeMap::new()).unwrap();
+            let b = w.add_channel(schema, "/b", "cdr", &BTreeMap::new()).unwrap();
+            for i in 0..n {
+                let header = mcap::records::MessageHeader {
+                    channel_id: if i % 3 == 0 { b } else { a },
+                    sequence: i,
+                    log_time: u64::from(i) * 1000,
+                    publish_time: u64::from(i) * 1000,
+                };
+                let payload: Vec<u8> = (0..40u32).map(|k| (k * 7 + i) as u8).collect();
+                w.write_to_known_channel(&header, &payload).unwrap();
+            }
+            w.finish().unwrap();
+        }
+        out.into_inner()
+    }
+
+    fn count(bytes: &[u8]) -> (u64, Option<String>) {
+        let mut messages = 0;
+        let damage = for_each_record_in(bytes, |r| {
+            if matches!(r, Record::Message { .. }) {
+                messages += 1;
+            }
+        })
+        .unwrap();
+        (messages, damage)
+    }
+
+    #[test]
+    fn an_intact_file_reads_whole() {
+        for c in [None, Some(mcap::Compression::Zstd)] {
+            assert_eq!(count(&sample_file(c, 200)), (200, None));
+        }
+    }
+
+    /// The failure CI found: a damaged length inside a chunk claimed ~2^56 bytes and the
+    /// reader tried to allocate them. Now it is a damage report, and the records before it
+    /// are still delivered.
+    #[test]
+    fn an_absurd_record_length_is_damage_not_an_allocation() {
+        let mut bytes = sample_file(None, 200);
+        // The first message record inside the first (uncompressed) chunk: opcode 0x05
+        // followed by its u64 length, which is 2+4+8+8 + 40 = 62.
+        let needle = [0x05u8, 62, 0, 0, 0, 0, 0, 0, 0];
+        let at = bytes.windows(needle.len()).position(|w| w == needle).expect("a message record");
+        // Damage the third message, not the first, so some arrive before the damage.
+        let third = at + 2 * (9 + 62);
+        assert_eq!(bytes[third..third + 9], needle);
+        bytes[third + 1..third + 9].copy_from_slice(&0x00ff_0000_0000_0000u64.to_le_bytes());
+        let (messages, damage) = count(&bytes);
+        assert_eq!(messages, 2);
+        assert!(damage.is_some());
+    }
+
+    /// Every single-byte flip of a compressed file gives a result or a damage report —
+    /// never a panic or an abort — and never more messages than were written.
+    #[test]
+    fn no_single_byte_flip_crashes_the_reader() {
+        let clean = sample_file(Some(mcap::Compression::Zstd), 120);
+        for i in 0..clean.len() {
+            for flip in [0xffu8, 0x80] {
+                let mut bytes = clean.clone();
+                bytes[i] ^= flip;
+                let (messages, _) = count(&bytes);
+                assert!(messages <= 120, "flip at {i}: {messages} messages");
+            }
+        }
+    }
 }

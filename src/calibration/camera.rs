@@ -126,6 +126,33 @@ pub struct CameraInfo {
 }
 
 impl PinholeCamera {
+    /// The camera of a ROS `CameraInfo` (`K`, `D` plumb-bob, and its `R`, `P`).
+    pub fn from_camera_info(info: &CameraInfo) -> Result<Self, CameraError> {
+        let k = &info.k;
+        let cam = PinholeCamera {
+            width: info.width,
+            height: info.height,
+            fx: k[0],
+            fy: k[4],
+            cx: k[2],
+            cy: k[5],
+            skew: k[1],
+            distortion: Distortion::from_slice(&info.d)?,
+            rectification: Some([
+                [info.r[0], info.r[1], info.r[2]],
+                [info.r[3], info.r[4], info.r[5]],
+                [info.r[6], info.r[7], info.r[8]],
+            ]),
+            projection: Some([
+                [info.p[0], info.p[1], info.p[2], info.p[3]],
+                [info.p[4], info.p[5], info.p[6], info.p[7]],
+                [info.p[8], info.p[9], info.p[10], info.p[11]],
+            ]),
+        };
+        cam.validate()?;
+        Ok(cam)
+    }
+
     /// Distortion-free camera with zero skew.
     pub fn new(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
         PinholeCamera {

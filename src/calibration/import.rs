@@ -323,8 +323,13 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
 /// are recovered from the rectification matrices and the projection matrices' last column
 /// (`P = K'[I | b]`, so `R = R2ᵀ R1`, `T = R2ᵀ (b2 − b1)`).
 pub fn parse_ros_stereo(left_text: &str, right_text: &str) -> Result<StereoRig, ImportError> {
-    let left = parse_ros_camera_info(left_text)?;
-    let right = parse_ros_camera_info(right_text)?;
+    stereo_from_rectified(parse_ros_camera_info(left_text)?, parse_ros_camera_info(right_text)?)
+}
+
+/// A stereo pair from two cameras that carry their rectification `R` and projection `P`
+/// (as ROS `CameraInfo` does, e.g. the ones recorded in a session): `R = R2ᵀ R1`,
+/// `T = R2ᵀ (b2 − b1)` with `P = K'[I | b]`.
+pub fn stereo_from_rectified(left: PinholeCamera, right: PinholeCamera) -> Result<StereoRig, ImportError> {
     let need = |c: &PinholeCamera, which: &str| -> Result<RectProj, ImportError> {
         match (c.rectification, c.projection) {
             (Some(r), Some(p)) => Ok((r, p)),

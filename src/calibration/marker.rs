@@ -325,22 +325,27 @@ fn find(img: &GrayImage<'_>, params: &MarkerParams) -> Result<MarkerDetection, N
     if let Some(&(second, _)) = candidates.get(1) {
         let ratio = second.score / best.score;
         if ratio >= params.ambiguity_ratio {
-            let r = |b: &Blob| 2.0 * (b.area as f64 / std::f64::consts::PI).sqrt() + 1.5;
+            let r = |b: &Blob| (b.area as f64 / std::f64::consts::PI).sqrt() + 2.0;
             return Err(NotFound::Ambiguous {
-                first: refine_centroid(img, best.centroid(), r(best), bg),
-                second: refine_centroid(img, second.centroid(), r(second), bg),
+                first: refine_centroid(img, best.centroid(), r(best), threshold),
+                second: refine_centroid(img, second.centroid(), r(second), threshold),
                 ratio,
             });
         }
     }
-    let radius = 2.0 * (best.area as f64 / std::f64::consts::PI).sqrt() + 1.5;
-    let [u, v] = refine_centroid(img, best.centroid(), radius, bg);
+    let radius = (best.area as f64 / std::f64::consts::PI).sqrt() + 2.0;
+    let [u, v] = refine_centroid(img, best.centroid(), radius, threshold);
     Ok(MarkerDetection { u, v, area: best.area, roundness, peak: best.peak, background, threshold })
 }
 
-/// Intensity-weighted centroid (weights `max(I − background, 0)`) over a disc around the current
-/// estimate, re-centred a few times. Unlike the centroid of the thresholded pixels alone, this keeps the
-/// blob's flanks, so the estimate does not depend on where the threshold cuts the pixel grid.
+/// Intensity-weighted centroid (weights `max(I − floor, 0)`, `floor` = the detection threshold)
+/// over a disc of the blob's radius + 2 px around the current estimate, re-centred a few times.
+/// Unlike the centroid of the thresholded pixels alone, this weighs the partly covered pixels
+/// of the blob's edge by how bright they are, so the estimate does not jump with where the
+/// threshold cuts the pixel grid. The floor is the threshold, not the image background:
+/// anything dimmer than the marker next to it (the skin of the hand holding the wand, a
+/// bright table) would otherwise pull the centroid towards itself — by 7 px on the emulated
+/// rig with the earlier background floor and a window twice the blob's radius.
 fn refine_centroid(img: &GrayImage<'_>, start: [f64; 2], radius: f64, bg: f64) -> [f64; 2] {
     let mut c = start;
     let r2 = radius * radius;
@@ -447,6 +452,40 @@ mod tests {
         let d = detect(&to_u8(&img)).unwrap();
         assert!((d.u - 40.2).abs() < 0.1 && (d.v - 60.6).abs() < 0.1);
         assert_eq!(d.peak, 255);
+    }
+
+    /// A white disc (anti-aliased by 4×4 supersampling) touching a large, dimmer region —
+    /// the hand holding the taped sensor. The dim region must not pull the centroid.
+    #[test]
+    fn a_disc_on_the_edge_of_a_dim_region_keeps_its_centre() {
+        let (cx, cy, r) = (80.3, 52.6, 9.0);
+        let mut img = background();
+        for y in 0..H {
+            for x in 0..W {
+                if y as f64 > cy + 4.0 && (x as f64 - cx).abs() < 30.0 {
+                    img[y * W + x] = 150.0; // skin-like, above the image's median
+                }
+                let mut cover = 0.0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let (px, py) =
+                            (x as f64 - 0.375 + sx as f64 * 0.25, y as f64 - 0.375 + sy as f64 * 0.25);
+                        if (px - cx).powi(2) + (py - cy).powi(2) <= r * r {
+                            cover += 1.0 / 16.0;
+                        }
+                    }
+                }
+                img[y * W + x] = img[y * W + x] * (1.0 - cover) + 255.0 * cover;
+            }
+        }
+        // The threshold of calibration sessions (three quarters of the way to the peak)
+        // keeps the dim region out of the blob; the centroid must then ignore it too.
+        let params = MarkerParams { relative_threshold: 0.75, ..MarkerParams::default() };
+        // Edge pixels next to the brighter region stay above the floor where those next to
+        // the dark background do not, which leaves a bias of about a tenth of a pixel (it
+        // was 9 px with the background as the floor).
+        let d = detect_marker(&GrayImage::new(W, H, &to_u8(&img)).unwrap(), &params).unwrap();
+        assert!((d.u - cx).abs() < 0.2 && (d.v - cy).abs() < 0.2, "({cx}, {cy}) -> ({}, {})", d.u, d.v);
     }
 
     #[test]

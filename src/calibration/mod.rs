@@ -15,6 +15,8 @@
 //! * [`marker`] — bright round blob detection with sub-pixel centroid.
 //! * [`arun`] — rigid fit (Arun / SVD) and a seeded RANSAC wrapper.
 //! * [`procedure`] — correspondence CSV parsing, the whole calibration, AE-vs-N table.
+//! * [`session`] — still positions, frame pairing and averaging for a recorded calibration
+//!   session (the file reading is `archive::calibration`).
 //! * [`synthetic`] — seeded ground-truth scenarios and the evaluation report.
 
 pub mod arun;
@@ -25,6 +27,7 @@ pub mod marker;
 pub mod procedure;
 pub mod rigid;
 pub mod serde_mat;
+pub mod session;
 pub mod synthetic;
 
 pub use arun::{solve_arun, solve_ransac, ArunError, ArunSolution, RansacParams, RansacSolution};
@@ -33,7 +36,8 @@ pub use camera::{
     TriangulationMethod,
 };
 pub use import::{
-    parse_opencv_camera, parse_opencv_stereo, parse_ros_camera_info, parse_ros_stereo, ImportError,
+    parse_opencv_camera, parse_opencv_stereo, parse_ros_camera_info, parse_ros_stereo, stereo_from_rectified,
+    ImportError,
 };
 pub use marker::{
     detect_marker, detect_stereo_marker, GrayImage, MarkerDetection, MarkerError, MarkerParams, NotFound,

@@ -15,7 +15,8 @@ use firmware_host::camera::{stereo_camera_info, CameraInfo as CamInfo, Frame, Pi
 use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
 use super::gaps::GapTracker;
 use super::streams::{Payload, WriterGone};
-use super::{CaptureError, SessionSetup};
+use super::{CaptureError, SessionSetup, TRACKER_CAMERA};
+use crate::catalog::Calibration;
 use crate::clock::{ClockFit, ClockFitParams};
 use crate::config::{CameraConfig, CameraSide};
 use crate::encoding::{CameraInfo, CompressedImage, Header, MessageType};
@@ -53,10 +54,23 @@ pub fn open(name: &str, cfg: &CameraConfig, setup: &SessionSetup) -> Result<Open
         CameraSide::Left => rig.left.clone(),
         CameraSide::Right => rig.right.clone(),
     };
-    let (left_info, right_info) = stereo_camera_info(&rig);
-    let info_model = match cfg.side {
-        CameraSide::Left => left_info,
-        CameraSide::Right => right_info,
+    let (info_model, info_source) = match calibrated_camera_info(cfg, &setup.calibrations) {
+        Some((info, id)) => (info, serde_json::json!({ "calibration": id })),
+        None => {
+            let (left_info, right_info) = stereo_camera_info(&rig);
+            let info = match cfg.side {
+                CameraSide::Left => left_info,
+                CameraSide::Right => right_info,
+            };
+            (
+                info,
+                serde_json::json!(if cfg.emulated {
+                    "emulator model"
+                } else {
+                    "nominal 640x480 f=700 px model (no calibration in force)"
+                }),
+            )
+        }
     };
     let source = if cfg.emulated {
         let left_from_tracker = default_camera_from_tracker();
@@ -86,7 +100,7 @@ pub fn open(name: &str, cfg: &CameraConfig, setup: &SessionSetup) -> Result<Open
         "width": pinhole.width,
         "height": pinhole.height,
         "fps": cfg.fps,
-        "camera_info": { "k": info_model.k, "d": info_model.d, "p": info_model.p },
+        "camera_info": { "k": info_model.k, "d": info_model.d, "p": info_model.p, "source": info_source },
     });
     Ok(OpenDevice {
         name: name.to_string(),
@@ -206,6 +220,40 @@ impl Device for CameraDevice {
         report.final_clock = fit.map().map(|m| ("buffer_timestamp".to_string(), m));
         report
     }
+}
+
+/// The `CameraInfo` of this camera from the tracker->camera calibration in force for its rig
+/// (its stereo model), with that calibration's id; None when there is none or it has no
+/// usable stereo model. The emulated camera keeps rendering through the emulator's true
+/// model either way: the calibration describes the camera, it does not change the scene.
+fn calibrated_camera_info(cfg: &CameraConfig, calibrations: &[Calibration]) -> Option<(CamInfo, i64)> {
+    let rig_name = cfg.rig.as_deref()?;
+    let c = calibrations
+        .iter()
+        .filter(|c| c.kind == TRACKER_CAMERA && c.device == rig_name)
+        .max_by_key(|c| c.id)?;
+    let rig: crate::calibration::StereoRig = serde_json::from_value(c.params.get("stereo")?.clone()).ok()?;
+    let (left, right) = match rig.camera_infos() {
+        Ok(v) => v,
+        Err(e) => {
+            tracing::warn!(calibration = c.id, "stereo model of the calibration in force is unusable: {e}");
+            return None;
+        }
+    };
+    let m = match cfg.side {
+        CameraSide::Left => left,
+        CameraSide::Right => right,
+    };
+    let info = CamInfo {
+        width: m.width,
+        height: m.height,
+        distortion_model: m.distortion_model,
+        d: m.d,
+        k: m.k,
+        r: m.r,
+        p: m.p,
+    };
+    Some((info, c.id))
 }
 
 fn camera_info(m: &CamInfo, header: Header) -> CameraInfo {

@@ -26,7 +26,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use firmware_host::motion::{Approach, MotionConfig, SubjectParams};
+use firmware_host::motion::{Approach, MotionConfig, SubjectParams, WandConfig};
 use serde::Serialize;
 
 use crate::archive;
@@ -405,9 +405,36 @@ fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfi
             message: format!("label grasp={text}: {e}"),
         })?,
     };
+    let scene_err = |message: String| CaptureError::Device { device: "scene".into(), message };
+    let wand = match request.labels.get(SCENE_LABEL).map(String::as_str) {
+        None | Some("reach") => None,
+        Some(WAND_SCENE) => {
+            let mut wand = WandConfig::default();
+            if let Some(text) = request.labels.get(WAND_POSITIONS_LABEL) {
+                wand.positions =
+                    text.parse::<usize>().ok().filter(|n| (3..=200).contains(n)).ok_or_else(|| {
+                        scene_err(format!("label {WAND_POSITIONS_LABEL}={text}: expected 3 to 200"))
+                    })?;
+            }
+            Some(wand)
+        }
+        Some(other) => {
+            return Err(scene_err(format!("label {SCENE_LABEL}={other}: expected `reach` or `{WAND_SCENE}`")))
+        }
+    };
     let seed = motion_seed(config.scene.seed, &request.subject);
-    Ok(MotionConfig { seed, approach, subject: SubjectParams::sample(seed), ..MotionConfig::default() })
+    Ok(MotionConfig { seed, approach, subject: SubjectParams::sample(seed), wand, ..MotionConfig::default() })
 }
+
+/// Session label that picks what the emulated scene does: `reach` (default) or
+/// [`WAND_SCENE`].
+pub const SCENE_LABEL: &str = "scene";
+/// `scene=wand`: a tracker-to-camera calibration session — the object station, wrapped in
+/// white tape, is held still at one position after another (see
+/// [`firmware_host::motion::WandConfig`]).
+pub const WAND_SCENE: &str = "wand";
+/// `wand_positions=N`: how many still positions the emulated wand visits (default 15).
+pub const WAND_POSITIONS_LABEL: &str = "wand_positions";
 
 /// Stable per-session seed: the scene seed mixed with the subject code (FNV-1a style).
 fn motion_seed(base: u64, subject: &str) -> u64 {

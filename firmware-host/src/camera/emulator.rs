@@ -500,47 +500,58 @@ struct Producer {
 }
 
 impl Producer {
+    /// Renders frame `n` as soon as the previous one is out, then hands it over at its
+    /// exposure instant: like a real camera, a frame is available right after it is
+    /// exposed. (Rendering at the due time and delivering after it would make every frame
+    /// arrive a render-and-encode time late, and the host's clock fit, which can only see
+    /// arrival times, would stamp the frames that much after the scene they show.)
     fn run(mut self) {
         let period = self.clock.period();
         // A frame later than this is skipped, not rendered: a burst of stale frames
         // helps nobody and a real sensor does not wait for the host either.
         let max_lag = (period * 2).max(Duration::from_millis(50));
         let mut n = self.clock.first_index(Instant::now());
+        let mut ready: Option<(Item, Duration)> = None;
         while !self.stop.load(Ordering::SeqCst) {
             let due = self.clock.due(n);
             let now = Instant::now();
+            if now > due && now - due > max_lag {
+                let late = now - due;
+                let behind = (late.as_nanos() as f64 / self.clock.host_period_ns).floor().max(1.0) as u64;
+                self.stats.skipped(behind);
+                n += behind;
+                ready = None;
+                continue;
+            }
+            if ready.is_none() {
+                let began = Instant::now();
+                let motion_t = due.saturating_duration_since(self.clock.start).as_secs_f64();
+                let sequence = (n % (1u64 << 32)) as u32;
+                match self.renderer.render(sequence, self.clock.device_ns(n), motion_t) {
+                    Ok(item) => ready = Some((item, began.elapsed())),
+                    Err(_) => {
+                        self.stats.error();
+                        n += 1;
+                    }
+                }
+                continue;
+            }
             if due > now {
                 std::thread::park_timeout((due - now).min(IDLE_WAIT));
                 continue;
             }
-            let late = now - due;
-            if late > max_lag {
-                let behind = (late.as_nanos() as f64 / self.clock.host_period_ns).floor().max(1.0) as u64;
-                self.stats.skipped(behind);
-                n += behind;
-                continue;
-            }
+            let Some((item, busy)) = ready.take() else { continue };
+            n += 1;
             if !self.tx.has_room() {
                 self.stats.dropped();
-                n += 1;
                 continue;
             }
-            let began = Instant::now();
-            let motion_t = due.saturating_duration_since(self.clock.start).as_secs_f64();
-            let sequence = (n % (1u64 << 32)) as u32;
-            match self.renderer.render(sequence, self.clock.device_ns(n), motion_t) {
-                Ok(item) => {
-                    let bytes = item.0.data.len();
-                    let busy = began.elapsed();
-                    match self.tx.offer(item) {
-                        Offer::Sent => self.stats.delivered(bytes, busy),
-                        Offer::Full => self.stats.dropped(),
-                        Offer::Closed => break,
-                    }
-                }
-                Err(_) => self.stats.error(),
+            let bytes = item.0.data.len();
+            match self.tx.offer(item) {
+                Offer::Sent => self.stats.delivered(bytes, busy),
+                Offer::Full => self.stats.dropped(),
+                Offer::Closed => break,
             }
-            n += 1;
         }
     }
 }

@@ -384,6 +384,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_default_wand_position_is_seen_by_both_cameras() {
+        use crate::motion::WandConfig;
+        let rig = StereoRig::default();
+        let left_from_tracker = default_camera_from_tracker();
+        for seed in 0..20 {
+            for p in WandConfig::default().positions(seed) {
+                let c = left_from_tracker.transform_point(p);
+                let (l, r) = rig.project(c);
+                for uv in [l, r] {
+                    let uv = uv.expect("in front of the camera");
+                    assert!(
+                        uv[0] > 30.0 && uv[0] < 610.0 && uv[1] > 30.0 && uv[1] < 450.0,
+                        "{p:?} -> {uv:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn projects_centre_and_offsets() {
         let cam = Pinhole::default();
         assert_eq!(cam.project([0.0, 0.0, 1.0]), Some([320.0, 240.0]));

@@ -176,6 +176,78 @@ pub struct MotionConfig {
     pub object_m: [f64; 3],
     /// Hand centre at rest, metres.
     pub rest_m: [f64; 3],
+    /// A calibration session instead of reaches: the `object` station is a white-taped
+    /// wand moved from one still position to the next while the hand rests.
+    pub wand: Option<WandConfig>,
+}
+
+/// The calibration wand of a tracker-to-camera calibration session: the `object` station
+/// visits `positions` seeded points in a box (holding still at each for `hold_s`, moving
+/// between them by a minimum-jerk path in `move_s`), then starts over.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WandConfig {
+    /// Still positions per round.
+    pub positions: usize,
+    /// Time held still at each position, seconds.
+    pub hold_s: f64,
+    /// Time moving from one position to the next, seconds.
+    pub move_s: f64,
+    /// Centre of the box the positions are drawn from, metres (tracker frame).
+    pub centre_m: [f64; 3],
+    /// Half extents of that box, metres.
+    pub half_extent_m: [f64; 3],
+}
+
+impl Default for WandConfig {
+    /// 15 positions (the reference work's largest N), 0.8 s still, 0.5 s moving, in a
+    /// 0.3 × 0.3 × 0.2 m box over the table in front of the default camera rig.
+    fn default() -> Self {
+        WandConfig {
+            positions: 15,
+            hold_s: 0.8,
+            move_s: 0.5,
+            centre_m: [0.2, 0.0, 0.15],
+            half_extent_m: [0.15, 0.15, 0.10],
+        }
+    }
+}
+
+impl WandConfig {
+    /// The still positions of a round, drawn from `seed` (noise-free).
+    pub fn positions(&self, seed: u64) -> Vec<Vec3> {
+        let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 4, 0));
+        (0..self.positions.max(1))
+            .map(|_| {
+                let mut p = self.centre_m;
+                for (c, h) in p.iter_mut().zip(self.half_extent_m) {
+                    *c += h * (2.0 * rng.gen::<f64>() - 1.0);
+                }
+                p
+            })
+            .collect()
+    }
+
+    /// Length of one still-then-move step, seconds.
+    pub fn period_s(&self) -> f64 {
+        (self.hold_s + self.move_s).max(1e-3)
+    }
+
+    /// Noise-free wand position at `t` (seconds from the scene start) given the round's
+    /// positions, and whether the wand is still then.
+    pub fn position_at(&self, positions: &[Vec3], t: f64) -> (Vec3, bool) {
+        let Some(first) = positions.first() else { return (self.centre_m, true) };
+        let period = self.period_s();
+        let step = (t.max(0.0) / period).floor();
+        let k = (step as usize) % positions.len();
+        let into = t.max(0.0) - step * period;
+        let here = positions[k];
+        if into < self.hold_s {
+            return (here, true);
+        }
+        let next = positions.get(k + 1).unwrap_or(first);
+        let tau = minimum_jerk(((into - self.hold_s) / self.move_s.max(1e-6)).min(1.0));
+        (add(here, scale(sub(*next, here), tau)), false)
+    }
 }
 
 impl Default for MotionConfig {
@@ -189,6 +261,7 @@ impl Default for MotionConfig {
             timing: CycleTiming::default(),
             object_m: [0.35, 0.0, 0.05],
             rest_m: [0.0, 0.0, 0.04],
+            wand: None,
         }
     }
 }
@@ -414,6 +487,8 @@ pub fn fingertip_plane_normal(poses: &[StationPose]) -> Option<[f64; 3]> {
 #[derive(Clone, Debug)]
 pub struct MotionModel {
     config: MotionConfig,
+    /// The wand's still positions when [`MotionConfig::wand`] is set.
+    wand_positions: Vec<Vec3>,
     noise: ChaCha8Rng,
     trial_index: u64,
     trial_start_s: f64,
@@ -424,7 +499,9 @@ impl MotionModel {
     /// A model starting with trial 0 at time 0.
     pub fn new(config: MotionConfig) -> Self {
         let plan = TrialPlan::new(&config, 0);
+        let wand_positions = config.wand.as_ref().map(|w| w.positions(config.seed)).unwrap_or_default();
         MotionModel {
+            wand_positions,
             noise: ChaCha8Rng::seed_from_u64(stream_seed(config.seed, 2, 0)),
             config,
             trial_index: 0,
@@ -460,6 +537,15 @@ impl MotionModel {
     /// Noisy poses of all six roles at `t_secs` (negative times are clamped to 0).
     pub fn sample(&mut self, t_secs: f64) -> Vec<StationPose> {
         let t = if t_secs.is_finite() { t_secs.max(0.0) } else { 0.0 };
+        if let Some(wand) = &self.config.wand {
+            // The hand rests (trial 0's rest pose); the object station is the wand.
+            let mut plan = self.plan.clone();
+            plan.object = wand.position_at(&self.wand_positions, t).0;
+            let mut poses = poses_for(&self.config.subject, &plan, (plan.hand_rest, plan.q_rest, 0.0), t);
+            let (n, r) = (self.config.noise_m, self.config.orientation_noise_rad);
+            add_noise(&mut poses, &mut self.noise, n, r);
+            return poses;
+        }
         self.seek(t);
         let hand = self.plan.hand_at(t - self.trial_start_s);
         let mut poses = poses_for(&self.config.subject, &self.plan, hand, t);
@@ -516,6 +602,45 @@ pub fn trial(config: &MotionConfig, trial_index: u64, rate_hz: f64) -> Trial {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wand_holds_still_then_moves_to_the_next_position() {
+        use crate::motion::geom::norm;
+        let wand = WandConfig::default();
+        let cfg = MotionConfig { wand: Some(wand.clone()), ..quiet(Approach::Top) };
+        let positions = wand.positions(cfg.seed);
+        assert_eq!(positions.len(), 15);
+        let mut model = MotionModel::new(cfg);
+        let object = |m: &mut MotionModel, t: f64| {
+            m.sample(t).into_iter().find(|p| p.role == "object").map(|p| p.position_m).unwrap_or_default()
+        };
+        let period = wand.period_s();
+        for k in 0..positions.len() {
+            let t0 = k as f64 * period;
+            for dt in [0.0, 0.3, wand.hold_s - 1e-3] {
+                let p = object(&mut model, t0 + dt);
+                assert!(norm(sub(p, positions[k])) < 1e-12, "position {k} at +{dt} s");
+            }
+            let mid = object(&mut model, t0 + wand.hold_s + wand.move_s / 2.0);
+            let next = positions[(k + 1) % positions.len()];
+            let expected = scale(add(positions[k], next), 0.5);
+            assert!(norm(sub(mid, expected)) < 1e-9, "half way at step {k}");
+            let (_, still) = wand.position_at(&positions, t0 + wand.hold_s + 0.1);
+            assert!(!still);
+        }
+        // Positions lie in the box and are spread out, not collapsed.
+        for p in &positions {
+            for a in 0..3 {
+                assert!((p[a] - wand.centre_m[a]).abs() <= wand.half_extent_m[a]);
+            }
+        }
+        let spread = positions.iter().map(|p| norm(sub(*p, positions[0]))).fold(0.0, f64::max);
+        assert!(spread > 0.1, "spread {spread}");
+        // The hand rests while the wand moves.
+        let a = model.sample(1.0);
+        let b = model.sample(7.0);
+        assert!(norm(sub(a[1].position_m, b[1].position_m)) < 1e-9);
+    }
 
     fn quiet(approach: Approach) -> MotionConfig {
         MotionConfig {

@@ -1,0 +1,294 @@
+//! A recorded calibration session as tracker-to-camera correspondences, and the camera
+//! streams of any session (for the reprojection overlay).
+//!
+//! The procedure itself is `calibration::session` (pure); this module reads the file: the
+//! tracker stream (via `archive::trajectory`), each camera's `CompressedImage` frames and
+//! its `CameraInfo`, and decodes only the frames it examines.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::read::{read_messages, ReadError};
+use super::trajectory::{read_trajectory, TrajectoryReadError};
+use crate::calibration::marker::{detect_stereo_marker, GrayImage, MarkerError, MarkerParams};
+use crate::calibration::session::{
+    nearest_sample, pair_frames, position_report, spread, still_intervals, Detection, MarkerTrack,
+    SessionCalibrationParams, StillReport,
+};
+use crate::calibration::{stereo_from_rectified, PinholeCamera, StereoCorrespondence, StereoRig};
+use crate::encoding::{CameraInfo, CompressedImage};
+
+const IMAGE_SCHEMA: &str = "sensor_msgs/msg/CompressedImage";
+const INFO_SCHEMA: &str = "sensor_msgs/msg/CameraInfo";
+
+/// Errors of the session procedure; each says what to fix.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionCalibrationError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(transparent)]
+    Tracker(#[from] TrajectoryReadError),
+    #[error("{path}: the tracker stream has no station `{station}` (stations: {})", .found.join(", "))]
+    NoStation { path: String, station: String, found: Vec<String> },
+    #[error("{path}: {detail}")]
+    Cameras { path: String, detail: String },
+    #[error("{path}: the marker station `{station}` is never still for {min_s} s (speed limit {speed} m/s); was this a calibration session (label scene=wand)?")]
+    NeverStill { path: String, station: String, min_s: f64, speed: f64 },
+    #[error("{path}: the marker was not found in both images at any of the {stills} still positions (last failure: {last})")]
+    MarkerNeverFound { path: String, stills: usize, last: String },
+}
+
+/// One camera of a session file.
+#[derive(Debug, Clone)]
+pub struct CameraStream {
+    /// Device prefix, e.g. `/camera_left`.
+    pub device: String,
+    pub image_topic: String,
+    /// The first `CameraInfo` of the camera, when it has one.
+    pub info: Option<CameraInfo>,
+    /// Frames in file order: header stamp (ns) and the encoded image.
+    pub frames: Vec<(u64, CompressedImage)>,
+}
+
+impl CameraStream {
+    /// The camera model of its `CameraInfo`.
+    pub fn model(&self) -> Option<PinholeCamera> {
+        let i = self.info.as_ref()?;
+        let info = crate::calibration::CameraInfo {
+            width: i.width,
+            height: i.height,
+            distortion_model: i.distortion_model.clone(),
+            d: i.d.clone(),
+            k: i.k,
+            r: i.r,
+            p: i.p,
+        };
+        PinholeCamera::from_camera_info(&info).ok()
+    }
+
+    /// True when the camera's projection matrix carries a baseline (`P[3] = −fx'·B`), i.e.
+    /// it is the right camera of a rectified pair.
+    pub fn is_right_of_pair(&self) -> bool {
+        self.info.as_ref().is_some_and(|i| i.p[3] < 0.0)
+    }
+}
+
+/// Every camera of a session file, in topic order. Undecodable messages are skipped.
+pub fn read_cameras(path: &Path) -> Result<(Vec<CameraStream>, Option<String>), ReadError> {
+    let (messages, damage) = read_messages(path, None)?;
+    let mut cams: BTreeMap<String, CameraStream> = BTreeMap::new();
+    for m in messages {
+        let Some((device, _)) = m.topic.rsplit_once('/') else { continue };
+        let is_image = m.schema_name == IMAGE_SCHEMA;
+        if !is_image && m.schema_name != INFO_SCHEMA {
+            continue;
+        }
+        let cam = cams.entry(device.to_string()).or_insert_with(|| CameraStream {
+            device: device.to_string(),
+            image_topic: String::new(),
+            info: None,
+            frames: Vec::new(),
+        });
+        if is_image {
+            let Ok(img) = CompressedImage::decode(&m.data) else { continue };
+            cam.image_topic.clone_from(&m.topic);
+            let stamp = Some(img.header.stamp.as_nanos()).filter(|&s| s > 0).unwrap_or(m.log_time_ns);
+            cam.frames.push((stamp, img));
+        } else if cam.info.is_none() {
+            cam.info = CameraInfo::decode(&m.data).ok();
+        }
+    }
+    let mut out: Vec<CameraStream> = cams.into_values().filter(|c| !c.frames.is_empty()).collect();
+    for c in &mut out {
+        c.frames.sort_by_key(|(t, _)| *t);
+    }
+    Ok((out, damage))
+}
+
+/// Picks the left and right camera: by device name when given, otherwise the pair whose
+/// `CameraInfo` marks one as the right camera.
+pub fn stereo_pair<'a>(
+    cams: &'a [CameraStream],
+    left: Option<&str>,
+    right: Option<&str>,
+) -> Result<(&'a CameraStream, &'a CameraStream), String> {
+    let names: Vec<&str> = cams.iter().map(|c| c.device.as_str()).collect();
+    let by_name = |n: &str| {
+        let want = if n.starts_with('/') { n.to_string() } else { format!("/{n}") };
+        cams.iter()
+            .find(|c| c.device == want)
+            .ok_or_else(|| format!("no camera {n} in the file (cameras: {})", names.join(", ")))
+    };
+    match (left, right) {
+        (Some(l), Some(r)) => Ok((by_name(l)?, by_name(r)?)),
+        (None, None) => {
+            let rights: Vec<&CameraStream> = cams.iter().filter(|c| c.is_right_of_pair()).collect();
+            let lefts: Vec<&CameraStream> =
+                cams.iter().filter(|c| c.info.is_some() && !c.is_right_of_pair()).collect();
+            match (lefts.as_slice(), rights.as_slice()) {
+                ([l], [r]) => Ok((l, r)),
+                _ => Err(format!(
+                    "cannot tell the left and right camera apart among {} (give --left and --right)",
+                    if names.is_empty() { "no cameras".to_string() } else { names.join(", ") }
+                )),
+            }
+        }
+        _ => Err("give both --left and --right, or neither".into()),
+    }
+}
+
+/// Marker detection for calibration sessions: the taped sensor saturates the image, so the
+/// threshold sits three quarters of the way from the background to the peak. Halfway (the
+/// detector's general default) lets skin next to the marker — the hand that holds the wand
+/// — join the blob and pull its centroid by several pixels; measured on the emulated rig,
+/// see the README's calibration figures.
+pub fn session_marker_params() -> MarkerParams {
+    MarkerParams { relative_threshold: 0.75, ..MarkerParams::default() }
+}
+
+/// What to read and how.
+#[derive(Debug, Clone)]
+pub struct SessionCalibrationOptions {
+    /// Tracker station role of the taped sensor.
+    pub station: String,
+    /// Camera devices (e.g. `camera_left`); None = from the `CameraInfo`s.
+    pub left: Option<String>,
+    pub right: Option<String>,
+    pub params: SessionCalibrationParams,
+    pub marker: MarkerParams,
+}
+
+impl Default for SessionCalibrationOptions {
+    fn default() -> Self {
+        SessionCalibrationOptions {
+            station: "object".into(),
+            left: None,
+            right: None,
+            params: SessionCalibrationParams::default(),
+            marker: session_marker_params(),
+        }
+    }
+}
+
+/// The correspondences of a calibration session and how they were found.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionCorrespondences {
+    pub file: String,
+    pub tracker_topic: String,
+    pub station: String,
+    pub left_topic: String,
+    pub right_topic: String,
+    /// Frames in the file per camera.
+    pub frames: [usize; 2],
+    /// One report per still position, in time order.
+    pub stills: Vec<StillReport>,
+    /// The usable ones.
+    pub correspondences: Vec<StereoCorrespondence>,
+    /// The stereo model of the session's `CameraInfo`s, when both cameras have one.
+    #[serde(skip)]
+    pub rig: Option<StereoRig>,
+    pub damage: Option<String>,
+}
+
+fn grey(img: &CompressedImage) -> Result<(usize, usize, Vec<u8>), String> {
+    let decoded = image::load_from_memory(&img.data)
+        .map_err(|e| format!("{} frame does not decode: {e}", img.format))?;
+    let g = decoded.to_luma8();
+    Ok((g.width() as usize, g.height() as usize, g.into_raw()))
+}
+
+/// Runs the procedure of `calibration::session` on a session file.
+pub fn session_correspondences(
+    path: &Path,
+    opts: &SessionCalibrationOptions,
+) -> Result<SessionCorrespondences, SessionCalibrationError> {
+    let shown = path.display().to_string();
+    let traj = read_trajectory(path, None)?;
+    let Some(positions) = traj.trajectory.roles.get(&opts.station) else {
+        return Err(SessionCalibrationError::NoStation {
+            path: shown,
+            station: opts.station.clone(),
+            found: traj.trajectory.roles.keys().cloned().collect(),
+        });
+    };
+    let track = MarkerTrack {
+        t_ns: traj.trajectory.t_s.iter().map(|s| traj.t0_ns + (s * 1e9).round() as u64).collect(),
+        position_m: positions.clone(),
+    };
+    let (cams, damage) = read_cameras(path)?;
+    let cam_err = |detail: String| SessionCalibrationError::Cameras { path: shown.clone(), detail };
+    let (left, right) = stereo_pair(&cams, opts.left.as_deref(), opts.right.as_deref()).map_err(cam_err)?;
+    let rig = match (left.model(), right.model()) {
+        (Some(l), Some(r)) => stereo_from_rectified(l, r).ok(),
+        _ => None,
+    };
+    let p = &opts.params;
+    let stills = still_intervals(&track, p);
+    if stills.is_empty() {
+        return Err(SessionCalibrationError::NeverStill {
+            path: shown,
+            station: opts.station.clone(),
+            min_s: p.min_still_s,
+            speed: p.still_speed_m_s,
+        });
+    }
+    let lt: Vec<u64> = left.frames.iter().map(|(t, _)| *t).collect();
+    let rt: Vec<u64> = right.frames.iter().map(|(t, _)| *t).collect();
+    let pairs = pair_frames(&lt, &rt, (p.max_stereo_offset_s.max(0.0) * 1e9) as u64);
+    let mut reports = Vec::with_capacity(stills.len());
+    let mut last_failure = String::from("no frame pair inside any still interval");
+    for iv in &stills {
+        let inside: Vec<(usize, usize)> = pairs
+            .iter()
+            .copied()
+            .filter(|&(i, j)| [lt[i], rt[j]].iter().all(|t| (iv.start_ns..=iv.end_ns).contains(t)))
+            .collect();
+        let chosen = spread(inside.len(), p.frames_per_still);
+        let mut detections: Vec<Detection> = Vec::new();
+        let mut failure = None;
+        for &k in &chosen {
+            let (i, j) = inside[k];
+            let found = (|| -> Result<Detection, String> {
+                let (lw, lh, ld) = grey(&left.frames[i].1)?;
+                let (rw, rh, rd) = grey(&right.frames[j].1)?;
+                let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
+                let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
+                let (l, r) =
+                    detect_stereo_marker(&li, &ri, &opts.marker).map_err(|e: MarkerError| e.to_string())?;
+                let s = nearest_sample(&track.t_ns, lt[i]).ok_or_else(|| "no tracker sample".to_string())?;
+                Ok((track.position_m[s], l, r))
+            })();
+            match found {
+                Ok(d) => detections.push(d),
+                Err(e) => failure = Some(e),
+            }
+        }
+        if let Some(f) = &failure {
+            last_failure = f.clone();
+        }
+        reports.push(position_report(*iv, chosen.len(), &detections, failure, p));
+    }
+    let correspondences: Vec<StereoCorrespondence> =
+        reports.iter().filter_map(|r| r.correspondence).collect();
+    if correspondences.is_empty() {
+        return Err(SessionCalibrationError::MarkerNeverFound {
+            path: shown,
+            stills: reports.len(),
+            last: last_failure,
+        });
+    }
+    Ok(SessionCorrespondences {
+        file: shown,
+        tracker_topic: traj.topic,
+        station: opts.station.clone(),
+        left_topic: left.image_topic.clone(),
+        right_topic: right.image_topic.clone(),
+        frames: [left.frames.len(), right.frames.len()],
+        stills: reports,
+        correspondences,
+        rig,
+        damage: damage.or(traj.damage),
+    })
+}
