@@ -35,3 +35,4 @@ pub mod encoding;
 pub mod jobs;
 pub mod paths;
 pub mod recognition;
+pub mod recognize;

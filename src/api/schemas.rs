@@ -75,11 +75,15 @@ pub fn job_kind() -> Schema {
     ObjectBuilder::new().schema_type(Type::String).enum_values(Some(names)).into()
 }
 
-/// A kind's parameters: none of the built-in kinds takes any yet.
+/// A kind's parameters, checked by the kind at submit time (422 when wrong).
 pub fn job_params() -> Schema {
     ObjectBuilder::new()
         .schema_type(SchemaType::from_iter([Type::Object, Type::Null]))
-        .max_properties(Some(0))
-        .description(Some("The kind's own parameters; the built-in kinds take none"))
+        .max_properties(Some(8))
+        .description(Some(
+            "The kind's own parameters, checked when the job is submitted (422 when wrong): \
+             `verify` takes none; `posture` takes {model, every?, topics?, skin_model?}; \
+             `trajectory` takes {model, threshold?} (model: a stored model id)",
+        ))
         .into()
 }

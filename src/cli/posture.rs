@@ -21,28 +21,21 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 
 use super::Output;
-use crate::archive::read_messages;
 use crate::catalog::Catalog;
 use crate::datasets::images::{self, Foreground, ImageSet};
 use crate::datasets::{silhouettes, skin_uci};
-use crate::encoding::CompressedImage;
 use crate::paths::DataDir;
 use crate::recognition::keypoints::{self, body, Gallery, KeypointParams};
 use crate::recognition::posture::classify::TrainingSummary;
-use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
 use crate::recognition::posture::eval::{
     classification_report, evaluate_skin, BinaryMetrics, ClassificationReport,
 };
 use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
-use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams, RgbImage};
+use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
 use crate::recognition::posture::{PostureModel, PostureParams};
 
-/// Catalog kind of skin models.
-pub const SKIN_KIND: &str = "skin";
-/// Catalog kind of posture models.
-pub const POSTURE_KIND: &str = "posture";
-/// ROS type of camera frames.
-pub const IMAGE_TYPE: &str = "sensor_msgs/msg/CompressedImage";
+use crate::recognize::posture::{recognize_session, RecognizeOptions, SessionRecognition};
+use crate::recognize::posture::{POSTURE_KIND, SKIN_KIND};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -227,15 +220,10 @@ pub struct StoredPosture {
 }
 
 fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, GaussianSkinModel)> {
-    let id = match id {
-        Some(id) => id,
-        None => catalog.list_models(Some(SKIN_KIND))?.first().map(|m| m.id).context(
-            "no skin model in the catalog: train one with `graspdb train skin` or pass --silhouette",
-        )?,
-    };
-    let row = catalog.model_of_kind(id, SKIN_KIND)?;
-    let m = serde_json::from_value(row.data).with_context(|| format!("skin model {id} does not parse"))?;
-    Ok((id, m))
+    if id.is_none() && catalog.list_models(Some(SKIN_KIND))?.is_empty() {
+        bail!("no skin model in the catalog: train one with `graspdb train skin` or pass --silhouette");
+    }
+    crate::recognize::posture::load_skin(catalog, id)
 }
 
 fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<StoredPosture> {
@@ -710,179 +698,13 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
 // ---------------------------------------------------------------------------------------------
 // recognize
 
-/// Options of [`recognize_session`].
-#[derive(Debug, Clone)]
-pub struct RecognizeOptions {
-    /// Classify every N-th frame per topic (≥ 1).
-    pub every: usize,
-    /// Overlay PNGs of the classified frames go here.
-    pub overlay_dir: Option<PathBuf>,
-}
-
-/// One classified (or failed) frame.
-#[derive(Debug, Clone, Serialize)]
-pub struct FrameRecognition {
-    pub topic: String,
-    pub sequence: u32,
-    pub log_time_ns: u64,
-    pub class: Option<String>,
-    pub probability: Option<f64>,
-    pub orientation_deg: Option<f64>,
-    /// Why no class (no hand, undecodable image).
-    pub error: Option<String>,
-    pub overlay: Option<String>,
-}
-
-/// A run of consecutive frames with the same class.
-#[derive(Debug, Clone, Serialize)]
-pub struct ClassSegment {
-    pub class: Option<String>,
-    pub start_ns: u64,
-    pub end_ns: u64,
-    pub frames: usize,
-    pub mean_probability: f64,
-}
-
-/// Per-topic summary.
-#[derive(Debug, Clone, Serialize)]
-pub struct TopicSummary {
-    pub topic: String,
-    pub frames_in_file: usize,
-    pub frames_classified: usize,
-    pub frames_failed: usize,
-    pub class_counts: BTreeMap<String, usize>,
-    pub segments: Vec<ClassSegment>,
-}
-
-/// Result of [`recognize_session`].
-#[derive(Debug, Clone, Serialize)]
-pub struct SessionRecognition {
-    pub file: String,
-    pub damage: Option<String>,
-    pub topics: Vec<TopicSummary>,
-    pub frames: Vec<FrameRecognition>,
-}
-
-/// Classifies the camera frames of a session file (`topics`: `sensor_msgs/msg/CompressedImage`
-/// topics; empty = every such topic in the file).
-pub fn recognize_session(
-    path: &Path,
-    topics: &[String],
-    model: &PostureModel,
-    skin: &GaussianSkinModel,
-    opts: &RecognizeOptions,
-) -> anyhow::Result<SessionRecognition> {
-    let want: Vec<&str> = topics.iter().map(|s| s.as_str()).collect();
-    let (msgs, damage) = read_messages(path, if want.is_empty() { None } else { Some(&want) })
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    if let Some(dir) = &opts.overlay_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    let every = opts.every.max(1);
-    let mut per_topic: BTreeMap<String, usize> = BTreeMap::new();
-    let mut frames = Vec::new();
-    let style = DrawStyle::default();
-    for m in msgs.iter().filter(|m| m.schema_name == IMAGE_TYPE) {
-        let k = per_topic.entry(m.topic.clone()).or_default();
-        *k += 1;
-        if !(*k - 1).is_multiple_of(every) {
-            continue;
-        }
-        let mut fr = FrameRecognition {
-            topic: m.topic.clone(),
-            sequence: m.sequence,
-            log_time_ns: m.log_time_ns,
-            class: None,
-            probability: None,
-            orientation_deg: None,
-            error: None,
-            overlay: None,
-        };
-        match decode_frame(&m.data) {
-            Err(e) => fr.error = Some(e),
-            Ok(rgb) => match model.predict_frame(&rgb, skin) {
-                Err(e) => fr.error = Some(e.to_string()),
-                Ok(r) => {
-                    fr.class = Some(r.prediction.class_name.clone());
-                    fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
-                    fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
-                    if let Some(dir) = &opts.overlay_dir {
-                        let img = draw_frame_result(&rgb, &r, &style);
-                        let name: String = m
-                            .topic
-                            .trim_matches('/')
-                            .chars()
-                            .map(|c| if c.is_alphanumeric() { c } else { '_' })
-                            .collect();
-                        let p = dir.join(format!("{name}_{:08}.png", m.sequence));
-                        images::save_png(&img, &p)?;
-                        fr.overlay = Some(p.display().to_string());
-                    }
-                }
-            },
-        }
-        frames.push(fr);
-    }
-    let mut summaries = Vec::new();
-    for (topic, &n) in &per_topic {
-        let mine: Vec<&FrameRecognition> = frames.iter().filter(|f| &f.topic == topic).collect();
-        let mut class_counts = BTreeMap::new();
-        let mut segments: Vec<ClassSegment> = Vec::new();
-        for f in &mine {
-            if let Some(c) = &f.class {
-                *class_counts.entry(c.clone()).or_insert(0) += 1;
-            }
-            match segments.last_mut() {
-                Some(s) if s.class == f.class => {
-                    s.end_ns = f.log_time_ns;
-                    s.mean_probability += f.probability.unwrap_or(0.0);
-                    s.frames += 1;
-                }
-                _ => segments.push(ClassSegment {
-                    class: f.class.clone(),
-                    start_ns: f.log_time_ns,
-                    end_ns: f.log_time_ns,
-                    frames: 1,
-                    mean_probability: f.probability.unwrap_or(0.0),
-                }),
-            }
-        }
-        for s in &mut segments {
-            s.mean_probability /= s.frames as f64;
-        }
-        let classified = mine.iter().filter(|f| f.class.is_some()).count();
-        summaries.push(TopicSummary {
-            topic: topic.clone(),
-            frames_in_file: n,
-            frames_classified: classified,
-            frames_failed: mine.len() - classified,
-            class_counts,
-            segments,
-        });
-    }
-    Ok(SessionRecognition { file: path.display().to_string(), damage, topics: summaries, frames })
-}
-
-fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
-    let msg = CompressedImage::decode(cdr).map_err(|e| format!("CompressedImage does not decode: {e}"))?;
-    let img = image::load_from_memory(&msg.data)
-        .map_err(|e| format!("{} image does not decode: {e}", msg.format))?;
-    let im = img.to_rgb8();
-    Ok(RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() })
-}
-
 pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
     let stored = load_posture(&catalog, a.model)?;
     let (skin_id, skin) = load_skin(&catalog, a.skin_model.or(stored.input.skin_model))?;
     let session = catalog.session(&a.session)?;
     let topics: Vec<String> = if a.topic.is_empty() {
-        catalog
-            .session_streams(&a.session)?
-            .into_iter()
-            .filter(|s| s.message_type == IMAGE_TYPE)
-            .map(|s| s.topic)
-            .collect()
+        crate::recognize::posture::camera_topics(&catalog, &a.session)?
     } else {
         a.topic.clone()
     };

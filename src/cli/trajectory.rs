@@ -7,25 +7,22 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use serde::Serialize;
 use serde_json::json;
 
 use super::Output;
 use crate::archive::import::{import_trajectory_csv, ImportRequest};
-use crate::archive::trajectory::read_trajectory;
 use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
 use crate::paths::DataDir;
 use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation};
 use crate::recognition::trajectory::svg::colour;
 use crate::recognition::trajectory::{
-    classify, evaluate_dtw_loso, evaluate_loso, extract_features, train as train_model, ClassifyParams,
-    DtwParams, EvalTrial, FeatureParams, LosoReport, Model, SegmentParams, TrainParams, Trajectory,
-    TrajectoryFeatures,
+    evaluate_dtw_loso, evaluate_loso, extract_features, train as train_model, ClassifyParams, DtwParams,
+    EvalTrial, FeatureParams, LosoReport, Model, SegmentParams, TrainParams, TrajectoryFeatures,
 };
 
-/// The catalog kind of trajectory models.
-pub const MODEL_KIND: &str = "trajectory";
+use crate::recognize::trajectory::MODEL_KIND;
+use crate::recognize::trajectory::{load_model, recognize_session, session_reaches};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -124,106 +121,6 @@ fn parse_point(s: &str) -> Result<[f64; 3], String> {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
         _ => Err(format!("{s:?}: expected three finite numbers x,y,z (metres)")),
     }
-}
-
-/// The segmentation used with a model: default parameters, the model's hand point.
-fn segment_params(model: &Model) -> SegmentParams {
-    SegmentParams { hand: model.features.hand.clone(), ..SegmentParams::default() }
-}
-
-/// One reach of a session: its trajectory slice and times.
-struct Reach {
-    trial: usize,
-    t_start_s: f64,
-    t_end_s: f64,
-    trajectory: Trajectory,
-}
-
-fn session_reaches(data: &DataDir, s: &Session, segment: &SegmentParams) -> anyhow::Result<Vec<Reach>> {
-    let path = data.resolve(&s.mcap_path);
-    let st = read_trajectory(&path, None).with_context(|| format!("session {}", s.id))?;
-    let moves = crate::recognition::trajectory::segment_reaches(&st.trajectory, segment)
-        .with_context(|| format!("session {}: segmenting reaches", s.id))?;
-    Ok(moves
-        .iter()
-        .filter(|m| m.is_reach)
-        .enumerate()
-        .map(|(trial, m)| Reach {
-            trial,
-            t_start_s: m.t_start_s,
-            t_end_s: m.t_end_s,
-            trajectory: st.trajectory.slice(m.start, m.end),
-        })
-        .collect())
-}
-
-/// The recognition of one reach, as `recognize trajectory --json` prints it.
-#[derive(Debug, Clone, Serialize)]
-pub struct ReachRecognition {
-    pub session: String,
-    pub trial: usize,
-    pub t_start_s: f64,
-    pub t_end_s: f64,
-    pub parts: Vec<PartPosterior>,
-    pub decision: Option<String>,
-    pub decision_part: Option<usize>,
-    pub final_posterior: BTreeMap<String, f64>,
-    pub final_class: String,
-    pub orientation_used: bool,
-}
-
-/// The posterior after one part.
-#[derive(Debug, Clone, Serialize)]
-pub struct PartPosterior {
-    pub part: usize,
-    pub posterior: BTreeMap<String, f64>,
-}
-
-fn named(classes: &[String], p: &[f64]) -> BTreeMap<String, f64> {
-    classes.iter().cloned().zip(p.iter().copied()).collect()
-}
-
-/// Recognises every reach of an archived session with `model`.
-pub fn recognize_session(
-    data: &DataDir,
-    catalog: &Catalog,
-    session_id: &str,
-    model: &Model,
-    params: &ClassifyParams,
-) -> anyhow::Result<Vec<ReachRecognition>> {
-    let s = catalog.session(session_id)?;
-    let mut out = Vec::new();
-    for r in session_reaches(data, &s, &segment_params(model))? {
-        let f = extract_features(&r.trajectory, &model.features)
-            .with_context(|| format!("session {session_id} reach {}: features", r.trial))?;
-        let c =
-            classify(model, &f, params).with_context(|| format!("session {session_id} reach {}", r.trial))?;
-        out.push(ReachRecognition {
-            session: s.id.clone(),
-            trial: r.trial,
-            t_start_s: r.t_start_s,
-            t_end_s: r.t_end_s,
-            parts: c
-                .posteriors
-                .iter()
-                .enumerate()
-                .map(|(k, p)| PartPosterior { part: k + 1, posterior: named(&c.classes, p) })
-                .collect(),
-            decision: c.decision.as_ref().map(|d| d.label.clone()),
-            decision_part: c.decision.as_ref().map(|d| d.part),
-            final_posterior: named(&c.classes, c.final_posterior()),
-            final_class: c.final_label.clone(),
-            orientation_used: c.orientation_used,
-        });
-    }
-    Ok(out)
-}
-
-/// Loads a stored trajectory model.
-pub fn load_model(catalog: &Catalog, id: i64) -> anyhow::Result<Model> {
-    let row = catalog.model_of_kind(id, MODEL_KIND)?;
-    serde_json::from_value(row.data)
-        .with_context(|| format!("model {id}: stored data is not a trajectory model"))
 }
 
 fn training_sessions(catalog: &Catalog, args: &TrainArgs) -> anyhow::Result<Vec<Session>> {

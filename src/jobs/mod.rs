@@ -18,6 +18,8 @@
 //! # Ok(()) }
 //! ```
 
+pub mod posture;
+pub mod trajectory;
 pub mod verify;
 
 use std::collections::BTreeMap;
@@ -88,10 +90,12 @@ pub struct Registry {
 }
 
 impl Registry {
-    /// The built-in kinds: `verify`.
+    /// The built-in kinds: `verify`, `posture`, `trajectory`.
     pub fn builtin() -> Self {
         let mut r = Self::default();
         r.register(Arc::new(verify::Verify));
+        r.register(Arc::new(posture::Posture));
+        r.register(Arc::new(trajectory::TrajectoryJob));
         r
     }
 

@@ -12,9 +12,12 @@
 //!
 //! Speed: [`best_shift`] gets the cost of every shift from [`all_shift_costs`], a divide and
 //! conquer over shifts on the doubled cost matrix (optimal paths of different shifts need not
-//! cross, so each shift's DP is confined between the paths of its neighbours: `O(n₁ n₂ log n₂)`),
-//! then recomputes the best shift (and any within 1e-9 of it) exactly in `f64` with trace-back.
-//! Results equal the plain search (tests; all 9 801 Kimia-99 pairs: cost difference 0).
+//! cross, so each shift's DP is confined between the paths of its neighbours: `O(n₁ n₂ log n₂)`);
+//! once a bisection interval holds at most 8 shifts they run side by side, one `f64` lane each,
+//! over the interval's window. The best shift (and any within 1e-9 of it) is then recomputed
+//! exactly with the reference DP (same operations in the same order, reused buffers). Buffers
+//! are per thread and reused between calls. Results equal the plain search (tests; all 9 801
+//! Kimia-99 pairs: cost difference 0).
 //! [`fast_min_over_shifts`] is the previous search (8 shifts per `[f32; 8]` lane group with
 //! pruning), kept for comparison.
 
@@ -284,168 +287,363 @@ pub fn fast_min_over_shifts(c: &[f32], n1: usize, n2: usize, tau: f32) -> Vec<(f
 /// are then shared by all shifts, so optimal paths of shifts `l < s < r` can be chosen not to
 /// cross: the path of `s` lies between those of `l` and `r`, and each level of the bisection
 /// over shifts visits about `n₁·n₂` corners, `O(n₁ n₂ log n₂)` in all instead of `O(n₁ n₂²)`.
+///
+/// Each row is computed in two passes: `g(k) = min(diagonal, vertical) − k·τ` (no dependency
+/// between columns, vectorised), then the horizontal moves as a running minimum of `g`, plus
+/// `k·τ`. This rounds differently from the direct recurrence (by ~1e-13 here), which is why
+/// [`best_shift`] recomputes its candidates with the reference DP.
 pub fn all_shift_costs(c: &[f32], n1: usize, n2: usize, tau: f64) -> Vec<f64> {
     if n1 == 0 || n2 == 0 {
         return vec![tau * (n1 + n2) as f64; n2];
     }
-    let mut dc = ShiftSearch::new(c, n1, n2, tau);
-    let mut costs = vec![0f64; n2];
-    let mut paths: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n2 + 1];
-    // shift 0 over its whole window
-    let lo0 = vec![0u32; n1 + 1];
-    let hi0 = vec![n2 as u32; n1 + 1];
-    let mut p0 = vec![(0u32, 0u32); n1 + 1];
-    costs[0] = dc.run(0, &lo0, &hi0, &mut p0);
-    paths[n2] = p0.iter().map(|&(a, b)| (a + n2 as u32, b + n2 as u32)).collect();
-    paths[0] = p0;
-    let mut stack = vec![(0usize, n2)];
-    let mut lo = vec![0u32; n1 + 1];
-    let mut hi = vec![0u32; n1 + 1];
-    while let Some((l, r)) = stack.pop() {
-        if r - l < 2 {
-            continue;
-        }
-        let m = (l + r) / 2;
-        for i in 0..=n1 {
-            lo[i] = paths[l][i].0;
-            hi[i] = paths[r][i].1;
-        }
-        let mut pm = vec![(0u32, 0u32); n1 + 1];
-        costs[m] = dc.run(m, &lo, &hi, &mut pm);
-        paths[m] = pm;
-        stack.push((m, r));
-        stack.push((l, m));
-    }
-    costs
+    with_workspace(|ws| {
+        ws.shift_costs(c, n1, n2, tau);
+        ws.costs.clone()
+    })
 }
 
-/// Work space of [`all_shift_costs`]: the corner grid (row-major, `2n₂ + 1` columns).
-struct ShiftSearch<'a> {
-    c: &'a [f32],
-    n1: usize,
-    n2: usize,
-    tau: f64,
-    width: usize,
+thread_local! {
+    static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
+}
+
+/// Runs `f` with this thread's reused buffers (a fresh set if they are in use).
+fn with_workspace<T>(f: impl FnOnce(&mut Workspace) -> T) -> T {
+    WORKSPACE.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut ws) => f(&mut ws),
+        Err(_) => f(&mut Workspace::default()),
+    })
+}
+
+/// Buffers of the search, reused between calls. The corner grid has `w = 2n₂ + 2` columns:
+/// storage column `k + 1` holds corner column `k`, and storage column 0 reads as unreachable.
+#[derive(Default)]
+struct Workspace {
+    /// Diagonal weight into storage column `x` of corner row `i + 1`, row-major `n₁ × w`
+    /// (row 0 clipped to τ).
+    a2: Vec<f64>,
     d: Vec<f64>,
     /// 1 diagonal, 2 vertical, 3 horizontal, 0 start.
     link: Vec<u8>,
+    g: Vec<f64>,
+    kt: Vec<f64>,
+    /// Column span per corner row of the path of each shift `0..=n₂`, `(n₂ + 1) × (n₁ + 1)`.
+    paths: Vec<(u32, u32)>,
+    costs: Vec<f64>,
+    stack: Vec<(usize, usize)>,
+    /// Exact DP: two rows and the links.
+    e_prev: Vec<f64>,
+    e_cur: Vec<f64>,
+    e_link: Vec<u8>,
+    /// Lane blocks: two rows of `[f64; BLOCK]` cells.
+    b_prev: Vec<[f64; BLOCK]>,
+    b_cur: Vec<[f64; BLOCK]>,
+    /// Corner cells visited (single-shift runs, lane blocks), for the timing split.
+    cells: (u64, u64),
 }
 
-impl<'a> ShiftSearch<'a> {
-    fn new(c: &'a [f32], n1: usize, n2: usize, tau: f64) -> Self {
-        let width = 2 * n2 + 1;
-        Self {
-            c,
-            n1,
-            n2,
-            tau,
-            width,
-            d: vec![f64::INFINITY; (n1 + 1) * width],
-            link: vec![0u8; (n1 + 1) * width],
+/// Shifts computed side by side (one lane each) once the bisection is that narrow.
+const BLOCK: usize = 8;
+
+impl Workspace {
+    fn shift_costs(&mut self, c: &[f32], n1: usize, n2: usize, tau: f64) {
+        let w = 2 * n2 + 2;
+        self.a2.clear();
+        self.a2.resize(n1 * w, f64::INFINITY);
+        for i in 0..n1 {
+            let crow = &c[i * n2..(i + 1) * n2];
+            let row = &mut self.a2[i * w + 2..(i + 1) * w];
+            for (v, &x) in row.iter_mut().zip(crow.iter().chain(crow)) {
+                let x = x as f64;
+                *v = if i == 0 && x > tau { tau } else { x };
+            }
+        }
+        self.d.resize((n1 + 1) * w, f64::INFINITY);
+        self.link.resize((n1 + 1) * w, 0);
+        self.g.resize(w, 0.0);
+        self.kt.clear();
+        self.kt.extend((0..w).map(|x| x as f64 * tau));
+        let np = n1 + 1;
+        self.paths.clear();
+        self.paths.resize((n2 + 1) * np, (0, 0));
+        self.costs.clear();
+        self.costs.resize(n2, 0.0);
+        // shift 0 over its whole window; shift n₂ is the same path moved by n₂ columns
+        self.costs[0] = self.run(n1, n2, tau, 0, None, 0);
+        for i in 0..np {
+            let (a, b) = self.paths[i];
+            self.paths[n2 * np + i] = (a + n2 as u32, b + n2 as u32);
+        }
+        self.stack.clear();
+        self.stack.push((0, n2));
+        while let Some((l, r)) = self.stack.pop() {
+            if r - l < 2 {
+                continue;
+            }
+            if r - l <= BLOCK + 1 {
+                self.block(n1, n2, tau, l, r);
+                continue;
+            }
+            let m = (l + r) / 2;
+            self.costs[m] = self.run(n1, n2, tau, m, Some((l, r)), m);
+            self.stack.push((m, r));
+            self.stack.push((l, m));
         }
     }
 
-    /// Shortest path of shift `s` inside columns `lo[i]..=hi[i]` of corner row `i`; writes the
-    /// path's column span per row into `path` and returns its cost.
-    fn run(&mut self, s: usize, lo: &[u32], hi: &[u32], path: &mut [(u32, u32)]) -> f64 {
-        let (n1, n2, w, tau) = (self.n1, self.n2, self.width, self.tau);
+    /// The costs of shifts `l+1..r` (at most [`BLOCK`]) in one pass, one lane per shift, over the
+    /// columns between the paths of shifts `l` and `r` (each lane's optimal path lies there too).
+    /// No paths: these shifts are not bisected further.
+    fn block(&mut self, n1: usize, n2: usize, tau: f64, l: usize, r: usize) {
+        let np = n1 + 1;
+        let w = 2 * n2 + 2;
         let inf = f64::INFINITY;
-        let mut prev_lo = 0usize;
-        let mut prev_hi = 0usize;
+        let lanes = r - l - 1;
+        let mut start = [usize::MAX; BLOCK];
+        for (k, st) in start.iter_mut().enumerate().take(lanes) {
+            *st = l + 1 + k;
+        }
+        // widest row of the window, plus a leading and trailing unreachable cell
+        // (row i is read against row i - 1, whose first column may lie further left)
+        let mut width = 0;
+        let mut prev_lo = self.paths[l * np].0 as usize;
+        for i in 0..np {
+            let (lo, hi) = (self.paths[l * np + i].0 as usize, self.paths[r * np + i].1 as usize);
+            width = width.max(hi + 1 - lo.min(prev_lo));
+            prev_lo = lo;
+        }
+        self.b_prev.clear();
+        self.b_prev.resize(width + 2, [inf; BLOCK]);
+        self.b_cur.clear();
+        self.b_cur.resize(width + 2, [inf; BLOCK]);
+        // row 0: lane k starts at its shift
+        let (mut p_lo, mut p_hi) = (self.paths[l * np].0 as usize, self.paths[r * np].1 as usize);
+        for k in p_lo..=p_hi {
+            let cell = &mut self.b_prev[k - p_lo + 1];
+            for (v, &st) in cell.iter_mut().zip(&start) {
+                *v = if k >= st { (k - st) as f64 * tau } else { inf };
+            }
+        }
+        for i in 1..np {
+            let (lo, hi) = (self.paths[l * np + i].0 as usize, self.paths[r * np + i].1 as usize);
+            // previous row at column k is b_prev[k - p_lo + 1]; beyond p_hi it is unreachable
+            for cell in &mut self.b_prev[p_hi - p_lo + 2..] {
+                *cell = [inf; BLOCK];
+            }
+            let arow = &self.a2[(i - 1) * w..i * w];
+            let mut left = [inf; BLOCK];
+            self.cells.1 += (hi + 1 - lo) as u64;
+            for k in lo..=hi {
+                let a = arow[k + 1];
+                let pd = self.b_prev[k - p_lo];
+                let pu = self.b_prev[k + 1 - p_lo];
+                let cell = &mut self.b_cur[k - lo + 1];
+                for q in 0..BLOCK {
+                    let t1 = pd[q] + a;
+                    let t2 = pu[q] + tau;
+                    let g = if t2 < t1 { t2 } else { t1 };
+                    let t3 = left[q] + tau;
+                    let v = if t3 < g { t3 } else { g };
+                    cell[q] = v;
+                    left[q] = v;
+                }
+            }
+            self.b_cur[0] = [inf; BLOCK];
+            std::mem::swap(&mut self.b_prev, &mut self.b_cur);
+            p_lo = lo;
+            p_hi = hi;
+        }
+        for (k, &st) in start.iter().enumerate().take(lanes) {
+            self.costs[st] = self.b_prev[st + n2 - p_lo + 1][k];
+        }
+    }
+
+    /// Shortest path of shift `s` inside the columns between the paths of shifts `between`
+    /// (the whole window when `None`); writes its column span per row into path slot `out`.
+    fn run(
+        &mut self,
+        n1: usize,
+        n2: usize,
+        tau: f64,
+        s: usize,
+        between: Option<(usize, usize)>,
+        out: usize,
+    ) -> f64 {
+        let w = 2 * n2 + 2;
+        let np = n1 + 1;
+        let inf = f64::INFINITY;
+        let (mut p_lo, mut p_hi) = (0usize, 0usize);
         for i in 0..=n1 {
-            let l = (lo[i] as usize).max(s);
-            let h = (hi[i] as usize).min(s + n2);
+            let (lo, hi) = match between {
+                Some((l, r)) => (self.paths[l * np + i].0 as usize, self.paths[r * np + i].1 as usize),
+                None => (0, n2),
+            };
+            // storage columns
+            let lo = lo.max(s) + 1;
+            let hi = hi.min(s + n2) + 1;
+            self.cells.0 += (hi + 1 - lo) as u64;
             let row = i * w;
             if i == 0 {
-                self.d[row + l] = 0.0;
-                self.link[row + l] = 0;
+                self.d[row + lo] = 0.0;
+                self.link[row + lo] = 0;
                 let mut v = 0.0;
-                for k in l + 1..=h {
+                for x in lo + 1..=hi {
                     v += tau;
-                    self.d[row + k] = v;
-                    self.link[row + k] = 3;
+                    self.d[row + x] = v;
+                    self.link[row + x] = 3;
                 }
             } else {
                 let prow = row - w;
                 // the previous row outside its range reads as unreachable
-                for k in prev_hi + 1..=h.min(w - 1) {
-                    self.d[prow + k] = inf;
+                for x in p_hi + 1..=hi {
+                    self.d[prow + x] = inf;
                 }
-                if l > 0 && l - 1 < prev_lo {
-                    self.d[prow + l - 1] = inf;
+                if lo - 1 < p_lo {
+                    self.d[prow + lo - 1] = inf;
                 }
-                let crow = &self.c[(i - 1) * n2..i * n2];
-                let mut left = inf;
-                for k in l..=h {
-                    let mut best = inf;
-                    let mut link = 0u8;
-                    if k > 0 {
-                        let kk = if k > n2 { k - 1 - n2 } else { k - 1 };
-                        let mut a = crow[kk] as f64;
-                        if i == 1 && a > tau {
-                            a = tau;
-                        }
-                        best = self.d[prow + k - 1] + a;
-                        link = 1;
-                    }
-                    let t2 = self.d[prow + k] + tau;
-                    if t2 < best {
-                        best = t2;
-                        link = 2;
-                    }
-                    let t3 = left + tau;
-                    if t3 < best {
-                        best = t3;
-                        link = 3;
-                    }
-                    self.d[row + k] = best;
-                    self.link[row + k] = link;
-                    left = best;
+                let (dp, dc) = self.d.split_at_mut(row);
+                let diag = &dp[prow + lo - 1..prow + hi];
+                let up = &dp[prow + lo..=prow + hi];
+                let a = &self.a2[(i - 1) * w + lo..=(i - 1) * w + hi];
+                let kt = &self.kt[lo..=hi];
+                let g = &mut self.g[lo..=hi];
+                let link = &mut self.link[row + lo..=row + hi];
+                for (((((gv, lk), &dg), &u), &av), &t) in
+                    g.iter_mut().zip(link.iter_mut()).zip(diag).zip(up).zip(a).zip(kt)
+                {
+                    let t1 = dg + av;
+                    let t2 = u + tau;
+                    let diag_wins = t1 <= t2;
+                    *gv = (if diag_wins { t1 } else { t2 }) - t;
+                    *lk = if diag_wins { 1 } else { 2 };
+                }
+                // running minimum (the only dependency between columns), into the row itself
+                let cur = &mut dc[lo..=hi];
+                let mut h = inf;
+                for (dv, &gv) in cur.iter_mut().zip(g.iter()) {
+                    h = if h < gv { h } else { gv };
+                    *dv = h;
+                }
+                // back to costs; a cell whose minimum came from its left is a horizontal move
+                for (((dv, lk), &gv), &t) in cur.iter_mut().zip(link.iter_mut()).zip(g.iter()).zip(kt) {
+                    let hv = *dv;
+                    *lk = if hv < gv { 3 } else { *lk };
+                    *dv = hv + t;
                 }
             }
-            prev_lo = l;
-            prev_hi = h;
+            p_lo = lo;
+            p_hi = hi;
         }
-        let cost = self.d[n1 * w + s + n2];
-        // trace back, recording the column span per row
-        let (mut i, mut k) = (n1, s + n2);
+        let end = s + n2 + 1;
+        let cost = self.d[n1 * w + end];
+        // trace back, recording the corner-column span per row
+        let path = &mut self.paths[out * np..(out + 1) * np];
         for p in path.iter_mut() {
             *p = (u32::MAX, 0);
         }
+        let (mut i, mut x) = (n1, end);
         loop {
+            let k = (x - 1) as u32;
             let e = &mut path[i];
-            e.0 = e.0.min(k as u32);
-            e.1 = e.1.max(k as u32);
-            match self.link[i * w + k] {
+            e.0 = e.0.min(k);
+            e.1 = e.1.max(k);
+            match self.link[i * w + x] {
                 1 => {
                     i -= 1;
-                    k -= 1;
+                    x -= 1;
                 }
                 2 => i -= 1,
-                3 => k -= 1,
+                3 => x -= 1,
                 _ => break,
             }
         }
         cost
     }
+
+    /// [`dp_fixed_start`] with reused buffers: the same operations in the same order, so the
+    /// same `(cost, matched)` to the bit.
+    fn exact(&mut self, c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -> (f64, usize) {
+        self.e_prev.resize(n2, 0.0);
+        self.e_cur.resize(n2, 0.0);
+        self.e_link.resize(n1 * n2, 0);
+        let aligned = |i: usize| {
+            let (tail, head) = c[i * n2..(i + 1) * n2].split_at(shift);
+            head.iter().chain(tail).map(|&v| v as f64)
+        };
+        {
+            let prev = &mut self.e_prev;
+            let link = &mut self.e_link[..n2];
+            let mut r0 = aligned(0);
+            let a00 = r0.next().unwrap_or(0.0);
+            (prev[0], link[0]) = if a00 < tau { (a00, 1) } else { (tau, 2) };
+            let mut left = prev[0];
+            for (j, a) in (1..n2).zip(r0) {
+                let t1 = a + j as f64 * tau;
+                let t3 = left + tau;
+                (prev[j], link[j]) = if t1 < t3 { (t1, 1) } else { (t3, 3) };
+                left = prev[j];
+            }
+        }
+        for i in 1..n1 {
+            let (prev, cur) = (&self.e_prev, &mut self.e_cur);
+            let link = &mut self.e_link[i * n2..(i + 1) * n2];
+            let mut row = aligned(i);
+            let a0 = row.next().unwrap_or(0.0);
+            let t1 = a0 + i as f64 * tau;
+            let t2 = prev[0] + tau;
+            (cur[0], link[0]) = if t1 < t2 { (t1, 1) } else { (t2, 2) };
+            let mut left = cur[0];
+            for ((((cv, lk), &dg), &u), a) in
+                cur[1..].iter_mut().zip(link[1..].iter_mut()).zip(&prev[..n2 - 1]).zip(&prev[1..]).zip(row)
+            {
+                let t1 = dg + a;
+                let t2 = u + tau;
+                let t3 = left + tau;
+                let (m12, l12) = if t1 <= t2 { (t1, 1) } else { (t2, 2) };
+                (*cv, *lk) = if m12 <= t3 { (m12, l12) } else { (t3, 3) };
+                left = *cv;
+            }
+            std::mem::swap(&mut self.e_prev, &mut self.e_cur);
+        }
+        let cost = self.e_prev[n2 - 1];
+        let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
+        let mut matched = 0;
+        while i >= 0 && j >= 0 {
+            match self.e_link[i as usize * n2 + j as usize] {
+                1 => {
+                    matched += 1;
+                    i -= 1;
+                    j -= 1;
+                }
+                2 => i -= 1,
+                _ => j -= 1,
+            }
+        }
+        (cost, matched)
+    }
 }
 
-/// The best shift for the cost matrix `c` (`n1 × n2`): `(cost, shift, matched)`, exact (f64).
+/// The best shift for the cost matrix `c` (`n1 × n2`): `(cost, shift, matched)`, exact (f64):
+/// the shifts within 1e-9 (relative) of the smallest [`all_shift_costs`] value are recomputed
+/// with the reference DP, and the lowest cost wins (ties: the lowest shift).
 pub fn best_shift(c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
     if n1 == 0 || n2 == 0 {
         return (tau * (n1 + n2) as f64, 0, 0);
     }
-    let costs = all_shift_costs(c, n1, n2, tau);
-    let min = costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
-    let slack = 1e-9 * (1.0 + min.abs());
-    let mut best = (f64::INFINITY, 0, 0);
-    for s in (0..n2).filter(|&s| costs[s] <= min + slack) {
-        let (cost, m) = dp_fixed_start(c, n1, n2, s, tau);
-        if cost < best.0 || (cost == best.0 && s < best.1) {
-            best = (cost, s, m);
+    with_workspace(|ws| {
+        ws.shift_costs(c, n1, n2, tau);
+        let min = ws.costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+        let slack = 1e-9 * (1.0 + min.abs());
+        let mut best = (f64::INFINITY, 0, 0);
+        for s in 0..n2 {
+            if ws.costs[s] <= min + slack {
+                let (cost, m) = ws.exact(c, n1, n2, s, tau);
+                if cost < best.0 || (cost == best.0 && s < best.1) {
+                    best = (cost, s, m);
+                }
+            }
         }
-    }
-    best
+        best
+    })
 }
 
 /// Reference search: every shift with the exact DP (slow; used to check the fast path).
@@ -689,6 +887,25 @@ mod tests {
             std::hint::black_box(best_shift(c, 100, 100, 0.6));
         }
         let tb = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        let (mut union, mut both) = (0u64, 0u64);
+        for &(a, b) in &pairs {
+            for i in 0..100 {
+                for j in 0..100 {
+                    for (x, y) in descs[a].point_hist(i).iter().zip(descs[b].point_hist(j)) {
+                        union += u64::from(*x > 0.0 || *y > 0.0);
+                        both += u64::from(*x > 0.0 && *y > 0.0);
+                    }
+                }
+            }
+        }
+        let cells = with_workspace(|ws| ws.cells);
+        eprintln!(
+            "per pair of points: {:.1} of 96 bins non-zero in either histogram, {:.1} in both; corner cells per match: single-shift runs {}, lane blocks {} (x 8 lanes)",
+            union as f64 / (pairs.len() * 10_000) as f64,
+            both as f64 / (pairs.len() * 10_000) as f64,
+            cells.0 / (2 * pairs.len() as u64),
+            cells.1 / (2 * pairs.len() as u64)
+        );
         eprintln!(
             "cost matrix {:.1} us, divide and conquer {:.1} us, lanes+pruning {:.1} us, best_shift {:.1} us",
             tc * 1e6,
@@ -696,6 +913,20 @@ mod tests {
             tf * 1e6,
             tb * 1e6
         );
+    }
+
+    #[test]
+    fn reused_exact_dp_equals_reference_dp() {
+        for (seed, n1, n2) in [(21u64, 30, 30), (22, 41, 37), (23, 1, 5), (24, 7, 1), (25, 100, 100)] {
+            let c = lcg_matrix(n1, n2, seed);
+            with_workspace(|ws| {
+                for s in 0..n2 {
+                    let (a, m) = ws.exact(&c, n1, n2, s, 0.6);
+                    let (b, mb) = dp_fixed_start(&c, n1, n2, s, 0.6);
+                    assert_eq!((a.to_bits(), m), (b.to_bits(), mb), "{n1}x{n2} shift {s}");
+                }
+            });
+        }
     }
 
     #[test]

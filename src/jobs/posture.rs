@@ -1,0 +1,113 @@
+//! `posture`: classifies every N-th camera frame (`sensor_msgs/msg/CompressedImage`) of each
+//! session with a stored posture model (`recognize::posture::recognize_session`, the same as
+//! `graspdb recognize posture`) and stores, per session, the class and probability of every
+//! classified frame and a summary per camera topic (class counts, runs of the same class over
+//! time).
+//!
+//! Parameters: `{"model": ID, "every": N (default 1), "topics": [..] (default: every camera
+//! stream of the session), "skin_model": ID (default: the model's, else the newest)}`.
+
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use super::{JobContext, JobKind};
+use crate::catalog::{Session, SessionState};
+use crate::recognize::posture::{
+    camera_topics, load_posture, load_skin, recognize_session, require_frames, RecognizeOptions, IMAGE_TYPE,
+};
+
+/// The `posture` job kind.
+pub struct Posture;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    model: i64,
+    #[serde(default)]
+    every: Option<usize>,
+    #[serde(default)]
+    topics: Option<Vec<String>>,
+    #[serde(default)]
+    skin_model: Option<i64>,
+}
+
+fn parse(params: &Value) -> Result<Params, String> {
+    let p: Params = serde_json::from_value(params.clone()).map_err(|e| {
+        format!("posture parameters: {e} (expected {{\"model\": ID, \"every\"?: N, \"topics\"?: [..], \"skin_model\"?: ID}})")
+    })?;
+    if p.every == Some(0) {
+        return Err("posture parameters: every must be at least 1".into());
+    }
+    if p.topics.as_ref().is_some_and(|t| t.iter().any(|s| s.is_empty())) {
+        return Err("posture parameters: empty topic name".into());
+    }
+    Ok(p)
+}
+
+impl JobKind for Posture {
+    fn name(&self) -> &'static str {
+        "posture"
+    }
+
+    fn description(&self) -> &'static str {
+        "classify every N-th camera frame of each session with a posture model (params: model, every?, topics?, skin_model?); class per frame, counts and class over time per topic"
+    }
+
+    fn check_params(&self, params: &Value) -> Result<(), String> {
+        parse(params).map(|_| ())
+    }
+
+    fn run(&self, ctx: &JobContext<'_>, session: &Session) -> Result<Value, String> {
+        if session.state == SessionState::Recording {
+            return Err("the session is still recording".into());
+        }
+        let p = parse(ctx.params)?;
+        let (model, trained_skin) = load_posture(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
+        let (skin_id, skin) =
+            load_skin(ctx.catalog, p.skin_model.or(trained_skin)).map_err(|e| format!("{e:#}"))?;
+        let topics = match &p.topics {
+            Some(t) if !t.is_empty() => t.clone(),
+            _ => camera_topics(ctx.catalog, &session.id).map_err(|e| format!("{e:#}"))?,
+        };
+        if topics.is_empty() {
+            return Err(format!("the session has no camera channel ({IMAGE_TYPE})"));
+        }
+        let path = ctx.data.resolve(&session.mcap_path);
+        let every = p.every.unwrap_or(1);
+        let opts = RecognizeOptions { every, overlay_dir: None };
+        let r = recognize_session(&path, &topics, &model, &skin, &opts).map_err(|e| format!("{e:#}"))?;
+        if let Some(d) = &r.damage {
+            return Err(format!("the session file is damaged ({d}); recover or verify it first"));
+        }
+        require_frames(&r, &topics).map_err(|e| format!("{e:#}"))?;
+        let classified: usize = r.topics.iter().map(|t| t.frames_classified).sum();
+        let failed: usize = r.topics.iter().map(|t| t.frames_failed).sum();
+        let in_file: usize = r.topics.iter().map(|t| t.frames_in_file).sum();
+        let frames: Vec<Value> = r
+            .frames
+            .iter()
+            .map(|f| {
+                json!({
+                    "topic": f.topic,
+                    "sequence": f.sequence,
+                    "log_time_ns": f.log_time_ns,
+                    "class": f.class,
+                    "probability": f.probability,
+                    "error": f.error,
+                })
+            })
+            .collect();
+        Ok(json!({
+            "session": session.id,
+            "ok": true,
+            "model": p.model,
+            "skin_model": skin_id,
+            "every": every,
+            "frames_in_file": in_file,
+            "frames_classified": classified,
+            "frames_failed": failed,
+            "topics": r.topics,
+            "frames": frames,
+        }))
+    }
+}
