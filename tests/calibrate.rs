@@ -146,7 +146,8 @@ fn a_recorded_wand_session_recovers_the_emulators_transform() {
     let session = rec["session"].as_str().unwrap().to_string();
     let out = common::json_of(&common::graspdb(
         dir.path(),
-        &["--json", "calibrate", "tracker-camera", "--session", &session],
+        // 200 subsets per N (default 50) so the AE-vs-N means are steady enough to compare.
+        &["--json", "calibrate", "tracker-camera", "--session", &session, "--draws", "200"],
     ));
     let truth = default_camera_from_tracker();
     let true_rotation = nalgebra::Matrix3::from_fn(|i, j| truth.rotation[i][j]);
