@@ -418,16 +418,20 @@ fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfi
             }
             Some(wand)
         }
+        // Labels are the lab's own data too: another `scene` value is theirs, not an error.
         Some(other) => {
-            return Err(scene_err(format!("label {SCENE_LABEL}={other}: expected `reach` or `{WAND_SCENE}`")))
+            tracing::info!(
+                "label {SCENE_LABEL}={other}: the emulated scene is a reach (only `{WAND_SCENE}` changes it)"
+            );
+            None
         }
     };
     let seed = motion_seed(config.scene.seed, &request.subject);
     Ok(MotionConfig { seed, approach, subject: SubjectParams::sample(seed), wand, ..MotionConfig::default() })
 }
 
-/// Session label that picks what the emulated scene does: `reach` (default) or
-/// [`WAND_SCENE`].
+/// Session label that picks what the emulated scene does: [`WAND_SCENE`], or a reach for
+/// any other value or none.
 pub const SCENE_LABEL: &str = "scene";
 /// `scene=wand`: a tracker-to-camera calibration session — the object station, wrapped in
 /// white tape, is held still at one position after another (see
@@ -657,5 +661,32 @@ impl Drop for ActiveSession {
         if let Some(w) = self.writer.take() {
             let _ = w.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(labels: &[(&str, &str)]) -> SessionRequest {
+        SessionRequest {
+            scenario: "s".into(),
+            subject: "p01".into(),
+            labels: labels.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+        }
+    }
+
+    #[test]
+    fn the_scene_label_picks_the_emulated_motion() {
+        let config = Config::embedded().unwrap();
+        let plain = scene_motion(&config, &request(&[])).unwrap();
+        assert!(plain.wand.is_none());
+        let wand = scene_motion(&config, &request(&[("scene", "wand"), ("wand_positions", "7")])).unwrap();
+        assert_eq!(wand.wand.map(|w| w.positions), Some(7));
+        // A lab's own `scene` value is data, not an error: the emulated scene stays a reach.
+        assert!(scene_motion(&config, &request(&[("scene", "kitchen")])).unwrap().wand.is_none());
+        let err = scene_motion(&config, &request(&[("scene", "wand"), ("wand_positions", "2")])).unwrap_err();
+        assert!(err.to_string().contains("wand_positions=2"), "{err}");
+        assert!(scene_motion(&config, &request(&[("grasp", "sideways")])).is_err());
     }
 }

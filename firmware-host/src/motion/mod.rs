@@ -630,8 +630,8 @@ mod tests {
         }
         // Positions lie in the box and are spread out, not collapsed.
         for p in &positions {
-            for a in 0..3 {
-                assert!((p[a] - wand.centre_m[a]).abs() <= wand.half_extent_m[a]);
+            for ((c, centre), half) in p.iter().zip(wand.centre_m).zip(wand.half_extent_m) {
+                assert!((c - centre).abs() <= half);
             }
         }
         let spread = positions.iter().map(|p| norm(sub(*p, positions[0]))).fold(0.0, f64::max);
