@@ -37,7 +37,10 @@ fn glasses_end_to_end() {
     assert_eq!(errors, 0);
     let rate = gaze.len() as f64 / elapsed;
     assert!((rate - 50.0).abs() < 5.0, "{} gaze samples in {elapsed:.2}s = {rate:.1} Hz", gaze.len());
-    assert_eq!(other, 4 * gaze.len(), "pupil and direction per eye are decoded and skipped");
+    // Four more packets (pupil and direction per eye) come with every gaze sample; the
+    // window's start and end can each cut one such group, so allow one group either way.
+    let expected = 4 * gaze.len();
+    assert!(other.abs_diff(expected) <= 4, "{other} other packets for {} gaze samples", gaze.len());
     for w in gaze.windows(2) {
         let (a, b) = (&w[0].1, &w[1].1);
         assert_eq!(b.gidx, a.gidx.map(|g| g + 1));
