@@ -64,8 +64,7 @@ pub struct NewCalibrationRun {
 #[derive(Debug, Deserialize, IntoParams)]
 #[serde(deny_unknown_fields)]
 pub struct ListQuery {
-    /// Only this kind (`tracker_camera`, `glove_range`).
-    #[param(pattern = "^[A-Za-z0-9_-]{1,64}$")]
+    /// Only this kind (`tracker_camera`, `glove_range`); another value lists nothing.
     pub kind: Option<String>,
 }
 
@@ -80,9 +79,6 @@ pub async fn list(
     State(state): State<AppState>,
     Query(q): Query<ListQuery>,
 ) -> Result<Json<Vec<CalibrationOut>>, ApiError> {
-    if let Some(k) = &q.kind {
-        validate::name("kind", k)?;
-    }
     let all = state.db(move |c| Ok(c.list_calibrations(q.kind.as_deref())?)).await?;
     Ok(Json(all.into_iter().map(Into::into).collect()))
 }

@@ -41,6 +41,10 @@ curl -fs "${auth[@]}" -d '{"code": "s01"}' "http://127.0.0.1:$port/api/v1/subjec
 curl -fs "${auth[@]}" -d '{"scenario": "demo", "subject": "s01", "duration_secs": 1}' "http://127.0.0.1:$port/api/v1/sessions" >/dev/null
 sleep 2
 
+# positive_data_acceptance is left out: a schema-valid body can still be unusable, and
+# the schema cannot say so — a correspondence CSV that does not parse, points_csv and
+# session both given (POST /calibrations), or a job kind's own parameters (POST /jobs).
+# Those answer 422 by design; tests/api_calibrations.rs and tests/api_jobs.rs check them.
 # `/live` is an endless event stream while a session records: not a request/response
 # operation, so it is left to tests/api_e2e.rs.
 status=0
@@ -48,6 +52,7 @@ schemathesis run schema/openapi.json \
     --url "http://127.0.0.1:$port" \
     -H "Authorization: Bearer $token" \
     --checks "$checks" \
+    --exclude-checks positive_data_acceptance \
     --max-examples "$max_examples" \
     --max-time "$max_time" \
     --request-timeout 20 \
