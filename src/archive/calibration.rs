@@ -107,6 +107,15 @@ pub fn read_cameras(path: &Path) -> Result<(Vec<CameraStream>, Option<String>), 
     Ok((out, damage))
 }
 
+/// The camera of device `name` (`camera_left` or `/camera_left`).
+pub fn camera_by_name<'a>(cams: &'a [CameraStream], name: &str) -> Result<&'a CameraStream, String> {
+    let want = if name.starts_with('/') { name.to_string() } else { format!("/{name}") };
+    cams.iter().find(|c| c.device == want).ok_or_else(|| {
+        let names: Vec<&str> = cams.iter().map(|c| c.device.as_str()).collect();
+        format!("no camera {name} in the file (cameras: {})", names.join(", "))
+    })
+}
+
 /// Picks the left and right camera: by device name when given, otherwise the pair whose
 /// `CameraInfo` marks one as the right camera.
 pub fn stereo_pair<'a>(
@@ -115,12 +124,7 @@ pub fn stereo_pair<'a>(
     right: Option<&str>,
 ) -> Result<(&'a CameraStream, &'a CameraStream), String> {
     let names: Vec<&str> = cams.iter().map(|c| c.device.as_str()).collect();
-    let by_name = |n: &str| {
-        let want = if n.starts_with('/') { n.to_string() } else { format!("/{n}") };
-        cams.iter()
-            .find(|c| c.device == want)
-            .ok_or_else(|| format!("no camera {n} in the file (cameras: {})", names.join(", ")))
-    };
+    let by_name = |n: &str| camera_by_name(cams, n);
     match (left, right) {
         (Some(l), Some(r)) => Ok((by_name(l)?, by_name(r)?)),
         (None, None) => {

@@ -397,7 +397,7 @@ const STATION_COLOURS: [[u8; 3]; 7] = [
 ];
 
 fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    use crate::archive::calibration::{read_cameras, stereo_pair};
+    use crate::archive::calibration::{camera_by_name, read_cameras, stereo_pair};
     use crate::archive::trajectory::read_trajectory;
     use crate::calibration::serde_mat::mat3_from_rows;
     use crate::calibration::session::nearest_sample;
@@ -443,16 +443,7 @@ fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
     let path = data.resolve(&session.mcap_path);
     let (cams, _) = read_cameras(&path)?;
     let cam = match &args.camera {
-        Some(name) => {
-            let want = if name.starts_with('/') { name.clone() } else { format!("/{name}") };
-            cams.iter().find(|c| c.device == want).ok_or_else(|| {
-                anyhow::anyhow!(
-                    "no camera {name} in {} (cameras: {})",
-                    path.display(),
-                    cams.iter().map(|c| c.device.as_str()).collect::<Vec<_>>().join(", ")
-                )
-            })?
-        }
+        Some(name) => camera_by_name(&cams, name).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
         None => match stereo_pair(&cams, None, None) {
             Ok((l, _)) => l,
             Err(e) => {

@@ -136,6 +136,12 @@ pub fn dp_fixed_start(c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -
         }
     }
     let cost = d[n1 * n2 - 1];
+    (cost, matched_pairs(&link, n1, n2))
+}
+
+/// Trace-back of a DP link table (1 = matched pair, 2 = skip a row, 3 = skip a column) from
+/// the last cell: the number of matched pairs on the optimal path.
+fn matched_pairs(link: &[u8], n1: usize, n2: usize) -> usize {
     let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
     let mut matched = 0;
     while i >= 0 && j >= 0 {
@@ -149,7 +155,7 @@ pub fn dp_fixed_start(c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -
             _ => j -= 1,
         }
     }
-    (cost, matched)
+    matched
 }
 
 const LANES: usize = 8;
@@ -605,20 +611,7 @@ impl Workspace {
             std::mem::swap(&mut self.e_prev, &mut self.e_cur);
         }
         let cost = self.e_prev[n2 - 1];
-        let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
-        let mut matched = 0;
-        while i >= 0 && j >= 0 {
-            match self.e_link[i as usize * n2 + j as usize] {
-                1 => {
-                    matched += 1;
-                    i -= 1;
-                    j -= 1;
-                }
-                2 => i -= 1,
-                _ => j -= 1,
-            }
-        }
-        (cost, matched)
+        (cost, matched_pairs(&self.e_link, n1, n2))
     }
 }
 
