@@ -255,12 +255,42 @@ async fn record_annotate_download_export_verify() {
     assert!(metrics.contains("graspdb_sessions{state=\"complete\"} 1"), "{metrics}");
     assert!(metrics.contains("graspdb_messages_total{device=\"tracker\"}"));
 
-    // Delete: the file and the rows go.
+    // A derived file (as a posture job writes one): listed, downloadable with its ETag.
+    let rel = graspdb::archive::derived::derived_rel_path(&id, "posture-test").unwrap();
+    let written = graspdb::archive::derived::write_derived(&s.data, &rel, &[], &[], &[]).unwrap();
+    let derived_id = s
+        .catalog()
+        .add_derived_file(&graspdb::catalog::NewDerivedFile {
+            session_id: &id,
+            kind: "posture",
+            job_id: None,
+            model_id: None,
+            path: &written.path,
+            topics: &[],
+            messages: 0,
+            bytes: written.bytes,
+            sha256: &written.sha256,
+        })
+        .unwrap();
+    let detail = s.json(&format!("/api/v1/sessions/{id}")).await;
+    assert_eq!(detail["derived"][0]["id"], derived_id);
+    assert_eq!(detail["derived"][0]["path"], rel.as_str());
+    let r = s.get(&format!("/api/v1/sessions/{id}/derived/{derived_id}")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["etag"], format!("\"{}\"", written.sha256).as_str());
+    assert_eq!(sha256_hex(&r.bytes().await.unwrap()), written.sha256);
+    let r = s.get(&format!("/api/v1/sessions/{id}/derived/{}", derived_id + 1)).send().await.unwrap();
+    expect_error(r, 404, "not_found").await;
+
+    // Delete: the file, its derived files and the rows go.
     let path = s.data.resolve(detail["mcap_path"].as_str().unwrap());
     assert!(path.exists());
+    let derived_path = s.data.resolve(&rel);
+    assert!(derived_path.exists());
     let r = s.delete(&format!("/api/v1/sessions/{id}")).send().await.unwrap();
     assert_eq!(r.status(), 204);
     assert!(!path.exists());
+    assert!(!derived_path.exists());
     let r = s.get(&format!("/api/v1/sessions/{id}")).send().await.unwrap();
     expect_error(r, 404, "not_found").await;
 

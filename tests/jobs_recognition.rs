@@ -105,6 +105,50 @@ fn camera_frames(data: &DataDir, catalog: &Catalog, session: &str) -> Vec<(Strin
     per.into_iter().collect()
 }
 
+/// The derived posture channel of a result: one `PostureResult` per classified or failed frame,
+/// on `/posture/<camera topic>`, in step with the frames (log time and sequence), registered in
+/// the catalog with the file's SHA-256.
+fn check_derived(data: &DataDir, catalog: &Catalog, session: &str, r: &Value, job: Option<i64>) {
+    use graspdb::encoding::PostureResult;
+    let d = &r["derived"];
+    let rel = d["path"].as_str().unwrap_or_else(|| panic!("no derived file in {r}"));
+    let path = data.resolve(rel);
+    let (msgs, damage) = graspdb::archive::read_messages(&path, None).unwrap();
+    assert!(damage.is_none(), "{damage:?}");
+    let frames = r["frames"].as_array().unwrap();
+    assert_eq!(msgs.len(), frames.len());
+    assert_eq!(d["messages"].as_u64(), Some(frames.len() as u64));
+    let mut ok = 0;
+    for (m, f) in msgs.iter().zip(frames) {
+        assert_eq!(m.schema_name, "graspdb_msgs/msg/PostureResult");
+        let src = f["topic"].as_str().unwrap();
+        assert_eq!(m.topic, format!("/posture{src}"));
+        assert_eq!(Some(m.log_time_ns), f["log_time_ns"].as_u64());
+        let p = PostureResult::decode(&m.data).unwrap();
+        assert_eq!(p.source_topic, src);
+        assert_eq!(Some(u64::from(p.source_sequence)), f["sequence"].as_u64());
+        assert_eq!(p.ok, f["class"].is_string(), "{f}");
+        if p.ok {
+            ok += 1;
+            assert_eq!(Some(p.class_name.as_str()), f["class"].as_str());
+            assert_eq!(p.probabilities.len(), p.classes.len());
+            let i = p.classes.iter().position(|c| c == &p.class_name).unwrap();
+            assert_eq!(p.probabilities[i], p.probability);
+            assert!((0.0..=180.0).contains(&p.orientation_deg), "{p:?}");
+            assert!(p.header.stamp.as_nanos() > 0 && !p.header.frame_id.is_empty(), "{p:?}");
+        } else {
+            assert!(!p.error.is_empty() && p.probabilities.is_empty(), "{p:?}");
+        }
+    }
+    assert!(ok > 0);
+    let rows = catalog.derived_files(session).unwrap();
+    let row = rows.iter().find(|f| f.path == rel).unwrap_or_else(|| panic!("{rel} not registered: {rows:?}"));
+    assert_eq!(row.job_id, job);
+    assert_eq!(row.kind, "posture");
+    assert_eq!(row.sha256, graspdb::archive::sha256_file(&path).unwrap());
+    assert_eq!(row.messages, frames.len() as u64);
+}
+
 #[test]
 fn posture_and_trajectory_jobs_on_recorded_sessions() {
     let tmp = tempfile::tempdir().unwrap();
@@ -187,6 +231,7 @@ fn posture_and_trajectory_jobs_on_recorded_sessions() {
             let p = f["probability"].as_f64().unwrap();
             assert!((0.0..=1.0).contains(&p), "{f}");
         }
+        check_derived(&data, &catalog, id, &r, Some(pj));
     }
     let r = result_of(&catalog, pj, &nocam);
     assert_eq!(r["ok"], false);
@@ -225,6 +270,22 @@ fn posture_and_trajectory_jobs_on_recorded_sessions() {
         assert!(e.contains(needle), "{e}");
         assert!(j.error.unwrap_or_default().contains(needle));
     }
+
+    // the CLI writes the same derived channel (no job), and a re-run replaces its file
+    let model = posture.to_string();
+    for _ in 0..2 {
+        let v = json_of(&graspdb(
+            &d,
+            &["--json", "recognize", "posture", &top, "--model", &model, "--every", "50"],
+        ));
+        let r = json!({ "derived": v["derived"], "frames": v["result"]["frames"] });
+        assert!(
+            v["derived"]["path"].as_str().unwrap().ends_with(&format!("posture-model{posture}.mcap")),
+            "{v}"
+        );
+        check_derived(&data, &catalog, &top, &r, None);
+    }
+    assert_eq!(catalog.derived_files(&top).unwrap().len(), 2, "the job's file and the CLI's");
 
     // a damaged file: the second half of a session's file cut off
     let s = catalog.session(&side).unwrap();

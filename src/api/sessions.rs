@@ -285,8 +285,59 @@ pub struct SessionDetail {
     pub annotations: Vec<AnnotationOut>,
     /// Jobs run on it, newest first.
     pub jobs: Vec<JobOut>,
+    /// Files derived from it by recognition jobs or the CLI (download:
+    /// `GET /sessions/{id}/derived/{file_id}`).
+    pub derived: Vec<DerivedFileOut>,
     /// Live figures while recording.
     pub live: Option<LiveOut>,
+}
+
+/// A file derived from the session (e.g. per-frame hand postures as an MCAP channel).
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
+pub struct DerivedFileOut {
+    pub id: i64,
+    /// What produced it: `posture`, …
+    pub kind: String,
+    /// The job that wrote it; null when written by the CLI.
+    pub job_id: Option<i64>,
+    pub model_id: Option<i64>,
+    /// Relative to the data directory.
+    pub path: String,
+    /// Its MCAP channels.
+    pub topics: Vec<String>,
+    pub messages: u64,
+    pub bytes: u64,
+    pub sha256: String,
+    pub created_ns: u64,
+}
+
+impl From<crate::catalog::DerivedFile> for DerivedFileOut {
+    fn from(f: crate::catalog::DerivedFile) -> Self {
+        Self {
+            id: f.id,
+            kind: f.kind,
+            job_id: f.job_id,
+            model_id: f.model_id,
+            path: f.path,
+            topics: f.topics,
+            messages: f.messages,
+            bytes: f.bytes,
+            sha256: f.sha256,
+            created_ns: f.created_ns,
+        }
+    }
+}
+
+/// A derived file of a session.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Path)]
+pub struct DerivedPath {
+    /// Session id (a UUID).
+    #[param(pattern = "^[0-9a-fA-F]{8}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{12}$")]
+    pub id: String,
+    /// The derived file's id (`derived[].id` of the session).
+    #[param(minimum = 1)]
+    pub file_id: i64,
 }
 
 /// The session of a path.
@@ -399,6 +450,7 @@ pub fn routes() -> Router<AppState> {
         .route("/sessions/{id}/annotations", post(annotate))
         .route("/sessions/{id}/live", get(live))
         .route("/sessions/{id}/mcap", get(download))
+        .route("/sessions/{id}/derived/{file_id}", get(download_derived))
         .route("/sessions/{id}/trajectory.svg", get(super::trajectory::svg))
 }
 
@@ -463,6 +515,7 @@ pub async fn detail(state: &AppState, id: String) -> Result<SessionDetail, ApiEr
                 events: c.session_events(&id)?.into_iter().map(Into::into).collect(),
                 annotations: c.annotations(&id)?.into_iter().map(Into::into).collect(),
                 jobs: c.jobs_for_session(&id)?.into_iter().map(Into::into).collect(),
+                derived: c.derived_files(&id)?.into_iter().map(Into::into).collect(),
                 live: None,
             })
         })
@@ -699,12 +752,58 @@ pub async fn download(
         )));
     }
     let path = super::datasets::session_file(state.data(), &session.mcap_path)?;
-    let mut file = tokio::fs::File::open(&path)
+    let etag = session.sha256.as_ref().map(|s| format!("\"{s}\""));
+    serve_file(&path, etag, &format!("{id}.mcap"), &headers, &format!("the file of session {id}")).await
+}
+
+/// A derived file of the session (an MCAP file of its own), streamed like the session's file.
+#[utoipa::path(get, path = "/api/v1/sessions/{id}/derived/{file_id}", tag = "sessions",
+    params(DerivedPath, ("Range" = Option<String>, Header, description = "bytes=START-END (one range)")),
+    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = Vec<u8>),
+              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = Vec<u8>),
+              (status = 304, description = "Not modified (If-None-Match)"),
+              (status = 404, description = "No such session or derived file", body = ErrorBody),
+              (status = 416, description = "Range not satisfiable", body = ErrorBody)))]
+pub async fn download_derived(
+    State(state): State<AppState>,
+    ApiPath(DerivedPath { id, file_id }): ApiPath<DerivedPath>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let id = validate::session_id(&id)?;
+    let lookup = id.clone();
+    let files = state.db(move |c| Ok(c.derived_files(&lookup)?)).await?;
+    let f = files
+        .into_iter()
+        .find(|f| f.id == file_id)
+        .ok_or_else(|| ApiError::not_found(format!("session {id} has no derived file {file_id}")))?;
+    let path = super::datasets::session_file(state.data(), &f.path)?;
+    let name =
+        path.file_name().map_or_else(|| format!("{file_id}.mcap"), |n| n.to_string_lossy().into_owned());
+    let etag = Some(format!("\"{}\"", f.sha256));
+    serve_file(
+        &path,
+        etag,
+        &format!("{id}-{name}"),
+        &headers,
+        &format!("derived file {file_id} of session {id}"),
+    )
+    .await
+}
+
+/// Streams `path` with `Content-Length`, `ETag` / `If-None-Match` and one `Range`
+/// (`If-Range` honoured); never reads the file whole.
+async fn serve_file(
+    path: &std::path::Path,
+    etag: Option<String>,
+    filename: &str,
+    headers: &HeaderMap,
+    what: &str,
+) -> Result<Response, ApiError> {
+    let mut file = tokio::fs::File::open(path)
         .await
-        .map_err(|e| ApiError::not_found(format!("the file of session {id} is missing: {e}")))?;
+        .map_err(|e| ApiError::not_found(format!("{what} is missing: {e}")))?;
     let len =
         file.metadata().await.map_err(|e| ApiError::internal(format!("{}: {e}", path.display())))?.len();
-    let etag = session.sha256.as_ref().map(|s| format!("\"{s}\""));
     let header_str = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
     if let (Some(tag), Some(inm)) = (&etag, header_str(header::IF_NONE_MATCH)) {
         if inm.split(',').any(|t| t.trim() == tag || t.trim() == "*") {
@@ -744,7 +843,7 @@ pub async fn download(
     insert(&mut r, header::CONTENT_TYPE, "application/octet-stream");
     insert(&mut r, header::CONTENT_LENGTH, &count.to_string());
     insert(&mut r, header::ACCEPT_RANGES, "bytes");
-    insert(&mut r, header::CONTENT_DISPOSITION, &format!("attachment; filename=\"{id}.mcap\""));
+    insert(&mut r, header::CONTENT_DISPOSITION, &format!("attachment; filename=\"{filename}\""));
     if let Some(tag) = &etag {
         insert(&mut r, header::ETAG, tag);
     }
@@ -784,6 +883,14 @@ pub async fn remove(
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                 Err(e) => {
                     tracing::error!(session = %id, "rows deleted but the file {} stays: {e}", path.display())
+                }
+            }
+            let derived = crate::archive::derived::derived_dir(&data, &id);
+            match std::fs::remove_dir_all(&derived) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => {
+                    tracing::error!(session = %id, "rows deleted but the derived files in {} stay: {e}", derived.display())
                 }
             }
             tracing::info!(session = %id, "deleted");

@@ -306,11 +306,7 @@ fn write_mcap(
     let shown = path.display().to_string();
     let mcap_err = |source| ImportError::Mcap { path: shown.clone(), source };
     let file = File::create_new(path).map_err(|source| ImportError::Io { path: shown.clone(), source })?;
-    let mut writer = mcap::WriteOptions::new()
-        .profile("ros2")
-        .library(concat!("graspdb ", env!("CARGO_PKG_VERSION")))
-        .compression(Some(mcap::Compression::Zstd))
-        .chunk_size(Some(1 << 20))
+    let mut writer = crate::encoding::mcap_write_options()
         .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(mcap_err)?;
     let ty = MessageType::TfMessage;

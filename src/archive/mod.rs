@@ -1,6 +1,7 @@
 //! Reading archived sessions (MCAP), recovery of unfinished files.
 
 pub mod calibration;
+pub mod derived;
 pub mod import;
 pub mod read;
 pub mod recover;

@@ -14,7 +14,7 @@ use mcap::records::MessageHeader;
 use super::streams::{Payload, Sample, StreamCounters, StreamSpec};
 use crate::catalog::{Catalog, StreamStats};
 use crate::clock::SessionClock;
-use crate::encoding::{CdrWriter, RawBytes, MESSAGE_ENCODING, SCHEMA_ENCODING};
+use crate::encoding::{CdrWriter, RawBytes, MESSAGE_ENCODING};
 
 /// Errors of the writer boundary.
 #[derive(Debug, thiserror::Error)]
@@ -57,26 +57,14 @@ pub fn open_mcap(
     metadata: &[(String, BTreeMap<String, String>)],
 ) -> Result<(McapFile, Vec<u16>), WriterError> {
     let mcap_err = |source| WriterError::Mcap { path: path.to_path_buf(), source };
-    let options = mcap::WriteOptions::new()
-        .profile("ros2")
-        .library(concat!("graspdb ", env!("CARGO_PKG_VERSION")))
-        .compression(Some(mcap::Compression::Zstd))
-        .chunk_size(Some(1 << 20));
-    let mut writer = options.create(BufWriter::with_capacity(1 << 16, file)).map_err(mcap_err)?;
+    let mut writer = crate::encoding::mcap_write_options()
+        .create(BufWriter::with_capacity(1 << 16, file))
+        .map_err(mcap_err)?;
     let mut schema_ids = BTreeMap::new();
     let mut channel_ids = Vec::with_capacity(streams.len());
     for s in streams {
-        let ty = s.message_type;
-        let schema_id = match schema_ids.get(ty.name()) {
-            Some(&id) => id,
-            None => {
-                let id = writer
-                    .add_schema(ty.name(), SCHEMA_ENCODING, ty.schema_text().as_bytes())
-                    .map_err(mcap_err)?;
-                schema_ids.insert(ty.name(), id);
-                id
-            }
-        };
+        let schema_id =
+            crate::encoding::schema_id(&mut writer, &mut schema_ids, s.message_type).map_err(mcap_err)?;
         let meta = BTreeMap::from([("device".to_string(), s.device.clone())]);
         channel_ids.push(writer.add_channel(schema_id, &s.topic, MESSAGE_ENCODING, &meta).map_err(mcap_err)?);
     }

@@ -6,6 +6,7 @@
 
 mod api;
 mod calibrations;
+mod derived;
 mod entities;
 mod jobs;
 mod models;
@@ -19,6 +20,7 @@ use rusqlite::{Connection, OptionalExtension};
 
 pub use api::{DeviceHistory, DeviceTotals, ScenarioPatch, SessionDevice, SessionQuery, SessionSummary};
 pub use calibrations::{Calibration, NewCalibration};
+pub use derived::{DerivedFile, NewDerivedFile};
 pub use entities::{Device, Scenario, Subject};
 pub use jobs::{Job, JobResult, JobState};
 pub use models::{ModelRow, ModelSummary};
@@ -31,6 +33,7 @@ const MIGRATIONS: &[(&str, &str)] = &[
     ("0001_initial", include_str!("../../migrations/0001_initial.sql")),
     ("0002_session_events", include_str!("../../migrations/0002_session_events.sql")),
     ("0003_scenario_models", include_str!("../../migrations/0003_scenario_models.sql")),
+    ("0004_derived_files", include_str!("../../migrations/0004_derived_files.sql")),
 ];
 
 /// Errors of the catalog boundary.

@@ -34,7 +34,9 @@ use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
 use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
 use crate::recognition::posture::{PostureModel, PostureParams};
 
-use crate::recognize::posture::{recognize_session, RecognizeOptions, SessionRecognition};
+use crate::recognize::posture::{
+    recognize_session, write_posture_channel, DerivedBy, RecognizeOptions, SessionRecognition,
+};
 use crate::recognize::posture::{POSTURE_KIND, SKIN_KIND};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, serde::Deserialize)]
@@ -198,6 +200,10 @@ pub struct RecognizeArgs {
     /// Write an overlay PNG for each classified frame into this folder.
     #[arg(long)]
     pub overlay_dir: Option<PathBuf>,
+    /// Do not write the per-frame results as a derived channel (by default they go to
+    /// `<data>/derived/<session>/posture-model<M>.mcap`, replaced by a re-run).
+    #[arg(long)]
+    pub no_derived: bool,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -711,11 +717,19 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
     let path = data.resolve(&session.mcap_path);
     let opts = RecognizeOptions { every: a.every, overlay_dir: a.overlay_dir.clone() };
     let r = recognize_session(&path, &topics, &stored.model, &skin, &opts)?;
+    let derived = if a.no_derived || r.frames.is_empty() {
+        None
+    } else {
+        let by = DerivedBy { job_id: None, model_id: a.model, skin_model_id: skin_id };
+        let name = format!("posture-model{}", a.model);
+        Some(write_posture_channel(data, &catalog, &session.id, &name, by, &stored.model.class_names, &r)?)
+    };
     let v = serde_json::json!({
         "session": a.session,
         "model": a.model,
         "skin_model": skin_id,
         "every": opts.every.max(1),
+        "derived": derived,
         "result": r,
     });
     out.emit(&v, || {
@@ -738,6 +752,13 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
                     seg.mean_probability
                 ));
             }
+        }
+        if let Some(d) = &derived {
+            s.push_str(&format!(
+                "per-frame results: {} ({} messages, graspdb_msgs/msg/PostureResult on /posture/<camera topic>)\n",
+                data.resolve(&d.path).display(),
+                d.messages
+            ));
         }
         s
     })

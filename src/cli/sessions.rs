@@ -34,6 +34,8 @@ struct SessionDetail {
     session: Session,
     file: String,
     streams: Vec<StreamStats>,
+    /// Files derived from the session (e.g. per-frame postures), paths under the data dir.
+    derived: Vec<crate::catalog::DerivedFile>,
 }
 
 pub fn run(cmd: &SessionsCommand, data: &DataDir, out: &Output) -> anyhow::Result<()> {
@@ -53,7 +55,8 @@ pub fn run(cmd: &SessionsCommand, data: &DataDir, out: &Output) -> anyhow::Resul
             let session = catalog.session(id)?;
             let streams = catalog.session_streams(id)?;
             let file = data.resolve(&session.mcap_path).display().to_string();
-            let detail = SessionDetail { session, file, streams };
+            let derived = catalog.derived_files(id)?;
+            let detail = SessionDetail { session, file, streams, derived };
             out.emit(&detail, || show_text(&detail))
         }
         SessionsCommand::Recover => {
@@ -132,5 +135,15 @@ fn show_text(d: &SessionDetail) -> String {
         t.push_str(&format!("note      {e}\n"));
     }
     t.push_str(&streams_table(&d.streams));
+    for f in &d.derived {
+        let by = f.job_id.map_or_else(|| "the CLI".to_string(), |j| format!("job {j}"));
+        t.push_str(&format!(
+            "derived   {} ({}, {} messages on {}, by {by})\n",
+            f.path,
+            f.kind,
+            f.messages,
+            f.topics.join(", ")
+        ));
+    }
     t
 }

@@ -15,3 +15,27 @@ pub use schema::{MessageType, SCHEMA_ENCODING};
 
 /// The MCAP message encoding of every graspdb channel.
 pub const MESSAGE_ENCODING: &str = "cdr";
+
+/// The MCAP writer settings of every file graspdb writes (sessions, imports, derived files):
+/// the `ros2` profile, zstd chunks of 1 MiB (so message indexes and a summary are written).
+pub fn mcap_write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(concat!("graspdb ", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(1 << 20))
+}
+
+/// The schema id of `ty` in `writer`, adding the schema once per file (`ids` remembers).
+pub fn schema_id<W: std::io::Write + std::io::Seek>(
+    writer: &mut mcap::Writer<W>,
+    ids: &mut std::collections::BTreeMap<&'static str, u16>,
+    ty: MessageType,
+) -> Result<u16, mcap::McapError> {
+    if let Some(&id) = ids.get(ty.name()) {
+        return Ok(id);
+    }
+    let id = writer.add_schema(ty.name(), SCHEMA_ENCODING, ty.schema_text().as_bytes())?;
+    ids.insert(ty.name(), id);
+    Ok(id)
+}

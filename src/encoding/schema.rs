@@ -39,10 +39,11 @@ pub enum MessageType {
     ForceSample,
     Gaze,
     GraspPosterior,
+    PostureResult,
 }
 
 impl MessageType {
-    pub const ALL: [MessageType; 11] = [
+    pub const ALL: [MessageType; 12] = [
         Self::TfMessage,
         Self::RawBytes,
         Self::ClockModel,
@@ -54,6 +55,7 @@ impl MessageType {
         Self::ForceSample,
         Self::Gaze,
         Self::GraspPosterior,
+        Self::PostureResult,
     ];
 
     pub fn name(self) -> &'static str {
@@ -69,6 +71,7 @@ impl MessageType {
             Self::ForceSample => "graspdb_msgs/msg/ForceSample",
             Self::Gaze => "graspdb_msgs/msg/Gaze",
             Self::GraspPosterior => "graspdb_msgs/msg/GraspPosterior",
+            Self::PostureResult => "graspdb_msgs/msg/PostureResult",
         }
     }
 
@@ -107,6 +110,9 @@ impl MessageType {
             Self::Gaze => (include_str!("../../schema/graspdb_msgs/msg/Gaze.msg"), header.to_vec()),
             Self::GraspPosterior => {
                 (include_str!("../../schema/graspdb_msgs/msg/GraspPosterior.msg"), header.to_vec())
+            }
+            Self::PostureResult => {
+                (include_str!("../../schema/graspdb_msgs/msg/PostureResult.msg"), header.to_vec())
             }
         }
     }

@@ -2,7 +2,9 @@
 //! session with a stored posture model (`recognize::posture::recognize_session`, the same as
 //! `graspdb recognize posture`) and stores, per session, the class and probability of every
 //! classified frame and a summary per camera topic (class counts, runs of the same class over
-//! time).
+//! time), and writes the per-frame results as a derived channel (`graspdb_msgs/msg/PostureResult`
+//! on `/posture/<camera topic>`) into `derived/<session>/posture-job<ID>.mcap`, registered in
+//! the catalog's `derived_files` (a re-run of the job rewrites its own file).
 //!
 //! Parameters: `{"model": ID, "every": N (default 1), "topics": [..] (default: every camera
 //! stream of the session), "skin_model": ID (default: the model's, else the newest)}`.
@@ -13,7 +15,8 @@ use serde_json::{json, Value};
 use super::{JobContext, JobKind};
 use crate::catalog::{Session, SessionState};
 use crate::recognize::posture::{
-    camera_topics, load_posture, load_skin, recognize_session, require_frames, RecognizeOptions, IMAGE_TYPE,
+    camera_topics, load_posture, load_skin, recognize_session, require_frames, write_posture_channel,
+    DerivedBy, RecognizeOptions, IMAGE_TYPE,
 };
 
 /// The `posture` job kind.
@@ -80,6 +83,11 @@ impl JobKind for Posture {
             return Err(format!("the session file is damaged ({d}); recover or verify it first"));
         }
         require_frames(&r, &topics).map_err(|e| format!("{e:#}"))?;
+        let by = DerivedBy { job_id: Some(ctx.job.id), model_id: p.model, skin_model_id: skin_id };
+        let name = format!("posture-job{}", ctx.job.id);
+        let derived =
+            write_posture_channel(ctx.data, ctx.catalog, &session.id, &name, by, &model.class_names, &r)
+                .map_err(|e| format!("cannot write the derived posture channel: {e:#}"))?;
         let classified: usize = r.topics.iter().map(|t| t.frames_classified).sum();
         let failed: usize = r.topics.iter().map(|t| t.frames_failed).sum();
         let in_file: usize = r.topics.iter().map(|t| t.frames_in_file).sum();
@@ -108,6 +116,13 @@ impl JobKind for Posture {
             "frames_failed": failed,
             "topics": r.topics,
             "frames": frames,
+            "derived": {
+                "path": derived.path,
+                "topics": r.topics.iter().map(|t| crate::recognize::posture::posture_topic(&t.topic)).collect::<Vec<_>>(),
+                "messages": derived.messages,
+                "bytes": derived.bytes,
+                "sha256": derived.sha256,
+            },
         }))
     }
 }

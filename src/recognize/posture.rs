@@ -9,10 +9,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
 
+use crate::archive::derived::{derived_rel_path, write_derived, DerivedChannel, DerivedMessage, WrittenFile};
 use crate::archive::read_messages;
 use crate::catalog::Catalog;
+use crate::catalog::NewDerivedFile;
 use crate::datasets::images;
-use crate::encoding::CompressedImage;
+use crate::encoding::{CdrWriter, CompressedImage, Header, MessageType, PostureResult};
+use crate::paths::DataDir;
 use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
 use crate::recognition::posture::skin::GaussianSkinModel;
 use crate::recognition::posture::{PostureModel, RgbImage};
@@ -96,9 +99,15 @@ pub struct FrameRecognition {
     pub topic: String,
     pub sequence: u32,
     pub log_time_ns: u64,
+    /// The frame's own stamp (acquisition time) and frame id; 0 and "" when it did not decode.
+    pub stamp_ns: u64,
+    pub frame_id: String,
     pub class: Option<String>,
     pub probability: Option<f64>,
     pub orientation_deg: Option<f64>,
+    /// Per class, in the model's class order (empty without a class).
+    #[serde(skip)]
+    pub probabilities: Vec<f64>,
     /// Why no class (no hand, undecodable image).
     pub error: Option<String>,
     pub overlay: Option<String>,
@@ -163,20 +172,28 @@ pub fn recognize_session(
             topic: m.topic.clone(),
             sequence: m.sequence,
             log_time_ns: m.log_time_ns,
+            stamp_ns: 0,
+            frame_id: String::new(),
             class: None,
             probability: None,
             orientation_deg: None,
+            probabilities: Vec::new(),
             error: None,
             overlay: None,
         };
-        match decode_frame(&m.data) {
+        match decode_frame_with_header(&m.data) {
             Err(e) => fr.error = Some(e),
-            Ok(rgb) => match model.predict_frame(&rgb, skin) {
-                Err(e) => fr.error = Some(e.to_string()),
+            Ok((header, rgb)) => match model.predict_frame(&rgb, skin) {
+                Err(e) => {
+                    (fr.stamp_ns, fr.frame_id) = (header.stamp.as_nanos(), header.frame_id);
+                    fr.error = Some(e.to_string());
+                }
                 Ok(r) => {
+                    (fr.stamp_ns, fr.frame_id) = (header.stamp.as_nanos(), header.frame_id);
                     fr.class = Some(r.prediction.class_name.clone());
                     fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
                     fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
+                    fr.probabilities = r.prediction.probabilities.clone();
                     if let Some(dir) = &opts.overlay_dir {
                         let img = draw_frame_result(&rgb, &r, &style);
                         let name: String = m
@@ -235,9 +252,112 @@ pub fn recognize_session(
 }
 
 pub fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
+    decode_frame_with_header(cdr).map(|(_, rgb)| rgb)
+}
+
+/// A `CompressedImage` message: its header and the decoded image.
+pub fn decode_frame_with_header(cdr: &[u8]) -> Result<(Header, RgbImage), String> {
     let msg = CompressedImage::decode(cdr).map_err(|e| format!("CompressedImage does not decode: {e}"))?;
     let img = image::load_from_memory(&msg.data)
         .map_err(|e| format!("{} image does not decode: {e}", msg.format))?;
     let im = img.to_rgb8();
-    Ok(RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() })
+    Ok((
+        msg.header,
+        RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() },
+    ))
+}
+
+/// Topic of the derived posture channel of a camera topic: `/posture` + the camera topic.
+pub fn posture_topic(camera_topic: &str) -> String {
+    format!("/posture/{}", camera_topic.trim_start_matches('/'))
+}
+
+/// Who wrote a derived posture file.
+#[derive(Debug, Clone, Copy)]
+pub struct DerivedBy {
+    pub job_id: Option<i64>,
+    pub model_id: i64,
+    pub skin_model_id: i64,
+}
+
+/// Writes every classified (or failed) frame of `r` as `graspdb_msgs/msg/PostureResult` on
+/// one derived channel per camera topic into `derived/<session>/<name>.mcap` and registers
+/// the file in the catalog. Log and publish times are the frame's.
+pub fn write_posture_channel(
+    data: &DataDir,
+    catalog: &Catalog,
+    session_id: &str,
+    name: &str,
+    by: DerivedBy,
+    classes: &[String],
+    r: &SessionRecognition,
+) -> anyhow::Result<WrittenFile> {
+    let rel = derived_rel_path(session_id, name)?;
+    let topics: Vec<String> = r.topics.iter().map(|t| t.topic.clone()).collect();
+    let channels: Vec<DerivedChannel> = topics
+        .iter()
+        .map(|t| DerivedChannel {
+            topic: posture_topic(t),
+            message_type: MessageType::PostureResult,
+            metadata: BTreeMap::from([
+                ("source_topic".to_string(), t.clone()),
+                ("model".to_string(), by.model_id.to_string()),
+            ]),
+        })
+        .collect();
+    let mut seq: Vec<u32> = vec![0; topics.len()];
+    let mut messages = Vec::with_capacity(r.frames.len());
+    let mut cdr = CdrWriter::with_capacity(512);
+    for f in &r.frames {
+        let Some(ch) = topics.iter().position(|t| t == &f.topic) else { continue };
+        let ok = f.class.is_some();
+        let m = PostureResult {
+            header: Header::new(f.stamp_ns, &f.frame_id),
+            source_topic: f.topic.clone(),
+            source_sequence: f.sequence,
+            ok,
+            class_name: f.class.clone().unwrap_or_default(),
+            probability: f.probability.unwrap_or(0.0),
+            orientation_deg: f.orientation_deg.unwrap_or(f64::NAN),
+            classes: classes.to_vec(),
+            probabilities: f.probabilities.clone(),
+            error: f.error.clone().unwrap_or_default(),
+        };
+        cdr.reset();
+        m.encode(&mut cdr);
+        seq[ch] += 1;
+        messages.push(DerivedMessage {
+            channel: ch,
+            sequence: seq[ch],
+            log_time_ns: f.log_time_ns,
+            publish_time_ns: if f.stamp_ns > 0 { f.stamp_ns } else { f.log_time_ns },
+            data: cdr.as_bytes().to_vec(),
+        });
+    }
+    let meta = vec![(
+        "derived".to_string(),
+        BTreeMap::from([
+            ("kind".to_string(), POSTURE_KIND.to_string()),
+            ("session".to_string(), session_id.to_string()),
+            ("source_file".to_string(), r.file.clone()),
+            ("model".to_string(), by.model_id.to_string()),
+            ("skin_model".to_string(), by.skin_model_id.to_string()),
+            ("job".to_string(), by.job_id.map_or_else(String::new, |j| j.to_string())),
+            ("classes".to_string(), classes.join(",")),
+        ]),
+    )];
+    let written = write_derived(data, &rel, &channels, &messages, &meta)?;
+    let derived_topics: Vec<String> = channels.iter().map(|c| c.topic.clone()).collect();
+    catalog.add_derived_file(&NewDerivedFile {
+        session_id,
+        kind: POSTURE_KIND,
+        job_id: by.job_id,
+        model_id: Some(by.model_id),
+        path: &written.path,
+        topics: &derived_topics,
+        messages: written.messages,
+        bytes: written.bytes,
+        sha256: &written.sha256,
+    })?;
+    Ok(written)
 }
