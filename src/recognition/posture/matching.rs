@@ -57,7 +57,16 @@ pub struct MatchResult {
     pub mirrored: bool,
 }
 
-/// χ² cost matrix (row-major `n₁ × n₂`, no ½ factor; bins where both histograms are zero skipped).
+/// χ² cost matrix (row-major `n₁ × n₂`, no ½ factor).
+///
+/// With non-negative histograms `x`, `y`, every bin where one of them is zero contributes the
+/// other's value, so `χ²(x, y) = Σx + Σy − 4·Σ xᵢyᵢ/(xᵢ + yᵢ)`, the last sum over the bins where
+/// both are non-zero. For each point `i` of shape 1 the sum runs over its own non-zero bins only
+/// (about 30 of 96 on Kimia-99), against that bin of every point of shape 2 at once (shape 2 is
+/// stored transposed, bin-major, so the inner loop is contiguous and vectorises); a zero `yⱼ`
+/// adds `x·0/x = 0`, no test needed. About a third of the divisions of the direct formula.
+/// Rounding differs from the direct `Σ (x − y)²/(x + y)` by ~1e-7 per entry (f32; results
+/// clamped at 0), see the golden test's tolerances.
 pub fn cost_matrix(a: &IdscDescriptor, b: &IdscDescriptor) -> Result<Vec<f32>, PostureError> {
     if a.n_bins() != b.n_bins() {
         return Err(PostureError::InvalidParam(format!(
@@ -68,30 +77,55 @@ pub fn cost_matrix(a: &IdscDescriptor, b: &IdscDescriptor) -> Result<Vec<f32>, P
     }
     let (n1, n2, nb) = (a.n_points(), b.n_points(), a.n_bins());
     let mut c = vec![0f32; n1 * n2];
-    for i in 0..n1 {
-        let hi = &a.hist[i * nb..(i + 1) * nb];
-        for j in 0..n2 {
-            let hj = &b.hist[j * nb..(j + 1) * nb];
-            let mut acc = [0f32; 8];
-            let mut ci = hi.chunks_exact(8);
-            let mut cj = hj.chunks_exact(8);
-            for (x8, y8) in (&mut ci).zip(&mut cj) {
-                for l in 0..8 {
-                    let s = x8[l] + y8[l];
-                    let d = x8[l] - y8[l];
-                    acc[l] += d * d / s.max(1e-30);
+    if n1 == 0 || n2 == 0 || nb == 0 {
+        return Ok(c);
+    }
+    // shape 2 bin-major, rows padded to a multiple of 8 points (zeros add nothing)
+    let w = n2.next_multiple_of(8);
+    let mut bt = vec![0f32; nb * w];
+    let mut sum_b = vec![0f32; n2];
+    for (j, h) in b.hist.chunks_exact(nb).enumerate().take(n2) {
+        for (k, &v) in h.iter().enumerate() {
+            bt[k * w + j] = v;
+        }
+        sum_b[j] = h.iter().sum();
+    }
+    let mut acc = vec![0f32; w];
+    for (i, h) in a.hist.chunks_exact(nb).enumerate().take(n1) {
+        acc.fill(0.0);
+        let mut sum_a = 0f32;
+        for (k, &x) in h.iter().enumerate() {
+            if x > 0.0 {
+                sum_a += x;
+                for (s, &y) in acc.iter_mut().zip(&bt[k * w..(k + 1) * w]) {
+                    *s += x * y / (x + y);
                 }
             }
-            let mut sum: f32 = acc.iter().sum();
-            for (x, y) in ci.remainder().iter().zip(cj.remainder()) {
-                let s = x + y;
-                let d = x - y;
-                sum += d * d / s.max(1e-30);
-            }
-            c[i * n2 + j] = sum;
+        }
+        for ((cv, &sb), &sh) in c[i * n2..(i + 1) * n2].iter_mut().zip(&sum_b).zip(&acc) {
+            *cv = (sum_a + sb - 4.0 * sh).max(0.0);
         }
     }
     Ok(c)
+}
+
+/// The direct χ² cost matrix, `Σ (x − y)²/(x + y)` over the bins where `x + y > 0`: the
+/// definition, kept to check [`cost_matrix`] against.
+pub fn cost_matrix_direct(a: &IdscDescriptor, b: &IdscDescriptor) -> Vec<f32> {
+    let (n1, n2, nb) = (a.n_points(), b.n_points(), a.n_bins().min(b.n_bins()));
+    let mut c = vec![0f32; n1 * n2];
+    for i in 0..n1 {
+        for j in 0..n2 {
+            let (hi, hj) = (&a.hist[i * nb..(i + 1) * nb], &b.hist[j * nb..(j + 1) * nb]);
+            c[i * n2 + j] = hi
+                .iter()
+                .zip(hj)
+                .filter(|(x, y)| *x + *y > 0.0)
+                .map(|(x, y)| (x - y) * (x - y) / (x + y))
+                .sum();
+        }
+    }
+    c
 }
 
 /// Exact DP (f64) for one shift with trace-back: `(cost, matched)`.
@@ -339,6 +373,8 @@ struct Workspace {
     /// Exact DP: two rows and the links.
     e_prev: Vec<f64>,
     e_cur: Vec<f64>,
+    /// The aligned cost row of the exact DP.
+    e_row: Vec<f64>,
     e_link: Vec<u8>,
     /// Lane blocks: two rows of `[f64; BLOCK]` cells.
     b_prev: Vec<[f64; BLOCK]>,
@@ -353,15 +389,20 @@ const BLOCK: usize = 8;
 impl Workspace {
     fn shift_costs(&mut self, c: &[f32], n1: usize, n2: usize, tau: f64) {
         let w = 2 * n2 + 2;
-        self.a2.clear();
-        self.a2.resize(n1 * w, f64::INFINITY);
-        for i in 0..n1 {
-            let crow = &c[i * n2..(i + 1) * n2];
-            let row = &mut self.a2[i * w + 2..(i + 1) * w];
-            for (v, &x) in row.iter_mut().zip(crow.iter().chain(crow)) {
-                let x = x as f64;
-                *v = if i == 0 && x > tau { tau } else { x };
+        // every entry is written below, so no fill is needed beyond growing the buffer
+        self.a2.resize(n1 * w, 0.0);
+        for (i, (row, crow)) in self.a2.chunks_exact_mut(w).zip(c.chunks_exact(n2)).enumerate() {
+            row[..2].fill(f64::INFINITY);
+            let (first, second) = row[2..].split_at_mut(n2);
+            for (v, &x) in first.iter_mut().zip(crow) {
+                *v = x as f64;
             }
+            if i == 0 {
+                for v in first.iter_mut() {
+                    *v = if *v > tau { tau } else { *v };
+                }
+            }
+            second.copy_from_slice(first);
         }
         self.d.resize((n1 + 1) * w, f64::INFINITY);
         self.link.resize((n1 + 1) * w, 0);
@@ -432,7 +473,9 @@ impl Workspace {
         for i in 1..np {
             let (lo, hi) = (self.paths[l * np + i].0 as usize, self.paths[r * np + i].1 as usize);
             // previous row at column k is b_prev[k - p_lo + 1]; beyond p_hi it is unreachable
-            for cell in &mut self.b_prev[p_hi - p_lo + 2..] {
+            // only the cells this row reads beyond the previous row's range
+            let end = (hi + 2 - p_lo).min(self.b_prev.len());
+            for cell in self.b_prev.get_mut(p_hi - p_lo + 2..end).unwrap_or_default() {
                 *cell = [inf; BLOCK];
             }
             let arow = &self.a2[(i - 1) * w..i * w];
@@ -522,18 +565,16 @@ impl Workspace {
                     *gv = (if diag_wins { t1 } else { t2 }) - t;
                     *lk = if diag_wins { 1 } else { 2 };
                 }
-                // running minimum (the only dependency between columns), into the row itself
+                // running minimum (the only dependency between columns) and back to costs; a
+                // cell whose minimum came from its left is a horizontal move
                 let cur = &mut dc[lo..=hi];
                 let mut h = inf;
-                for (dv, &gv) in cur.iter_mut().zip(g.iter()) {
-                    h = if h < gv { h } else { gv };
-                    *dv = h;
-                }
-                // back to costs; a cell whose minimum came from its left is a horizontal move
                 for (((dv, lk), &gv), &t) in cur.iter_mut().zip(link.iter_mut()).zip(g.iter()).zip(kt) {
-                    let hv = *dv;
-                    *lk = if hv < gv { 3 } else { *lk };
-                    *dv = hv + t;
+                    // branch-free: `from_left` is data-dependent and unpredictable
+                    let from_left = u8::from(h < gv);
+                    h = if gv < h { gv } else { h }; // a plain `minsd` (no NaN here)
+                    *lk |= 3 * from_left; // 1 or 2 from the first pass, 3 = horizontal
+                    *dv = h + t;
                 }
             }
             p_lo = lo;
@@ -570,43 +611,50 @@ impl Workspace {
     fn exact(&mut self, c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -> (f64, usize) {
         self.e_prev.resize(n2, 0.0);
         self.e_cur.resize(n2, 0.0);
+        self.e_row.resize(n2, 0.0);
         self.e_link.resize(n1 * n2, 0);
-        let aligned = |i: usize| {
+        // row i of the aligned problem: columns shift.., then ..shift, as f64
+        let fill = |row: &mut [f64], i: usize| {
             let (tail, head) = c[i * n2..(i + 1) * n2].split_at(shift);
-            head.iter().chain(tail).map(|&v| v as f64)
+            let (r_head, r_tail) = row.split_at_mut(head.len());
+            for (v, &x) in r_head.iter_mut().zip(head) {
+                *v = x as f64;
+            }
+            for (v, &x) in r_tail.iter_mut().zip(tail) {
+                *v = x as f64;
+            }
         };
+        fill(&mut self.e_row, 0);
         {
-            let prev = &mut self.e_prev;
+            let (prev, a) = (&mut self.e_prev, &self.e_row);
             let link = &mut self.e_link[..n2];
-            let mut r0 = aligned(0);
-            let a00 = r0.next().unwrap_or(0.0);
-            (prev[0], link[0]) = if a00 < tau { (a00, 1) } else { (tau, 2) };
-            let mut left = prev[0];
-            for (j, a) in (1..n2).zip(r0) {
-                let t1 = a + j as f64 * tau;
-                let t3 = left + tau;
+            (prev[0], link[0]) = if a[0] < tau { (a[0], 1) } else { (tau, 2) };
+            for j in 1..n2 {
+                let t1 = a[j] + j as f64 * tau;
+                let t3 = prev[j - 1] + tau;
                 (prev[j], link[j]) = if t1 < t3 { (t1, 1) } else { (t3, 3) };
-                left = prev[j];
             }
         }
         for i in 1..n1 {
-            let (prev, cur) = (&self.e_prev, &mut self.e_cur);
+            fill(&mut self.e_row, i);
+            let (prev, cur, a) = (&self.e_prev[..n2], &mut self.e_cur[..n2], &self.e_row[..n2]);
             let link = &mut self.e_link[i * n2..(i + 1) * n2];
-            let mut row = aligned(i);
-            let a0 = row.next().unwrap_or(0.0);
-            let t1 = a0 + i as f64 * tau;
+            let t1 = a[0] + i as f64 * tau;
             let t2 = prev[0] + tau;
             (cur[0], link[0]) = if t1 < t2 { (t1, 1) } else { (t2, 2) };
             let mut left = cur[0];
-            for ((((cv, lk), &dg), &u), a) in
-                cur[1..].iter_mut().zip(link[1..].iter_mut()).zip(&prev[..n2 - 1]).zip(&prev[1..]).zip(row)
-            {
-                let t1 = dg + a;
-                let t2 = u + tau;
+            for j in 1..n2 {
+                // the reference's choice (ties: diagonal, then vertical), without branches
+                let t1 = prev[j - 1] + a[j];
+                let t2 = prev[j] + tau;
                 let t3 = left + tau;
-                let (m12, l12) = if t1 <= t2 { (t1, 1) } else { (t2, 2) };
-                (*cv, *lk) = if m12 <= t3 { (m12, l12) } else { (t3, 3) };
-                left = *cv;
+                let vertical = t2 < t1;
+                let m12 = if vertical { t2 } else { t1 };
+                let horizontal = t3 < m12;
+                let v = if horizontal { t3 } else { m12 };
+                link[j] = if horizontal { 3 } else { 1 + u8::from(vertical) };
+                cur[j] = v;
+                left = v;
             }
             std::mem::swap(&mut self.e_prev, &mut self.e_cur);
         }
@@ -849,6 +897,50 @@ mod tests {
         eprintln!("99 x 99 pairs, largest cost difference {worst:e}");
     }
 
+    #[test]
+    fn cost_matrix_equals_the_direct_formula() {
+        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
+        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
+        let p = super::super::IdscParams::default();
+        let descs: Vec<_> =
+            masks.iter().step_by(11).map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
+        let mut worst = 0f32;
+        for a in &descs {
+            for b in &descs {
+                let fast = cost_matrix(a, b).unwrap();
+                let direct = cost_matrix_direct(a, b);
+                for (x, y) in fast.iter().zip(&direct) {
+                    worst = worst.max((x - y).abs());
+                }
+            }
+        }
+        // f32 sums of ~30 terms of size ≤ 1 (each rounded to 6e-8 relative)
+        assert!(worst < 2e-6, "largest difference {worst:e}");
+    }
+
+    /// The previous cost matrix (direct formula over all 96 bins in `[f32; 8]` chunks), for the
+    /// timing comparison only.
+    fn cost_matrix_dense(a: &IdscDescriptor, b: &IdscDescriptor) -> Vec<f32> {
+        let (n1, n2, nb) = (a.n_points(), b.n_points(), a.n_bins());
+        let mut c = vec![0f32; n1 * n2];
+        for i in 0..n1 {
+            let hi = &a.hist[i * nb..(i + 1) * nb];
+            for j in 0..n2 {
+                let hj = &b.hist[j * nb..(j + 1) * nb];
+                let mut acc = [0f32; 8];
+                for (x8, y8) in hi.chunks_exact(8).zip(hj.chunks_exact(8)) {
+                    for l in 0..8 {
+                        let s = x8[l] + y8[l];
+                        let d = x8[l] - y8[l];
+                        acc[l] += d * d / s.max(1e-30);
+                    }
+                }
+                c[i * n2 + j] = acc.iter().sum();
+            }
+        }
+        c
+    }
+
     /// Timing split (release): `cargo test --release --lib matching_timing -- --ignored --nocapture`.
     #[test]
     #[ignore]
@@ -865,21 +957,48 @@ mod tests {
             std::hint::black_box(cost_matrix(&descs[a], &descs[b]).unwrap());
         }
         let tc = t.elapsed().as_secs_f64() / pairs.len() as f64;
-        let t = std::time::Instant::now();
-        for c in &mats {
-            std::hint::black_box(all_shift_costs(c, 100, 100, 0.6));
+        // old and new cost matrix interleaved, 5 rounds, so load on the machine hits both alike
+        let (mut t_old, mut t_new) = (0f64, 0f64);
+        for _ in 0..5 {
+            let t = std::time::Instant::now();
+            for &(a, b) in &pairs {
+                std::hint::black_box(cost_matrix_dense(&descs[a], &descs[b]));
+            }
+            t_old += t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            for &(a, b) in &pairs {
+                std::hint::black_box(cost_matrix(&descs[a], &descs[b]).unwrap());
+            }
+            t_new += t.elapsed().as_secs_f64();
         }
-        let td = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        eprintln!(
+            "cost matrix, same run: dense direct formula {:.1} us, shared-bin form {:.1} us",
+            t_old / (5.0 * pairs.len() as f64) * 1e6,
+            t_new / (5.0 * pairs.len() as f64) * 1e6
+        );
+        // the fastest of 7 rounds: the machine is shared, and load only ever adds time
+        let fastest = |f: &dyn Fn(&[f32])| -> f64 {
+            (0..7)
+                .map(|_| {
+                    let t = std::time::Instant::now();
+                    for c in &mats {
+                        f(c);
+                    }
+                    t.elapsed().as_secs_f64() / mats.len() as f64
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let td = fastest(&|c| {
+            std::hint::black_box(all_shift_costs(c, 100, 100, 0.6));
+        });
         let t = std::time::Instant::now();
         for c in &mats {
             std::hint::black_box(fast_min_over_shifts(c, 100, 100, 0.6));
         }
         let tf = t.elapsed().as_secs_f64() / pairs.len() as f64;
-        let t = std::time::Instant::now();
-        for c in &mats {
+        let tb = fastest(&|c| {
             std::hint::black_box(best_shift(c, 100, 100, 0.6));
-        }
-        let tb = t.elapsed().as_secs_f64() / pairs.len() as f64;
+        });
         let (mut union, mut both) = (0u64, 0u64);
         for &(a, b) in &pairs {
             for i in 0..100 {
@@ -892,12 +1011,13 @@ mod tests {
             }
         }
         let cells = with_workspace(|ws| ws.cells);
+        let runs = 14; // all_shift_costs and best_shift, 7 rounds each
         eprintln!(
             "per pair of points: {:.1} of 96 bins non-zero in either histogram, {:.1} in both; corner cells per match: single-shift runs {}, lane blocks {} (x 8 lanes)",
             union as f64 / (pairs.len() * 10_000) as f64,
             both as f64 / (pairs.len() * 10_000) as f64,
-            cells.0 / (2 * pairs.len() as u64),
-            cells.1 / (2 * pairs.len() as u64)
+            cells.0 / (runs * pairs.len() as u64),
+            cells.1 / (runs * pairs.len() as u64)
         );
         eprintln!(
             "cost matrix {:.1} us, divide and conquer {:.1} us, lanes+pruning {:.1} us, best_shift {:.1} us",
