@@ -179,6 +179,21 @@ pub struct KeypointsEvalArgs {
     /// Test bodies per family.
     #[arg(long, default_value_t = 100)]
     pub test: usize,
+    /// Resampled contour points per body (IDSC `n`).
+    #[arg(long, default_value_t = 200)]
+    pub n_points: usize,
+    /// IDSC log-distance bins.
+    #[arg(long, default_value_t = 8)]
+    pub n_dist: usize,
+    /// IDSC angle bins.
+    #[arg(long, default_value_t = 12)]
+    pub n_theta: usize,
+    /// Gallery neighbours on each side of a keypoint's contour sample.
+    #[arg(long, default_value_t = 1)]
+    pub neighbours: usize,
+    /// Also put the mirrored training bodies into the gallery.
+    #[arg(long)]
+    pub mirror_gallery: bool,
 }
 
 #[derive(Debug, Args)]
@@ -662,7 +677,13 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
     };
     let train = body::generate(body::PoseFamily::ArmsDown, a.train, a.seed, &rp);
     let (tm, tt) = split(&train);
-    let g = Gallery::build(&tm, &tt, KeypointParams::default())?;
+    let mut kp = KeypointParams::default();
+    kp.idsc.contour.n_points = a.n_points;
+    kp.idsc.n_dist = a.n_dist;
+    kp.idsc.n_theta = a.n_theta;
+    kp.gallery_neighbours = a.neighbours;
+    kp.mirror_gallery = a.mirror_gallery;
+    let g = Gallery::build(&tm, &tt, kp)?;
     let mut reports = Vec::new();
     for (name, fam, seed) in [
         ("train_family", body::PoseFamily::ArmsDown, a.seed.wrapping_add(1)),
@@ -681,22 +702,60 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
         "held_out_family": reports[1].1,
     });
     out.emit(&v, || {
-        let mut s = format!("gallery: {} arms-down bodies; detection within {} px\n", a.train, a.radius);
-        s.push_str(&format!("{:16} {:>12} {:>16}\n", "keypoint", "train family", "held-out family"));
-        for (k0, k1) in reports[0].1.per_keypoint.iter().zip(&reports[1].1.per_keypoint) {
+        let mut s = format!(
+            "gallery: {} arms-down bodies, n = {}, {}×{} bins, ±{} neighbours{}; detection within {} px\n",
+            a.train,
+            a.n_points,
+            a.n_dist,
+            a.n_theta,
+            a.neighbours,
+            if a.mirror_gallery { ", mirrored bodies too" } else { "" },
+            a.radius
+        );
+        let row = |name: &str, v: [f64; 4]| {
+            format!(
+                "{name:16} {:>12.1}% {:>12.1}% {:>12.1}% {:>12.1}%\n",
+                100.0 * v[0],
+                100.0 * v[1],
+                100.0 * v[2],
+                100.0 * v[3]
+            )
+        };
+        let (r0, r1) = (&reports[0].1, &reports[1].1);
+        for (title, at_joint) in [
+            ("within the radius of the projected truth (contour point nearest the joint)", false),
+            ("within the radius of the joint itself", true),
+        ] {
+            s.push_str(&format!("{title}:\n"));
             s.push_str(&format!(
-                "{:16} {:>11.1}% {:>15.1}%\n",
-                k0.keypoint.name(),
-                100.0 * k0.rate,
-                100.0 * k1.rate
+                "{:16} {:>13} {:>13} {:>13} {:>13}\n",
+                "", "train family", "", "held-out", ""
             ));
+            s.push_str(&format!(
+                "{:16} {:>13} {:>13} {:>13} {:>13}\n",
+                "keypoint", "plain", "+side step", "plain", "+side step"
+            ));
+            let pick = |k: &keypoints::KeypointRate| {
+                if at_joint {
+                    (k.rate_at_joint, k.rate_at_joint_side_step)
+                } else {
+                    (k.rate, k.rate_side_step)
+                }
+            };
+            for (k0, k1) in r0.per_keypoint.iter().zip(&r1.per_keypoint) {
+                let ((a, b), (c, d)) = (pick(k0), pick(k1));
+                s.push_str(&row(k0.keypoint.name(), [a, b, c, d]));
+            }
+            let all = |r: &keypoints::KeypointReport| {
+                if at_joint {
+                    (r.overall_rate_at_joint, r.overall_rate_at_joint_side_step)
+                } else {
+                    (r.overall_rate, r.overall_rate_side_step)
+                }
+            };
+            let ((a, b), (c, d)) = (all(r0), all(r1));
+            s.push_str(&row("overall", [a, b, c, d]));
         }
-        s.push_str(&format!(
-            "{:16} {:>11.1}% {:>15.1}%\n",
-            "overall",
-            100.0 * reports[0].1.overall_rate,
-            100.0 * reports[1].1.overall_rate
-        ));
         s
     })
 }

@@ -80,13 +80,16 @@ pub struct KeypointParams {
     /// Also store the histograms of the `gallery_neighbours` samples on each side of the keypoint's
     /// sample (tolerates the sampling phase). Default 1.
     pub gallery_neighbours: usize,
+    /// Also store the keypoints of the mirrored training silhouettes (left and right swapped).
+    #[serde(default)]
+    pub mirror_gallery: bool,
 }
 
 impl Default for KeypointParams {
     fn default() -> Self {
         let mut idsc = IdscParams::default();
         idsc.contour.n_points = 200;
-        Self { idsc, gallery_neighbours: 1 }
+        Self { idsc, gallery_neighbours: 1, mirror_gallery: false }
     }
 }
 
@@ -147,6 +150,15 @@ pub struct Detection {
     pub costs: [f64; N_KEYPOINTS],
 }
 
+/// Index of the other side's keypoint (the head maps to itself).
+pub fn mirror_keypoint(k: usize) -> usize {
+    match k {
+        0 => 0,
+        k if k % 2 == 1 => k + 1,
+        k => k - 1,
+    }
+}
+
 #[inline]
 fn l1(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum()
@@ -163,12 +175,24 @@ impl Gallery {
             return Err(KeypointError::Mismatch(masks.len(), truths.len()));
         }
         let mut entries = vec![Vec::new(); N_KEYPOINTS];
-        for (m, t) in masks.iter().zip(truths) {
+        let mut mirrored = Vec::new();
+        if params.mirror_gallery {
+            for (m, t) in masks.iter().zip(truths) {
+                let w = m.width as f64 - 1.0;
+                let mut mt = [[0.0; 2]; N_KEYPOINTS];
+                for k in 0..N_KEYPOINTS {
+                    mt[mirror_keypoint(k)] = [w - t[k][0], t[k][1]];
+                }
+                mirrored.push((m.flipped_horizontally(), mt));
+            }
+        }
+        let all = masks.iter().zip(truths.iter().copied()).chain(mirrored.iter().map(|(m, t)| (m, *t)));
+        for (m, t) in all {
             let a = analyse(m, &params)?;
             let n = a.points.len();
-            for k in 0..N_KEYPOINTS {
-                let (proj, _) = project_to_contour(m, t[k], &params.idsc)?;
-                let i = nearest_index(&a.points, proj);
+            let proj = project_all(m, &t, &params.idsc)?;
+            for (k, (p, _)) in proj.iter().enumerate() {
+                let i = nearest_index(&a.points, *p);
                 let g = params.gallery_neighbours.min(n / 2) as i64;
                 for off in -g..=g {
                     let j = (i as i64 + off).rem_euclid(n as i64) as usize;
@@ -179,42 +203,121 @@ impl Gallery {
         Ok(Self { params, entries })
     }
 
-    /// Detects all keypoints on a silhouette.
+    /// Per keypoint, per contour sample of `a`: the smallest L1 distance to the keypoint's gallery.
+    fn cost_table(&self, a: &Analysed) -> Result<Vec<Vec<f32>>, KeypointError> {
+        let mut table = Vec::with_capacity(N_KEYPOINTS);
+        for (k, kp) in ALL_KEYPOINTS.iter().enumerate() {
+            let entries = match self.entries.get(k) {
+                Some(e) if !e.is_empty() => e,
+                _ => return Err(KeypointError::EmptyGallery(kp.name())),
+            };
+            let row = a
+                .hists
+                .iter()
+                .map(|h| entries.iter().map(|g| l1(h, g)).fold(f32::INFINITY, f32::min))
+                .collect();
+            table.push(row);
+        }
+        Ok(table)
+    }
+
+    /// Detects all keypoints on a silhouette (the plain method: per keypoint, the contour sample
+    /// of smallest cost; on equal costs the first sample in contour order).
     pub fn detect(&self, mask: &Mask) -> Result<Detection, KeypointError> {
         let a = analyse(mask, &self.params)?;
-        let mut points = [[0.0; 2]; N_KEYPOINTS];
-        let mut costs = [0.0; N_KEYPOINTS];
-        for k in 0..N_KEYPOINTS {
-            if self.entries[k].is_empty() {
-                return Err(KeypointError::EmptyGallery(ALL_KEYPOINTS[k].name()));
-            }
-            let mut best = (f32::INFINITY, 0usize);
-            for (i, h) in a.hists.iter().enumerate() {
-                let mut m = f32::INFINITY;
-                for g in &self.entries[k] {
-                    let d = l1(h, g);
-                    if d < m {
-                        m = d;
-                    }
-                }
-                if m < best.0 {
-                    best = (m, i);
-                }
-            }
-            points[k] = a.points[best.1];
-            costs[k] = best.0 as f64;
-        }
-        Ok(Detection { points, costs })
+        let table = self.cost_table(&a)?;
+        Ok(plain_detection(&a.points, &table))
     }
+
+    /// The plain detection and the one with the extra side step (see [`side_step_detection`]) from one
+    /// IDSC computation.
+    pub fn detect_both(&self, mask: &Mask) -> Result<(Detection, Detection), KeypointError> {
+        let a = analyse(mask, &self.params)?;
+        let table = self.cost_table(&a)?;
+        Ok((plain_detection(&a.points, &table), side_step_detection(&a.points, &table)))
+    }
+}
+
+fn argmin(row: &[f32]) -> (usize, f32) {
+    let mut best = (0usize, f32::INFINITY);
+    for (i, &c) in row.iter().enumerate() {
+        if c < best.1 {
+            best = (i, c);
+        }
+    }
+    best
+}
+
+fn plain_detection(points: &[[f64; 2]], table: &[Vec<f32>]) -> Detection {
+    let mut det = Detection { points: [[0.0; 2]; N_KEYPOINTS], costs: [0.0; N_KEYPOINTS] };
+    for (k, row) in table.iter().enumerate().take(N_KEYPOINTS) {
+        let (i, c) = argmin(row);
+        det.points[k] = points[i];
+        det.costs[k] = c as f64;
+    }
+    det
+}
+
+/// **Extra step, not part of the plain method.** The IDSC of an extremity is nearly
+/// mirror-symmetric (almost every other contour point lies straight "behind" it along the limb),
+/// and an arm raised above the horizontal looks locally like the *other* arm hanging down (the
+/// torso changes side in the limb's own frame). So the plain method often puts a left keypoint on
+/// the right limb. This step keeps the plain detection for the head and, for each left / right
+/// pair (shoulders, elbows, hands), pools the two galleries (cost `min(cost_left, cost_right)` per
+/// contour sample) and takes the cheapest sample left of the detected head (`x < x_head`) as the
+/// left keypoint and the cheapest one right of it (`x > x_head`) as the right keypoint ("left" /
+/// "right" as seen in the image). It assumes a frontal, upright body whose hands do not cross the
+/// head's vertical, which holds for both rendered families; a side without samples keeps the plain
+/// detection.
+pub fn side_step_detection(points: &[[f64; 2]], table: &[Vec<f32>]) -> Detection {
+    let mut det = plain_detection(points, table);
+    let axis = det.points[0][0];
+    for l in [1usize, 3, 5] {
+        let r = mirror_keypoint(l);
+        let (Some(cl), Some(cr)) = (table.get(l), table.get(r)) else { continue };
+        let mut best_l: Option<(usize, f32)> = None;
+        let mut best_r: Option<(usize, f32)> = None;
+        for (i, p) in points.iter().enumerate() {
+            let c = cl[i].min(cr[i]);
+            let slot = if p[0] < axis {
+                &mut best_l
+            } else if p[0] > axis {
+                &mut best_r
+            } else {
+                continue;
+            };
+            if slot.is_none_or(|(_, b)| c < b) {
+                *slot = Some((i, c));
+            }
+        }
+        for (k, best) in [(l, best_l), (r, best_r)] {
+            if let Some((i, c)) = best {
+                det.points[k] = points[i];
+                det.costs[k] = c as f64;
+            }
+        }
+    }
+    det
 }
 
 /// Per-keypoint figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KeypointRate {
     pub keypoint: Keypoint,
-    /// Share of test silhouettes where the detection is within `radius` of the projected truth.
+    /// Plain method: share of test silhouettes where the detection is within `radius` of the
+    /// projected truth.
     pub rate: f64,
-    /// Mean distance detection ↔ projected truth, pixels.
+    /// The same with the extra side step ([`side_step_detection`]).
+    pub rate_side_step: f64,
+    /// Plain method: share of test silhouettes where the detection missed its own projected truth
+    /// but lies within `radius` of the other side's (left ↔ right; 0 for the head).
+    pub on_mirror: f64,
+    /// Plain method: share within `radius` of the unprojected joint itself (the alternative truth:
+    /// an interior joint then accepts the contour on either side of the limb).
+    pub rate_at_joint: f64,
+    /// The same with the side step.
+    pub rate_at_joint_side_step: f64,
+    /// Mean distance detection ↔ projected truth, pixels (plain method).
     pub mean_error_px: f64,
     /// Mean distance true joint ↔ contour (how far the projection moved it), pixels.
     pub mean_projection_px: f64,
@@ -229,11 +332,43 @@ pub struct KeypointReport {
     pub n_test: usize,
     pub gallery_entries_per_keypoint: usize,
     pub per_keypoint: Vec<KeypointRate>,
-    /// Mean of the per-keypoint rates.
+    /// Mean of the per-keypoint plain rates.
     pub overall_rate: f64,
+    /// Mean of the per-keypoint rates with the side step.
+    pub overall_rate_side_step: f64,
+    /// Means of [`KeypointRate::rate_at_joint`] and [`KeypointRate::rate_at_joint_side_step`].
+    pub overall_rate_at_joint: f64,
+    pub overall_rate_at_joint_side_step: f64,
 }
 
-/// Detection rate per keypoint within `radius_px` of the projected truth.
+/// [`project_to_contour`] for several points, tracing the contour once.
+pub fn project_all(
+    mask: &Mask,
+    ps: &[[f64; 2]; N_KEYPOINTS],
+    params: &IdscParams,
+) -> Result<[([f64; 2], f64); N_KEYPOINTS], PostureError> {
+    let (_, poly) = outer_contour(mask, &params.contour)?;
+    let pad = params.contour.padding.max(1) as f64;
+    let mut out = [([0.0, 0.0], f64::INFINITY); N_KEYPOINTS];
+    for q in poly {
+        let q = [q[0] - pad, q[1] - pad];
+        for (p, best) in ps.iter().zip(out.iter_mut()) {
+            let d = dist(q, *p);
+            if d < best.1 {
+                *best = (q, d);
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[inline]
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Detection rate per keypoint within `radius_px` of the projected truth, for the plain method
+/// and with the side step.
 pub fn evaluate(
     gallery: &Gallery,
     masks: &[Mask],
@@ -244,17 +379,28 @@ pub fn evaluate(
         return Err(KeypointError::Mismatch(masks.len(), truths.len()));
     }
     let mut hit = [0usize; N_KEYPOINTS];
+    let mut hit_side = [0usize; N_KEYPOINTS];
+    let mut mirror = [0usize; N_KEYPOINTS];
+    let mut at_joint = [0usize; N_KEYPOINTS];
+    let mut at_joint_side = [0usize; N_KEYPOINTS];
     let mut err = [0f64; N_KEYPOINTS];
     let mut proj_d = [0f64; N_KEYPOINTS];
     let mut near = [0usize; N_KEYPOINTS];
     for (m, t) in masks.iter().zip(truths) {
-        let det = gallery.detect(m)?;
+        let (det, side) = gallery.detect_both(m)?;
+        let proj = project_all(m, t, &gallery.params.idsc)?;
         for k in 0..N_KEYPOINTS {
-            let (proj, d) = project_to_contour(m, t[k], &gallery.params.idsc)?;
-            let e = ((det.points[k][0] - proj[0]).powi(2) + (det.points[k][1] - proj[1]).powi(2)).sqrt();
+            let (p, d) = proj[k];
+            let e = dist(det.points[k], p);
+            let own = e <= radius_px;
             err[k] += e;
             proj_d[k] += d;
-            hit[k] += usize::from(e <= radius_px);
+            hit[k] += usize::from(own);
+            hit_side[k] += usize::from(dist(side.points[k], p) <= radius_px);
+            let mk = mirror_keypoint(k);
+            mirror[k] += usize::from(!own && mk != k && dist(det.points[k], proj[mk].0) <= radius_px);
+            at_joint[k] += usize::from(dist(det.points[k], t[k]) <= radius_px);
+            at_joint_side[k] += usize::from(dist(side.points[k], t[k]) <= radius_px);
             near[k] += usize::from(d <= radius_px);
         }
     }
@@ -263,18 +409,29 @@ pub fn evaluate(
         .map(|k| KeypointRate {
             keypoint: ALL_KEYPOINTS[k],
             rate: hit[k] as f64 / n,
+            rate_side_step: hit_side[k] as f64 / n,
+            on_mirror: mirror[k] as f64 / n,
+            rate_at_joint: at_joint[k] as f64 / n,
+            rate_at_joint_side_step: at_joint_side[k] as f64 / n,
             mean_error_px: err[k] / n,
             mean_projection_px: proj_d[k] / n,
             joint_near_contour: near[k] as f64 / n,
         })
         .collect();
-    let overall_rate = per_keypoint.iter().map(|r| r.rate).sum::<f64>() / N_KEYPOINTS as f64;
+    let mean = |f: fn(&KeypointRate) -> f64| per_keypoint.iter().map(f).sum::<f64>() / N_KEYPOINTS as f64;
+    let overall_rate = mean(|r| r.rate);
+    let overall_rate_side_step = mean(|r| r.rate_side_step);
+    let overall_rate_at_joint = mean(|r| r.rate_at_joint);
+    let overall_rate_at_joint_side_step = mean(|r| r.rate_at_joint_side_step);
     Ok(KeypointReport {
         radius_px,
         n_test: masks.len(),
         gallery_entries_per_keypoint: gallery.entries.first().map_or(0, |e| e.len()),
         per_keypoint,
         overall_rate,
+        overall_rate_side_step,
+        overall_rate_at_joint,
+        overall_rate_at_joint_side_step,
     })
 }
 
@@ -302,5 +459,66 @@ mod tests {
         assert!(head.rate >= 0.75, "{r1:?}");
         assert!(matches!(g.detect(&Mask::new(10, 10)), Err(KeypointError::Shape(PostureError::EmptyMask))));
         assert!(Gallery::build(&tm, &tt[..1], KeypointParams::default()).is_err());
+    }
+
+    #[test]
+    fn side_step_labels_pooled_limbs_by_the_head_side() {
+        // contour samples: head top (x 50), a limb tip left (x 20) and right (x 80), and torso points
+        let points = vec![[50.0, 0.0], [20.0, 40.0], [80.0, 40.0], [45.0, 60.0], [55.0, 60.0]];
+        let mut table = vec![vec![1.0f32; 5]; N_KEYPOINTS];
+        table[0][0] = 0.0;
+        // both hand galleries prefer the right tip (the mirror confusion); the left tip is second
+        table[5] = vec![1.0, 0.3, 0.1, 1.0, 1.0];
+        table[6] = vec![1.0, 0.4, 0.2, 1.0, 1.0];
+        let plain = plain_detection(&points, &table);
+        assert_eq!(plain.points[5], [80.0, 40.0]);
+        assert_eq!(plain.points[6], [80.0, 40.0]);
+        let side = side_step_detection(&points, &table);
+        assert_eq!(side.points[0], plain.points[0]);
+        assert_eq!(side.points[5], [20.0, 40.0]);
+        assert_eq!(side.points[6], [80.0, 40.0]);
+        // pooled cost: min of the two galleries at the chosen sample
+        assert!((side.costs[5] - 0.3).abs() < 1e-6 && (side.costs[6] - 0.1).abs() < 1e-6);
+        for k in 0..N_KEYPOINTS {
+            assert_eq!(mirror_keypoint(mirror_keypoint(k)), k);
+        }
+        assert_eq!(mirror_keypoint(5), 6);
+    }
+
+    #[test]
+    fn mirrored_gallery_doubles_the_entries() {
+        let rp = RenderParams::default();
+        let train = generate(PoseFamily::ArmsDown, 3, 4, &rp);
+        let tm: Vec<Mask> = train.iter().map(|s| s.mask.clone()).collect();
+        let tt: Vec<_> = train.iter().map(|s| s.keypoints).collect();
+        let mut p = KeypointParams::default();
+        p.idsc.contour.n_points = 80;
+        let g = Gallery::build(&tm, &tt, p.clone()).unwrap();
+        p.mirror_gallery = true;
+        let gm = Gallery::build(&tm, &tt, p).unwrap();
+        for k in 0..N_KEYPOINTS {
+            assert_eq!(gm.entries[k].len(), 2 * g.entries[k].len());
+        }
+        // the second half is the gallery of the flipped bodies with left and right swapped
+        let fm: Vec<Mask> = tm.iter().map(Mask::flipped_horizontally).collect();
+        let ft: Vec<_> = tt
+            .iter()
+            .map(|t| {
+                let mut f = [[0.0; 2]; N_KEYPOINTS];
+                for k in 0..N_KEYPOINTS {
+                    f[mirror_keypoint(k)] = [rp.width as f64 - 1.0 - t[k][0], t[k][1]];
+                }
+                f
+            })
+            .collect();
+        let gf =
+            Gallery::build(&fm, &ft, KeypointParams { mirror_gallery: false, ..gm.params.clone() }).unwrap();
+        for k in 0..N_KEYPOINTS {
+            let n = g.entries[k].len();
+            assert_eq!(gm.entries[k][..n], g.entries[k][..]);
+            assert_eq!(gm.entries[k][n..], gf.entries[k][..]);
+        }
+        // and the flipped left hand is not the original left hand
+        assert_ne!(gf.entries[5], g.entries[5]);
     }
 }
