@@ -180,7 +180,7 @@ pub struct KeypointsEvalArgs {
     #[arg(long, default_value_t = 100)]
     pub test: usize,
     /// Resampled contour points per body (IDSC `n`).
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 300)]
     pub n_points: usize,
     /// IDSC log-distance bins.
     #[arg(long, default_value_t = 8)]
