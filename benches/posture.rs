@@ -107,6 +107,23 @@ fn bench(c: &mut Criterion) {
             }
         })
     });
+    // the two halves of a match: the χ² cost matrix, and the DP over all 100 start points on it
+    g.bench_function("chi2_cost_matrix_n100", |b| {
+        b.iter(|| {
+            for &(i, j) in &pairs {
+                black_box(matching::cost_matrix(&descs[i], &descs[j]).unwrap());
+            }
+        })
+    });
+    let mats: Vec<Vec<f32>> =
+        pairs.iter().map(|&(i, j)| matching::cost_matrix(&descs[i], &descs[j]).unwrap()).collect();
+    g.bench_function("dp_only_all_shifts_n100", |b| {
+        b.iter(|| {
+            for c in &mats {
+                black_box(matching::best_shift(c, 100, 100, mp.occlusion_penalty));
+            }
+        })
+    });
 
     let px = skin_uci::load(&default_data_dir().join("skin-uci/Skin_NonSkin.txt")).unwrap();
     let skin = GaussianSkinModel::train(&px, 0.5).unwrap();
