@@ -9,10 +9,11 @@
 //! 1. `0x80` starts a sample candidate: 9 bytes whose checksum must match. A valid
 //!    candidate is still compared with every *inner* candidate, i.e. a complete, valid
 //!    event starting at offsets 1..9 (the signature of a truncated packet that
-//!    swallowed the start of the next one). The inner one wins unless the outer packet
-//!    ends on a boundary (a plausible start or the end of data) while the inner one
-//!    does not. A valid packet followed by garbage therefore survives, and a truncated
-//!    packet followed by a valid one loses only its own bytes.
+//!    swallowed the start of the next one). The inner one wins only if the outer packet
+//!    does not end on a boundary (a plausible start or the end of data). A valid packet
+//!    followed by another or by garbage therefore survives, and a truncated packet
+//!    followed by a valid one loses only its own bytes (unless the byte after the outer
+//!    candidate happens to be start-like too).
 //! 2. `B R` starts an info candidate: 32 bytes with all undefined bits and reserved
 //!    bytes zero.
 //! 3. `U` is an acknowledgement only while one is expected
@@ -29,9 +30,11 @@
 //! The remaining ambiguity: when two overlapping candidates both pass the checksum
 //! (a 1-in-256 coincidence, possible only where a data byte is `0x80` or `B R`), the
 //! boundary rule decides and can pick the wrong one, losing that one packet. In a
-//! stream of back-to-back valid packets this needs a second coincidence (a start-like
-//! byte at the matching place of the next packet), so such streams decode exactly in
-//! practice; after garbage or a truncation it is the single coincidence.
+//! stream of back-to-back valid packets the outer candidate always ends on the next
+//! header and is kept, so such streams decode exactly; after a truncation it takes a
+//! second coincidence (a start-like byte right after the outer candidate). An earlier
+//! rule that let the inner candidate win whenever it too ended on a boundary lost
+//! samples of a level hand (roll = `0x80` in every sample) in live streams.
 //!
 //! Decisions are only taken once the bytes they depend on are present (or
 //! [`Decoder::finish`] was called), so the event sequence does not depend on how the
@@ -399,28 +402,27 @@ impl View<'_> {
     }
 
     /// For a valid inner event at `q`: Yes(true) = prefer the inner event, Yes(false) = keep the outer.
+    ///
+    /// The outer packet is kept whenever it ends on a boundary: in a stream of back-to-back
+    /// samples the front candidate is the synchronised one, and the inner one often *also*
+    /// ends on a boundary (a level hand's roll byte is 128 = `0x80` in every sample, so the
+    /// byte that would follow the inner candidate is again start-like).
     fn inner_conflict(&self, outer_len: usize, q: usize) -> Check<bool> {
         match self.plausible_at(q) {
             Check::Yes(()) => {}
             Check::More => return Check::More,
             Check::No(r) => return Check::No(r),
         }
-        let inner_len = match self.event_at(q) {
-            Check::Yes((len, _)) => len,
+        match self.event_at(q) {
+            Check::Yes(_) => {}
             Check::More => return Check::More,
             Check::No(r) => return Check::No(r),
-        };
-        let outer_ok = match self.boundary_at(outer_len) {
-            Check::Yes(b) => b,
-            Check::No(r) => return Check::No(r),
-            Check::More => return Check::More,
-        };
-        let inner_ok = match self.boundary_at(q + inner_len) {
-            Check::Yes(b) => b,
-            Check::No(r) => return Check::No(r),
-            Check::More => return Check::More,
-        };
-        Check::Yes(!outer_ok || inner_ok)
+        }
+        match self.boundary_at(outer_len) {
+            Check::Yes(outer_ok) => Check::Yes(!outer_ok),
+            Check::No(r) => Check::No(r),
+            Check::More => Check::More,
+        }
     }
 }
 
@@ -644,6 +646,27 @@ mod tests {
                 Event::Sample(sample(7)),
             ]
         );
+    }
+
+    /// A level hand (roll = 128 = 0x80 in every sample): where the inner candidate at the
+    /// roll byte also passes its checksum, both candidates end on a start-like byte; the
+    /// synchronised outer samples must all be kept (an earlier rule lost them).
+    #[test]
+    fn level_hand_stream_with_a_coincident_inner_checksum_decodes_exactly() {
+        let a = GloveSample { fingers: [12, 40, 41, 42, 43], pitch: 128, roll: 0x80 };
+        let ea = encode_sample(&a);
+        // the inner candidate at offset 7 of `a` is [0x80, cs_a, 0x80, b.f0..b.f4, b.pitch]:
+        // choose b.pitch equal to its checksum
+        let fingers = [50u8, 60, 70, 80, 90];
+        let inner_sum: u32 = [ea[8], 0x80].iter().chain(&fingers).map(|&v| u32::from(v)).sum();
+        let b = GloveSample { fingers, pitch: (inner_sum & 0xff) as u8, roll: 0x80 };
+        let c = GloveSample { fingers: [1, 2, 3, 4, 5], pitch: 128, roll: 0x80 };
+        let mut bytes = ea.to_vec();
+        bytes.extend(encode_sample(&b));
+        bytes.extend(encode_sample(&c));
+        let inner = &bytes[7..16];
+        assert_eq!(checksum(&inner[1..8]), inner[8], "the test must build the coincidence");
+        assert_eq!(decode_all(&bytes, 0), vec![Event::Sample(a), Event::Sample(b), Event::Sample(c)]);
     }
 
     #[test]
