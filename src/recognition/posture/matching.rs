@@ -13,13 +13,18 @@
 //! Speed: [`best_shift`] gets the cost of every shift from [`all_shift_costs`], a divide and
 //! conquer over shifts on the doubled cost matrix (optimal paths of different shifts need not
 //! cross, so each shift's DP is confined between the paths of its neighbours: `O(n₁ n₂ log n₂)`);
-//! once a bisection interval holds at most 8 shifts they run side by side, one `f64` lane each,
+//! once a bisection interval holds at most 16 shifts they run side by side, one `f64` lane each,
 //! over the interval's window. The best shift (and any within 1e-9 of it) is then recomputed
-//! exactly with the reference DP (same operations in the same order, reused buffers). Buffers
-//! are per thread and reused between calls. Results equal the plain search (tests; all 9 801
-//! Kimia-99 pairs: cost difference 0).
-//! [`fast_min_over_shifts`] is the previous search (8 shifts per `[f32; 8]` lane group with
-//! pruning), kept for comparison.
+//! exactly with the reference DP (same operations in the same order, reused buffers; several
+//! candidates side by side in lanes). Buffers are per thread and reused between calls. Results
+//! equal the plain search (tests; all 9 801 Kimia-99 pairs: cost difference 0).
+//!
+//! On x86-64 CPUs with AVX2 (checked at run time) the cost matrix and the search run in copies
+//! compiled for AVX2: 8 `f32` / 4 `f64` lanes instead of 4 / 2. The copies do the same
+//! operations in the same order (Rust never fuses `x * y + z` into an FMA), so the results are
+//! the same bits on every machine (test `avx2_paths_give_the_same_bits`). Calling them is the
+//! crate's only `unsafe`: three calls, each right after its feature check (and the tests that
+//! compare the copies).
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
@@ -62,9 +67,12 @@ pub struct MatchResult {
 /// With non-negative histograms `x`, `y`, every bin where one of them is zero contributes the
 /// other's value, so `χ²(x, y) = Σx + Σy − 4·Σ xᵢyᵢ/(xᵢ + yᵢ)`, the last sum over the bins where
 /// both are non-zero. For each point `i` of shape 1 the sum runs over its own non-zero bins only
-/// (about 30 of 96 on Kimia-99), against that bin of every point of shape 2 at once (shape 2 is
+/// (about 18 of 96 on Kimia-99), against that bin of every point of shape 2 at once (shape 2 is
 /// stored transposed, bin-major, so the inner loop is contiguous and vectorises); a zero `yⱼ`
 /// adds `x·0/x = 0`, no test needed. About a third of the divisions of the direct formula.
+/// (A sparse shape 2, only its non-zero values per bin with their points, does a fifth of these
+/// divisions but measured slower: the scattered sums cost more than the divisions saved; and
+/// two bins per division, `(x₁y₁s₂ + x₂y₂s₁)/(s₁s₂)`, was no faster.)
 /// Rounding differs from the direct `Σ (x − y)²/(x + y)` by ~1e-7 per entry (f32; results
 /// clamped at 0), see the golden test's tolerances.
 pub fn cost_matrix(a: &IdscDescriptor, b: &IdscDescriptor) -> Result<Vec<f32>, PostureError> {
@@ -80,6 +88,31 @@ pub fn cost_matrix(a: &IdscDescriptor, b: &IdscDescriptor) -> Result<Vec<f32>, P
     if n1 == 0 || n2 == 0 || nb == 0 {
         return Ok(c);
     }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `cost_matrix_avx2` only needs AVX2, which this CPU has (checked just above).
+        #[allow(unsafe_code)]
+        unsafe {
+            cost_matrix_avx2(a, b, &mut c)
+        };
+        return Ok(c);
+    }
+    cost_matrix_body(a, b, &mut c);
+    Ok(c)
+}
+
+/// [`cost_matrix_body`] compiled for AVX2 (8 `f32` lanes instead of 4): the same operations in
+/// the same order, so the same bits (no fused multiply-add: Rust never contracts `x * y + z`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn cost_matrix_avx2(a: &IdscDescriptor, b: &IdscDescriptor, c: &mut [f32]) {
+    cost_matrix_body(a, b, c);
+}
+
+/// The body of [`cost_matrix`] (`c` zeroed, `n₁ × n₂`, both shapes non-empty).
+#[inline(always)]
+fn cost_matrix_body(a: &IdscDescriptor, b: &IdscDescriptor, c: &mut [f32]) {
+    let (n1, n2, nb) = (a.n_points(), b.n_points(), a.n_bins());
     // shape 2 bin-major, rows padded to a multiple of 8 points (zeros add nothing)
     let w = n2.next_multiple_of(8);
     let mut bt = vec![0f32; nb * w];
@@ -106,7 +139,6 @@ pub fn cost_matrix(a: &IdscDescriptor, b: &IdscDescriptor) -> Result<Vec<f32>, P
             *cv = (sum_a + sb - 4.0 * sh).max(0.0);
         }
     }
-    Ok(c)
 }
 
 /// The direct χ² cost matrix, `Σ (x − y)²/(x + y)` over the bins where `x + y > 0`: the
@@ -192,129 +224,6 @@ fn matched_pairs(link: &[u8], n1: usize, n2: usize) -> usize {
     matched
 }
 
-const LANES: usize = 8;
-
-/// Minimum DP cost over all shifts, fast path (f32 lanes + pruning): the candidate `(cost, shift)`
-/// pairs within a small slack of the best (f32 precision); [`best_shift`] rechecks them exactly.
-///
-/// Lane `l` of group `g` runs shift `g + l·G` (`G = ⌈n₂/8⌉`), so the 8 lane costs of column `j`
-/// are one contiguous `[f32; 8]` of a lane-interleaved copy of the cost matrix built once.
-pub fn fast_min_over_shifts(c: &[f32], n1: usize, n2: usize, tau: f32) -> Vec<(f32, usize)> {
-    let n_groups = n2.div_ceil(LANES);
-    let lw = n2 + n_groups;
-    let mut lmat = vec![[0f32; LANES]; n1 * lw];
-    for i in 0..n1 {
-        let crow = &c[i * n2..(i + 1) * n2];
-        for (jj, cell) in lmat[i * lw..(i + 1) * lw].iter_mut().enumerate() {
-            for (l, v) in cell.iter_mut().enumerate() {
-                *v = crow[(jj + l * n_groups) % n2];
-            }
-        }
-    }
-    // lower bound of rows i+1.. : suffix sums of min(tau, row min)
-    let mut lb_rest = vec![0f32; n1 + 1];
-    for i in (0..n1).rev() {
-        let rmin = c[i * n2..(i + 1) * n2].iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
-        lb_rest[i] = lb_rest[i + 1] + if rmin < tau { rmin } else { tau };
-    }
-    // order groups by a cheap diagonal score of their lanes
-    let m = n1.min(n2);
-    let mut order: Vec<(f32, usize)> = (0..n_groups)
-        .map(|g| {
-            let mut best = f32::INFINITY;
-            for l in 0..LANES {
-                let sh = g + l * n_groups;
-                let mut sc = 0f32;
-                for i in 0..m {
-                    let v = c[i * n2 + (i * n2 / n1 + sh) % n2];
-                    sc += if v < tau { v } else { tau };
-                }
-                best = best.min(sc);
-            }
-            (best, g)
-        })
-        .collect();
-    order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-    let jt: Vec<f32> = (0..n2).map(|j| j as f32 * tau).collect();
-    let mut results: Vec<(f32, usize)> = Vec::with_capacity(n2);
-    let mut best = f32::INFINITY;
-    let mut prev = vec![[0f32; LANES]; n2];
-    let mut cur = vec![[0f32; LANES]; n2];
-    let mut g = vec![[0f32; LANES]; n2];
-    let slack = 1e-4f32;
-    let slack_abs = 2e-3f32;
-    for &(_, grp) in &order {
-        let lrow = |i: usize| &lmat[i * lw + grp..i * lw + grp + n2];
-        // row 0
-        let r0 = lrow(0);
-        for l in 0..LANES {
-            prev[0][l] = if r0[0][l] < tau { r0[0][l] } else { tau };
-        }
-        for j in 1..n2 {
-            for l in 0..LANES {
-                let t1 = r0[j][l] + jt[j];
-                let t3 = prev[j - 1][l] + tau;
-                prev[j][l] = if t1 < t3 { t1 } else { t3 };
-            }
-        }
-        let mut pruned = false;
-        for i in 1..n1 {
-            let row = lrow(i);
-            let it = i as f32 * tau;
-            let mut c0 = [0f32; LANES];
-            for l in 0..LANES {
-                let t1 = row[0][l] + it;
-                let t2 = prev[0][l] + tau;
-                c0[l] = if t1 < t2 { t1 } else { t2 };
-            }
-            g[0] = c0;
-            // pass 1 (no loop-carried dependency): min(diagonal, vertical) − j·τ
-            for (((gj, pd), pu), (a, &t)) in
-                g[1..].iter_mut().zip(&prev[..n2 - 1]).zip(&prev[1..]).zip(row[1..].iter().zip(&jt[1..]))
-            {
-                for l in 0..LANES {
-                    let t1 = pd[l] + a[l];
-                    let t2 = pu[l] + tau;
-                    gj[l] = (if t1 < t2 { t1 } else { t2 }) - t;
-                }
-            }
-            // pass 2: horizontal moves = running minimum (cur[j] = min_{k≤j} g[k] + j·τ)
-            let mut run = g[0];
-            let mut rmin = g[0];
-            cur[0] = g[0];
-            for ((cj, gj), &t) in cur[1..].iter_mut().zip(&g[1..]).zip(&jt[1..]) {
-                for l in 0..LANES {
-                    run[l] = if gj[l] < run[l] { gj[l] } else { run[l] };
-                    let v = run[l] + t;
-                    cj[l] = v;
-                    rmin[l] = if v < rmin[l] { v } else { rmin[l] };
-                }
-            }
-            std::mem::swap(&mut prev, &mut cur);
-            let lb = lb_rest[i + 1];
-            if rmin.iter().all(|&r| r + lb > best + slack_abs + slack * best) {
-                pruned = true;
-                break;
-            }
-        }
-        if pruned {
-            continue;
-        }
-        for l in 0..LANES {
-            let sh = grp + l * n_groups;
-            if sh < n2 {
-                let v = prev[n2 - 1][l];
-                results.push((v, sh));
-                if v < best {
-                    best = v;
-                }
-            }
-        }
-    }
-    results.retain(|&(v, _)| v <= best + slack_abs + slack * best);
-    results
-}
-
 /// Costs of every shift by divide and conquer over shifts (Maes 1990), exact up to rounding.
 ///
 /// All shifts are shortest paths in one grid of corners `(i, k)`, `0 ≤ i ≤ n₁`, `0 ≤ k ≤ 2n₂`
@@ -376,18 +285,53 @@ struct Workspace {
     /// The aligned cost row of the exact DP.
     e_row: Vec<f64>,
     e_link: Vec<u8>,
-    /// Lane blocks: two rows of `[f64; BLOCK]` cells.
-    b_prev: Vec<[f64; BLOCK]>,
-    b_cur: Vec<[f64; BLOCK]>,
-    /// Corner cells visited (single-shift runs, lane blocks), for the timing split.
+    /// Exact DP in lanes: two rows, the doubled cost row, the links; the candidate shifts.
+    l_prev: Vec<[f64; EXACT_LANES]>,
+    l_cur: Vec<[f64; EXACT_LANES]>,
+    l_row: Vec<f64>,
+    l_link: Vec<[u8; EXACT_LANES]>,
+    cand: Vec<usize>,
+    /// Lane blocks: two rows of `[f64; B]` cells (`B` lanes), flat.
+    b_prev: Vec<f64>,
+    b_cur: Vec<f64>,
+    /// Bisection intervals with at most this many inner shifts go to a lane block
+    /// ([`MAX_BLOCK`] when 0).
+    max_block: usize,
+    /// Corner cells visited (single-shift runs, lane blocks × lanes), for the timing split.
     cells: (u64, u64),
 }
 
+/// Candidate shifts of the exact recheck run side by side, this many at a time.
+const EXACT_LANES: usize = 4;
+
 /// Shifts computed side by side (one lane each) once the bisection is that narrow.
-const BLOCK: usize = 8;
+const MAX_BLOCK: usize = 16;
+
+/// [`Workspace::shift_costs_body`] compiled for AVX2 (4 `f64` lanes instead of 2): the same
+/// operations in the same order, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn shift_costs_avx2(ws: &mut Workspace, c: &[f32], n1: usize, n2: usize, tau: f64) {
+    ws.shift_costs_body(c, n1, n2, tau);
+}
 
 impl Workspace {
+    /// The cost of every shift into `self.costs`, with AVX2 where the CPU has it.
     fn shift_costs(&mut self, c: &[f32], n1: usize, n2: usize, tau: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `shift_costs_avx2` only needs AVX2, which this CPU has (checked just above).
+            #[allow(unsafe_code)]
+            unsafe {
+                shift_costs_avx2(self, c, n1, n2, tau)
+            };
+            return;
+        }
+        self.shift_costs_body(c, n1, n2, tau);
+    }
+
+    #[inline(always)]
+    fn shift_costs_body(&mut self, c: &[f32], n1: usize, n2: usize, tau: f64) {
         let w = 2 * n2 + 2;
         // every entry is written below, so no fill is needed beyond growing the buffer
         self.a2.resize(n1 * w, 0.0);
@@ -420,13 +364,14 @@ impl Workspace {
             let (a, b) = self.paths[i];
             self.paths[n2 * np + i] = (a + n2 as u32, b + n2 as u32);
         }
+        let max_block = if self.max_block == 0 { MAX_BLOCK } else { self.max_block.min(32) };
         self.stack.clear();
         self.stack.push((0, n2));
         while let Some((l, r)) = self.stack.pop() {
             if r - l < 2 {
                 continue;
             }
-            if r - l <= BLOCK + 1 {
+            if r - l <= max_block + 1 {
                 self.block(n1, n2, tau, l, r);
                 continue;
             }
@@ -437,15 +382,26 @@ impl Workspace {
         }
     }
 
-    /// The costs of shifts `l+1..r` (at most [`BLOCK`]) in one pass, one lane per shift, over the
-    /// columns between the paths of shifts `l` and `r` (each lane's optimal path lies there too).
-    /// No paths: these shifts are not bisected further.
+    /// The costs of shifts `l+1..r` in one pass, one lane per shift (8, 12, 16 or 32 lanes,
+    /// the fewest that hold them), over the columns between the paths of shifts `l` and `r` (each
+    /// lane's optimal path lies there too). No paths: these shifts are not bisected further.
+    #[inline(always)]
     fn block(&mut self, n1: usize, n2: usize, tau: f64, l: usize, r: usize) {
+        match r - l - 1 {
+            0..=8 => self.block_lanes::<8>(n1, n2, tau, l, r),
+            9..=12 => self.block_lanes::<12>(n1, n2, tau, l, r),
+            13..=16 => self.block_lanes::<16>(n1, n2, tau, l, r),
+            _ => self.block_lanes::<32>(n1, n2, tau, l, r),
+        }
+    }
+
+    #[inline(always)]
+    fn block_lanes<const B: usize>(&mut self, n1: usize, n2: usize, tau: f64, l: usize, r: usize) {
         let np = n1 + 1;
         let w = 2 * n2 + 2;
         let inf = f64::INFINITY;
         let lanes = r - l - 1;
-        let mut start = [usize::MAX; BLOCK];
+        let mut start = [usize::MAX; B];
         for (k, st) in start.iter_mut().enumerate().take(lanes) {
             *st = l + 1 + k;
         }
@@ -459,13 +415,15 @@ impl Workspace {
             prev_lo = lo;
         }
         self.b_prev.clear();
-        self.b_prev.resize(width + 2, [inf; BLOCK]);
+        self.b_prev.resize((width + 2) * B, inf);
         self.b_cur.clear();
-        self.b_cur.resize(width + 2, [inf; BLOCK]);
+        self.b_cur.resize((width + 2) * B, inf);
+        let (mut b_prev, _) = self.b_prev.as_chunks_mut::<B>();
+        let (mut b_cur, _) = self.b_cur.as_chunks_mut::<B>();
         // row 0: lane k starts at its shift
         let (mut p_lo, mut p_hi) = (self.paths[l * np].0 as usize, self.paths[r * np].1 as usize);
         for k in p_lo..=p_hi {
-            let cell = &mut self.b_prev[k - p_lo + 1];
+            let cell = &mut b_prev[k - p_lo + 1];
             for (v, &st) in cell.iter_mut().zip(&start) {
                 *v = if k >= st { (k - st) as f64 * tau } else { inf };
             }
@@ -474,19 +432,19 @@ impl Workspace {
             let (lo, hi) = (self.paths[l * np + i].0 as usize, self.paths[r * np + i].1 as usize);
             // previous row at column k is b_prev[k - p_lo + 1]; beyond p_hi it is unreachable
             // only the cells this row reads beyond the previous row's range
-            let end = (hi + 2 - p_lo).min(self.b_prev.len());
-            for cell in self.b_prev.get_mut(p_hi - p_lo + 2..end).unwrap_or_default() {
-                *cell = [inf; BLOCK];
+            let end = (hi + 2 - p_lo).min(b_prev.len());
+            for cell in b_prev.get_mut(p_hi - p_lo + 2..end).unwrap_or_default() {
+                *cell = [inf; B];
             }
             let arow = &self.a2[(i - 1) * w..i * w];
-            let mut left = [inf; BLOCK];
-            self.cells.1 += (hi + 1 - lo) as u64;
+            let mut left = [inf; B];
+            self.cells.1 += ((hi + 1 - lo) * B) as u64;
             for k in lo..=hi {
                 let a = arow[k + 1];
-                let pd = self.b_prev[k - p_lo];
-                let pu = self.b_prev[k + 1 - p_lo];
-                let cell = &mut self.b_cur[k - lo + 1];
-                for q in 0..BLOCK {
+                let pd = b_prev[k - p_lo];
+                let pu = b_prev[k + 1 - p_lo];
+                let cell = &mut b_cur[k - lo + 1];
+                for q in 0..B {
                     let t1 = pd[q] + a;
                     let t2 = pu[q] + tau;
                     let g = if t2 < t1 { t2 } else { t1 };
@@ -496,18 +454,19 @@ impl Workspace {
                     left[q] = v;
                 }
             }
-            self.b_cur[0] = [inf; BLOCK];
-            std::mem::swap(&mut self.b_prev, &mut self.b_cur);
+            b_cur[0] = [inf; B];
+            std::mem::swap(&mut b_prev, &mut b_cur);
             p_lo = lo;
             p_hi = hi;
         }
         for (k, &st) in start.iter().enumerate().take(lanes) {
-            self.costs[st] = self.b_prev[st + n2 - p_lo + 1][k];
+            self.costs[st] = b_prev[st + n2 - p_lo + 1][k];
         }
     }
 
     /// Shortest path of shift `s` inside the columns between the paths of shifts `between`
     /// (the whole window when `None`); writes its column span per row into path slot `out`.
+    #[inline(always)]
     fn run(
         &mut self,
         n1: usize,
@@ -587,27 +546,28 @@ impl Workspace {
         for p in path.iter_mut() {
             *p = (u32::MAX, 0);
         }
+        // branch-free steps: the link sequence is data-dependent, a `match` mispredicts
         let (mut i, mut x) = (n1, end);
         loop {
             let k = (x - 1) as u32;
             let e = &mut path[i];
             e.0 = e.0.min(k);
             e.1 = e.1.max(k);
-            match self.link[i * w + x] {
-                1 => {
-                    i -= 1;
-                    x -= 1;
-                }
-                2 => i -= 1,
-                3 => x -= 1,
-                _ => break,
+            let l = self.link[i * w + x];
+            if l == 0 {
+                break;
             }
+            i -= usize::from(l != 3); // 1 diagonal, 2 vertical
+            x -= usize::from(l & 1 == 1); // 1 diagonal, 3 horizontal
         }
         cost
     }
 
     /// [`dp_fixed_start`] with reused buffers: the same operations in the same order, so the
-    /// same `(cost, matched)` to the bit.
+    /// same `(cost, matched)` to the bit. (By anti-diagonals, which would run several cells at
+    /// once, it measured 36 µs against 21 µs this way: the gather of the skewed costs and the
+    /// short diagonals cost more than the chain of horizontal moves saves.)
+    #[inline(always)]
     fn exact(&mut self, c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -> (f64, usize) {
         self.e_prev.resize(n2, 0.0);
         self.e_cur.resize(n2, 0.0);
@@ -661,6 +621,144 @@ impl Workspace {
         let cost = self.e_prev[n2 - 1];
         (cost, matched_pairs(&self.e_link, n1, n2))
     }
+
+    /// [`Workspace::exact`] for up to [`EXACT_LANES`] shifts at once, one lane each (a lane per
+    /// shift runs exactly the operations of `exact`, so the same bits): the chain of horizontal
+    /// moves along a row bounds the speed of one shift, and independent lanes share it.
+    /// Unused lanes repeat the first shift. `(cost, matched)` per lane.
+    #[inline(always)]
+    fn exact_lanes(
+        &mut self,
+        c: &[f32],
+        n1: usize,
+        n2: usize,
+        shifts: &[usize],
+        tau: f64,
+    ) -> [(f64, usize); EXACT_LANES] {
+        const L: usize = EXACT_LANES;
+        let mut sh = [shifts[0]; L];
+        for (d, &s) in sh.iter_mut().zip(shifts) {
+            *d = s;
+        }
+        self.l_prev.resize(n2, [0.0; L]);
+        self.l_cur.resize(n2, [0.0; L]);
+        self.l_link.resize(n1 * n2, [0; L]);
+        self.l_row.resize(2 * n2, 0.0);
+        // row i of the cost matrix twice, as f64: lane q reads its aligned row at offset sh[q]
+        let fill = |d2: &mut [f64], i: usize| {
+            let row = &c[i * n2..(i + 1) * n2];
+            let (first, second) = d2.split_at_mut(n2);
+            for (v, &x) in first.iter_mut().zip(row) {
+                *v = x as f64;
+            }
+            second.copy_from_slice(first);
+        };
+        fill(&mut self.l_row, 0);
+        {
+            let a: [&[f64]; L] = std::array::from_fn(|q| &self.l_row[sh[q]..sh[q] + n2]);
+            let (prev, link) = (&mut self.l_prev, &mut self.l_link[..n2]);
+            for q in 0..L {
+                (prev[0][q], link[0][q]) = if a[q][0] < tau { (a[q][0], 1) } else { (tau, 2) };
+            }
+            for j in 1..n2 {
+                for q in 0..L {
+                    let t1 = a[q][j] + j as f64 * tau;
+                    let t3 = prev[j - 1][q] + tau;
+                    (prev[j][q], link[j][q]) = if t1 < t3 { (t1, 1) } else { (t3, 3) };
+                }
+            }
+        }
+        for i in 1..n1 {
+            fill(&mut self.l_row, i);
+            let a: [&[f64]; L] = std::array::from_fn(|q| &self.l_row[sh[q]..sh[q] + n2]);
+            let (prev, cur) = (&self.l_prev[..n2], &mut self.l_cur[..n2]);
+            let link = &mut self.l_link[i * n2..(i + 1) * n2];
+            let mut left = [0f64; L];
+            for q in 0..L {
+                let t1 = a[q][0] + i as f64 * tau;
+                let t2 = prev[0][q] + tau;
+                (cur[0][q], link[0][q]) = if t1 < t2 { (t1, 1) } else { (t2, 2) };
+                left[q] = cur[0][q];
+            }
+            for j in 1..n2 {
+                let (pd, pu) = (prev[j - 1], prev[j]);
+                let av: [f64; L] = std::array::from_fn(|q| a[q][j]);
+                let mut v = [0f64; L];
+                let mut lk = [0u8; L];
+                for q in 0..L {
+                    // as in `exact`
+                    let t1 = pd[q] + av[q];
+                    let t2 = pu[q] + tau;
+                    let t3 = left[q] + tau;
+                    let vertical = t2 < t1;
+                    let m12 = if vertical { t2 } else { t1 };
+                    let horizontal = t3 < m12;
+                    v[q] = if horizontal { t3 } else { m12 };
+                    lk[q] = if horizontal { 3 } else { 1 + u8::from(vertical) };
+                }
+                cur[j] = v;
+                link[j] = lk;
+                left = v;
+            }
+            std::mem::swap(&mut self.l_prev, &mut self.l_cur);
+        }
+        std::array::from_fn(|q| {
+            let cost = self.l_prev[n2 - 1][q];
+            let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
+            let mut matched = 0;
+            while i >= 0 && j >= 0 {
+                match self.l_link[i as usize * n2 + j as usize][q] {
+                    1 => {
+                        matched += 1;
+                        i -= 1;
+                        j -= 1;
+                    }
+                    2 => i -= 1,
+                    _ => j -= 1,
+                }
+            }
+            (cost, matched)
+        })
+    }
+
+    /// [`best_shift`]'s search: `(cost, shift, matched)`.
+    #[inline(always)]
+    fn best_body(&mut self, c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
+        self.shift_costs_body(c, n1, n2, tau);
+        let min = self.costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+        let slack = 1e-9 * (1.0 + min.abs());
+        let mut best = (f64::INFINITY, 0, 0);
+        let mut cand = std::mem::take(&mut self.cand);
+        cand.clear();
+        cand.extend((0..n2).filter(|&s| self.costs[s] <= min + slack));
+        if let [s] = cand[..] {
+            let (cost, m) = self.exact(c, n1, n2, s, tau);
+            best = (cost, s, m);
+        } else {
+            // shifts in ascending order, so a tie keeps the lowest
+            for group in cand.chunks(EXACT_LANES) {
+                let res = self.exact_lanes(c, n1, n2, group, tau);
+                for (&s, &(cost, m)) in group.iter().zip(&res) {
+                    if cost < best.0 {
+                        best = (cost, s, m);
+                    }
+                }
+            }
+        }
+        self.cand = cand;
+        best
+    }
+
+    /// [`Workspace::best_body`], with AVX2 where the CPU has it.
+    fn best(&mut self, c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `best_avx2` only needs AVX2, which this CPU has (checked just above).
+            #[allow(unsafe_code)]
+            return unsafe { best_avx2(self, c, n1, n2, tau) };
+        }
+        self.best_body(c, n1, n2, tau)
+    }
 }
 
 /// The best shift for the cost matrix `c` (`n1 × n2`): `(cost, shift, matched)`, exact (f64):
@@ -670,21 +768,14 @@ pub fn best_shift(c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usi
     if n1 == 0 || n2 == 0 {
         return (tau * (n1 + n2) as f64, 0, 0);
     }
-    with_workspace(|ws| {
-        ws.shift_costs(c, n1, n2, tau);
-        let min = ws.costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
-        let slack = 1e-9 * (1.0 + min.abs());
-        let mut best = (f64::INFINITY, 0, 0);
-        for s in 0..n2 {
-            if ws.costs[s] <= min + slack {
-                let (cost, m) = ws.exact(c, n1, n2, s, tau);
-                if cost < best.0 || (cost == best.0 && s < best.1) {
-                    best = (cost, s, m);
-                }
-            }
-        }
-        best
-    })
+    with_workspace(|ws| ws.best(c, n1, n2, tau))
+}
+
+/// [`Workspace::best_body`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn best_avx2(ws: &mut Workspace, c: &[f32], n1: usize, n2: usize, tau: f64) -> (f64, usize, usize) {
+    ws.best_body(c, n1, n2, tau)
 }
 
 /// Reference search: every shift with the exact DP (slow; used to check the fast path).
@@ -991,14 +1082,82 @@ mod tests {
         let td = fastest(&|c| {
             std::hint::black_box(all_shift_costs(c, 100, 100, 0.6));
         });
-        let t = std::time::Instant::now();
-        for c in &mats {
-            std::hint::black_box(fast_min_over_shifts(c, 100, 100, 0.6));
-        }
-        let tf = t.elapsed().as_secs_f64() / pairs.len() as f64;
         let tb = fastest(&|c| {
             std::hint::black_box(best_shift(c, 100, 100, 0.6));
         });
+        // lane-block sizes, interleaved in one run (fastest of 7 rounds each)
+        let mut by_block = Vec::new();
+        for mb in [16usize, 8, 12, 16] {
+            with_workspace(|ws| ws.max_block = mb);
+            by_block.push((
+                mb,
+                fastest(&|c| {
+                    std::hint::black_box(best_shift(c, 100, 100, 0.6));
+                }),
+            ));
+        }
+        with_workspace(|ws| ws.max_block = 0);
+        let by_block: Vec<String> =
+            by_block.iter().map(|(mb, t)| format!("{mb}: {:.1} us", t * 1e6)).collect();
+        eprintln!("best_shift by largest lane block: {}", by_block.join(", "));
+        with_workspace(|ws| ws.cells = (0, 0));
+        for c in &mats {
+            std::hint::black_box(best_shift(c, 100, 100, 0.6));
+        }
+        let cells = with_workspace(|ws| ws.cells);
+        // the exact recheck alone, and how often best_shift needs it
+        let (mut rechecks, mut tie_shifts, mut flat) = (0usize, Vec::new(), 0usize);
+        for c in &mats {
+            let costs = all_shift_costs(c, 100, 100, 0.6);
+            let min = costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+            flat += costs.iter().filter(|&&v| v <= 1.05 * min).count();
+            let near: Vec<usize> = (0..100).filter(|&s| costs[s] <= min + 1e-9 * (1.0 + min.abs())).collect();
+            rechecks += near.len();
+            tie_shifts.push(near[0]);
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn exact_avx2(ws: &mut Workspace, c: &[f32], shift: usize) -> (f64, usize) {
+            ws.exact(c, 100, 100, shift, 0.6)
+        }
+        let te = fastest(&|c| {
+            let k = c.as_ptr() as usize / 4 % 100;
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present (checked just above).
+                #[allow(unsafe_code)]
+                std::hint::black_box(with_workspace(|ws| unsafe { exact_avx2(ws, c, k) }));
+                return;
+            }
+            std::hint::black_box(with_workspace(|ws| ws.exact(c, 100, 100, k, 0.6)));
+        });
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn lanes_avx2(ws: &mut Workspace, c: &[f32], shifts: &[usize]) -> [(f64, usize); EXACT_LANES] {
+            ws.exact_lanes(c, 100, 100, shifts, 0.6)
+        }
+        let tl = fastest(&|c| {
+            let k = c.as_ptr() as usize / 4 % 97;
+            let shifts = [k, k + 1, k + 2, k + 3];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present (checked just above).
+                #[allow(unsafe_code)]
+                std::hint::black_box(with_workspace(|ws| unsafe { lanes_avx2(ws, c, &shifts) }));
+                return;
+            }
+            std::hint::black_box(with_workspace(|ws| ws.exact_lanes(c, 100, 100, &shifts, 0.6)));
+        });
+        eprintln!(
+            "exact recheck: {:.1} us for one shift, {:.1} us for {EXACT_LANES} shifts in lanes; {:.2} candidate shifts per match",
+            te * 1e6,
+            tl * 1e6,
+            rechecks as f64 / mats.len() as f64
+        );
+        eprintln!(
+            "shifts within 5 % of the lowest cost: {:.1} of 100 per match (why bounds on intervals of shifts cannot prune)",
+            flat as f64 / mats.len() as f64
+        );
         let (mut union, mut both) = (0u64, 0u64);
         for &(a, b) in &pairs {
             for i in 0..100 {
@@ -1010,22 +1169,69 @@ mod tests {
                 }
             }
         }
-        let cells = with_workspace(|ws| ws.cells);
-        let runs = 14; // all_shift_costs and best_shift, 7 rounds each
+        let runs = 1; // counted over one best_shift round
         eprintln!(
-            "per pair of points: {:.1} of 96 bins non-zero in either histogram, {:.1} in both; corner cells per match: single-shift runs {}, lane blocks {} (x 8 lanes)",
+            "per pair of points: {:.1} of 96 bins non-zero in either histogram, {:.1} in both; corner cells per match: single-shift runs {}, lane blocks {} (cells x lanes)",
             union as f64 / (pairs.len() * 10_000) as f64,
             both as f64 / (pairs.len() * 10_000) as f64,
             cells.0 / (runs * pairs.len() as u64),
             cells.1 / (runs * pairs.len() as u64)
         );
         eprintln!(
-            "cost matrix {:.1} us, divide and conquer {:.1} us, lanes+pruning {:.1} us, best_shift {:.1} us",
+            "cost matrix {:.1} us, divide and conquer {:.1} us, best_shift {:.1} us",
             tc * 1e6,
             td * 1e6,
-            tf * 1e6,
             tb * 1e6
         );
+    }
+
+    /// The AVX2 builds give the same bits as the portable ones (skipped on CPUs without AVX2).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    #[allow(unsafe_code)]
+    fn avx2_paths_give_the_same_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
+        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
+        let p = super::super::IdscParams::default();
+        let descs: Vec<_> =
+            masks.iter().step_by(9).map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
+        for a in &descs {
+            for b in &descs {
+                let (n1, n2) = (a.n_points(), b.n_points());
+                let (mut c1, mut c2) = (vec![0f32; n1 * n2], vec![0f32; n1 * n2]);
+                cost_matrix_body(a, b, &mut c1);
+                // SAFETY: AVX2 is present (checked above).
+                unsafe { cost_matrix_avx2(a, b, &mut c2) };
+                assert!(c1.iter().zip(&c2).all(|(x, y)| x.to_bits() == y.to_bits()));
+                let mut w1 = Workspace::default();
+                let mut w2 = Workspace::default();
+                w1.shift_costs_body(&c1, n1, n2, 0.6);
+                // SAFETY: as above.
+                unsafe { shift_costs_avx2(&mut w2, &c1, n1, n2, 0.6) };
+                assert!(w1.costs.iter().zip(&w2.costs).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+        }
+    }
+
+    #[test]
+    fn exact_lanes_equal_the_reference_dp() {
+        for (seed, n1, n2, shifts) in [
+            (31u64, 30, 30, vec![0usize, 1, 29]),
+            (32, 41, 37, vec![5, 6, 7, 36]),
+            (33, 1, 5, vec![4]),
+            (34, 7, 1, vec![0, 0]),
+            (35, 100, 100, vec![3, 50, 51, 99]),
+        ] {
+            let c = lcg_matrix(n1, n2, seed);
+            let got = with_workspace(|ws| ws.exact_lanes(&c, n1, n2, &shifts, 0.6));
+            for (q, &s) in shifts.iter().enumerate() {
+                assert_eq!(got[q], dp_fixed_start(&c, n1, n2, s, 0.6), "lane {q}, shift {s}");
+            }
+        }
     }
 
     #[test]
