@@ -118,6 +118,15 @@ fn check_derived(data: &DataDir, catalog: &Catalog, session: &str, r: &Value, jo
     let frames = r["frames"].as_array().unwrap();
     assert_eq!(msgs.len(), frames.len());
     assert_eq!(d["messages"].as_u64(), Some(frames.len() as u64));
+    // the job and the CLI list the derived topics alike
+    let written: std::collections::BTreeSet<&str> = msgs.iter().map(|m| m.topic.as_str()).collect();
+    let listed: std::collections::BTreeSet<&str> = d["topics"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no topics in {d}"))
+        .iter()
+        .filter_map(|t| t.as_str())
+        .collect();
+    assert_eq!(written, listed, "{d}");
     let mut ok = 0;
     for (m, f) in msgs.iter().zip(frames) {
         assert_eq!(m.schema_name, "graspdb_msgs/msg/PostureResult");

@@ -788,7 +788,7 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
         "model": a.model,
         "skin_model": skin_id,
         "every": opts.every.max(1),
-        "derived": derived,
+        "derived": derived.as_ref().map(|d| crate::recognize::posture::derived_json(d, &r)),
         "result": r,
     });
     out.emit(&v, || {

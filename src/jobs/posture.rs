@@ -116,13 +116,7 @@ impl JobKind for Posture {
             "frames_failed": failed,
             "topics": r.topics,
             "frames": frames,
-            "derived": {
-                "path": derived.path,
-                "topics": r.topics.iter().map(|t| crate::recognize::posture::posture_topic(&t.topic)).collect::<Vec<_>>(),
-                "messages": derived.messages,
-                "bytes": derived.bytes,
-                "sha256": derived.sha256,
-            },
+            "derived": crate::recognize::posture::derived_json(&derived, &r),
         }))
     }
 }

@@ -181,15 +181,16 @@ pub fn recognize_session(
             error: None,
             overlay: None,
         };
-        match decode_frame_with_header(&m.data) {
+        let (header, decoded) = decode_frame_keeping_header(&m.data);
+        if let Some(h) = header {
+            // kept even when the image itself does not decode, so the result lines up
+            (fr.stamp_ns, fr.frame_id) = (h.stamp.as_nanos(), h.frame_id);
+        }
+        match decoded {
             Err(e) => fr.error = Some(e),
-            Ok((header, rgb)) => match model.predict_frame(&rgb, skin) {
-                Err(e) => {
-                    (fr.stamp_ns, fr.frame_id) = (header.stamp.as_nanos(), header.frame_id);
-                    fr.error = Some(e.to_string());
-                }
+            Ok(rgb) => match model.predict_frame(&rgb, skin) {
+                Err(e) => fr.error = Some(e.to_string()),
                 Ok(r) => {
-                    (fr.stamp_ns, fr.frame_id) = (header.stamp.as_nanos(), header.frame_id);
                     fr.class = Some(r.prediction.class_name.clone());
                     fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
                     fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
@@ -257,19 +258,44 @@ pub fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
 
 /// A `CompressedImage` message: its header and the decoded image.
 pub fn decode_frame_with_header(cdr: &[u8]) -> Result<(Header, RgbImage), String> {
-    let msg = CompressedImage::decode(cdr).map_err(|e| format!("CompressedImage does not decode: {e}"))?;
-    let img = image::load_from_memory(&msg.data)
-        .map_err(|e| format!("{} image does not decode: {e}", msg.format))?;
-    let im = img.to_rgb8();
-    Ok((
-        msg.header,
-        RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() },
-    ))
+    match decode_frame_keeping_header(cdr) {
+        (Some(h), Ok(rgb)) => Ok((h, rgb)),
+        (_, Err(e)) => Err(e),
+        (None, Ok(_)) => Err("CompressedImage without a header".into()),
+    }
+}
+
+/// A `CompressedImage` message: its header when the message decodes (even if the image in it
+/// does not), and the decoded image or why there is none.
+pub fn decode_frame_keeping_header(cdr: &[u8]) -> (Option<Header>, Result<RgbImage, String>) {
+    let msg = match CompressedImage::decode(cdr) {
+        Ok(m) => m,
+        Err(e) => return (None, Err(format!("CompressedImage does not decode: {e}"))),
+    };
+    let img =
+        image::load_from_memory(&msg.data).map_err(|e| format!("{} image does not decode: {e}", msg.format));
+    let rgb = img.map(|img| {
+        let im = img.to_rgb8();
+        RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
+    });
+    (Some(msg.header), rgb)
 }
 
 /// Topic of the derived posture channel of a camera topic: `/posture` + the camera topic.
 pub fn posture_topic(camera_topic: &str) -> String {
     format!("/posture/{}", camera_topic.trim_start_matches('/'))
+}
+
+/// A written derived posture file as the job's result and `recognize posture --json` show it:
+/// path (relative to the data directory), derived topics, messages, bytes, SHA-256.
+pub fn derived_json(w: &WrittenFile, r: &SessionRecognition) -> serde_json::Value {
+    serde_json::json!({
+        "path": w.path,
+        "topics": r.topics.iter().map(|t| posture_topic(&t.topic)).collect::<Vec<_>>(),
+        "messages": w.messages,
+        "bytes": w.bytes,
+        "sha256": w.sha256,
+    })
 }
 
 /// Who wrote a derived posture file.
@@ -360,4 +386,36 @@ pub fn write_posture_channel(
         sha256: &written.sha256,
     })?;
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::encoding::Time;
+
+    #[test]
+    fn a_frame_whose_image_does_not_decode_keeps_its_header() {
+        let msg = CompressedImage {
+            header: Header { stamp: Time::from_nanos(1_234_567_890), frame_id: "cam_left".into() },
+            format: "jpeg".into(),
+            data: vec![0xFF, 0xD8, 0x00, 0x13, 0x37],
+        };
+        let mut w = CdrWriter::new();
+        msg.encode(&mut w);
+        let (h, img) = decode_frame_keeping_header(&w.into_bytes());
+        let h = h.expect("the message itself decodes");
+        assert_eq!((h.stamp.as_nanos(), h.frame_id.as_str()), (1_234_567_890, "cam_left"));
+        let e = img.expect_err("the image is not a JPEG");
+        assert!(e.contains("jpeg image does not decode"), "{e}");
+        assert!(decode_frame_with_header(&w_bytes(&msg)).is_err());
+        let (h, img) = decode_frame_keeping_header(&[1, 2, 3]);
+        assert!(h.is_none());
+        assert!(img.expect_err("not CDR").contains("CompressedImage does not decode"));
+    }
+
+    fn w_bytes(msg: &CompressedImage) -> Vec<u8> {
+        let mut w = CdrWriter::new();
+        msg.encode(&mut w);
+        w.into_bytes()
+    }
 }
