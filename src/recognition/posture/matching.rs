@@ -208,10 +208,16 @@ pub fn dp_fixed_start(c: &[f32], n1: usize, n2: usize, shift: usize, tau: f64) -
 /// Trace-back of a DP link table (1 = matched pair, 2 = skip a row, 3 = skip a column) from
 /// the last cell: the number of matched pairs on the optimal path.
 fn matched_pairs(link: &[u8], n1: usize, n2: usize) -> usize {
+    traced_matches(n1, n2, |cell| link[cell])
+}
+
+/// [`matched_pairs`] with the link of row-major cell `i·n₂ + j` given by `link`.
+#[inline(always)]
+fn traced_matches(n1: usize, n2: usize, link: impl Fn(usize) -> u8) -> usize {
     let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
     let mut matched = 0;
     while i >= 0 && j >= 0 {
-        match link[i as usize * n2 + j as usize] {
+        match link(i as usize * n2 + j as usize) {
             1 => {
                 matched += 1;
                 i -= 1;
@@ -702,23 +708,7 @@ impl Workspace {
             }
             std::mem::swap(&mut self.l_prev, &mut self.l_cur);
         }
-        std::array::from_fn(|q| {
-            let cost = self.l_prev[n2 - 1][q];
-            let (mut i, mut j) = (n1 as i64 - 1, n2 as i64 - 1);
-            let mut matched = 0;
-            while i >= 0 && j >= 0 {
-                match self.l_link[i as usize * n2 + j as usize][q] {
-                    1 => {
-                        matched += 1;
-                        i -= 1;
-                        j -= 1;
-                    }
-                    2 => i -= 1,
-                    _ => j -= 1,
-                }
-            }
-            (cost, matched)
-        })
+        std::array::from_fn(|q| (self.l_prev[n2 - 1][q], traced_matches(n1, n2, |cell| self.l_link[cell][q])))
     }
 
     /// [`best_shift`]'s search: `(cost, shift, matched)`.
