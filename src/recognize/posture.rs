@@ -181,11 +181,11 @@ pub fn recognize_session(
             error: None,
             overlay: None,
         };
-        let (header, decoded) = decode_frame_keeping_header(&m.data);
-        if let Some(h) = header {
+        let decoded = decode_frame_parts(&m.data).and_then(|(h, rgb)| {
             // kept even when the image itself does not decode, so the result lines up
             (fr.stamp_ns, fr.frame_id) = (h.stamp.as_nanos(), h.frame_id);
-        }
+            rgb
+        });
         match decoded {
             Err(e) => fr.error = Some(e),
             Ok(rgb) => match model.predict_frame(&rgb, skin) {
@@ -253,32 +253,20 @@ pub fn recognize_session(
 }
 
 pub fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
-    decode_frame_with_header(cdr).map(|(_, rgb)| rgb)
+    decode_frame_parts(cdr).and_then(|(_, rgb)| rgb)
 }
 
-/// A `CompressedImage` message: its header and the decoded image.
-pub fn decode_frame_with_header(cdr: &[u8]) -> Result<(Header, RgbImage), String> {
-    match decode_frame_keeping_header(cdr) {
-        (Some(h), Ok(rgb)) => Ok((h, rgb)),
-        (_, Err(e)) => Err(e),
-        (None, Ok(_)) => Err("CompressedImage without a header".into()),
-    }
-}
-
-/// A `CompressedImage` message: its header when the message decodes (even if the image in it
-/// does not), and the decoded image or why there is none.
-pub fn decode_frame_keeping_header(cdr: &[u8]) -> (Option<Header>, Result<RgbImage, String>) {
-    let msg = match CompressedImage::decode(cdr) {
-        Ok(m) => m,
-        Err(e) => return (None, Err(format!("CompressedImage does not decode: {e}"))),
-    };
-    let img =
-        image::load_from_memory(&msg.data).map_err(|e| format!("{} image does not decode: {e}", msg.format));
-    let rgb = img.map(|img| {
-        let im = img.to_rgb8();
-        RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
-    });
-    (Some(msg.header), rgb)
+/// A `CompressedImage` message: its header, and the decoded image or why the image (not the
+/// message) does not decode. `Err` when the message itself does not decode.
+pub fn decode_frame_parts(cdr: &[u8]) -> Result<(Header, Result<RgbImage, String>), String> {
+    let msg = CompressedImage::decode(cdr).map_err(|e| format!("CompressedImage does not decode: {e}"))?;
+    let rgb = image::load_from_memory(&msg.data)
+        .map_err(|e| format!("{} image does not decode: {e}", msg.format))
+        .map(|img| {
+            let im = img.to_rgb8();
+            RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
+        });
+    Ok((msg.header, rgb))
 }
 
 /// Topic of the derived posture channel of a camera topic: `/posture` + the camera topic.
@@ -402,20 +390,13 @@ mod tests {
         };
         let mut w = CdrWriter::new();
         msg.encode(&mut w);
-        let (h, img) = decode_frame_keeping_header(&w.into_bytes());
-        let h = h.expect("the message itself decodes");
+        let bytes = w.into_bytes();
+        let (h, img) = decode_frame_parts(&bytes).expect("the message itself decodes");
         assert_eq!((h.stamp.as_nanos(), h.frame_id.as_str()), (1_234_567_890, "cam_left"));
         let e = img.expect_err("the image is not a JPEG");
         assert!(e.contains("jpeg image does not decode"), "{e}");
-        assert!(decode_frame_with_header(&w_bytes(&msg)).is_err());
-        let (h, img) = decode_frame_keeping_header(&[1, 2, 3]);
-        assert!(h.is_none());
-        assert!(img.expect_err("not CDR").contains("CompressedImage does not decode"));
-    }
-
-    fn w_bytes(msg: &CompressedImage) -> Vec<u8> {
-        let mut w = CdrWriter::new();
-        msg.encode(&mut w);
-        w.into_bytes()
+        assert!(decode_frame(&bytes).is_err());
+        let e = decode_frame_parts(&[1, 2, 3]).expect_err("not CDR");
+        assert!(e.contains("CompressedImage does not decode"), "{e}");
     }
 }

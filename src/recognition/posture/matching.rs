@@ -722,6 +722,7 @@ impl Workspace {
         cand.clear();
         cand.extend((0..n2).filter(|&s| self.costs[s] <= min + slack));
         if let [s] = cand[..] {
+            // the usual case; one shift alone measured 19 µs against 31 µs for a lane group
             let (cost, m) = self.exact(c, n1, n2, s, tau);
             best = (cost, s, m);
         } else {
@@ -1096,14 +1097,12 @@ mod tests {
         }
         let cells = with_workspace(|ws| ws.cells);
         // the exact recheck alone, and how often best_shift needs it
-        let (mut rechecks, mut tie_shifts, mut flat) = (0usize, Vec::new(), 0usize);
+        let (mut rechecks, mut flat) = (0usize, 0usize);
         for c in &mats {
             let costs = all_shift_costs(c, 100, 100, 0.6);
             let min = costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
             flat += costs.iter().filter(|&&v| v <= 1.05 * min).count();
-            let near: Vec<usize> = (0..100).filter(|&s| costs[s] <= min + 1e-9 * (1.0 + min.abs())).collect();
-            rechecks += near.len();
-            tie_shifts.push(near[0]);
+            rechecks += costs.iter().filter(|&&v| v <= min + 1e-9 * (1.0 + min.abs())).count();
         }
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
@@ -1159,13 +1158,12 @@ mod tests {
                 }
             }
         }
-        let runs = 1; // counted over one best_shift round
         eprintln!(
             "per pair of points: {:.1} of 96 bins non-zero in either histogram, {:.1} in both; corner cells per match: single-shift runs {}, lane blocks {} (cells x lanes)",
             union as f64 / (pairs.len() * 10_000) as f64,
             both as f64 / (pairs.len() * 10_000) as f64,
-            cells.0 / (runs * pairs.len() as u64),
-            cells.1 / (runs * pairs.len() as u64)
+            cells.0 / pairs.len() as u64,
+            cells.1 / pairs.len() as u64
         );
         eprintln!(
             "cost matrix {:.1} us, divide and conquer {:.1} us, best_shift {:.1} us",
@@ -1203,6 +1201,11 @@ mod tests {
                 // SAFETY: as above.
                 unsafe { shift_costs_avx2(&mut w2, &c1, n1, n2, 0.6) };
                 assert!(w1.costs.iter().zip(&w2.costs).all(|(x, y)| x.to_bits() == y.to_bits()));
+                // the whole search, with the exact recheck (one shift or lanes)
+                let r1 = w1.best_body(&c1, n1, n2, 0.6);
+                // SAFETY: as above.
+                let r2 = unsafe { best_avx2(&mut w2, &c1, n1, n2, 0.6) };
+                assert_eq!((r1.0.to_bits(), r1.1, r1.2), (r2.0.to_bits(), r2.1, r2.2));
             }
         }
     }
