@@ -234,3 +234,57 @@ async fn two_concurrent_starts_one_wins() {
     assert_eq!(r.status(), 201);
     s.stop().await;
 }
+
+/// A body over the limit is answered with 413 and its JSON message, not with a reset
+/// connection: the server reads what the client sends (up to a cap) before it answers, so a
+/// client still writing its body gets the answer. Sizes from just over the limit to 4 MiB,
+/// with and without a Content-Length, each several times on one keep-alive client.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn oversized_bodies_get_their_answer() {
+    let s = Server::start().await;
+    let before = counts(&s).await;
+    let send = |body: reqwest::Body| {
+        s.client
+            .post(s.url("/api/v1/subjects"))
+            .bearer_auth(TOKEN)
+            .header("content-type", "application/json")
+            .body(body)
+            .send()
+    };
+    for size in [70_000, 200_000, 1 << 20, 4 << 20] {
+        for round in 0..4 {
+            let huge = format!("{{\"code\": \"s9\", \"notes\": \"{}\"}}", "x".repeat(size));
+            let r = send(huge.into())
+                .await
+                .unwrap_or_else(|e| panic!("{size} bytes, round {round}: no answer: {e:?}"));
+            let message = expect_error(r, 413, "payload_too_large").await;
+            assert!(message.contains("65536"), "the message names the limit: {message}");
+        }
+    }
+    // Chunked: no Content-Length, the limit is found while reading.
+    for round in 0..4 {
+        let chunks = (0..64).map(|_| Ok::<_, std::io::Error>(vec![b' '; 16 * 1024]));
+        let body = reqwest::Body::wrap_stream(futures_util::stream::iter(chunks));
+        let r = send(body).await.unwrap_or_else(|e| panic!("chunked, round {round}: no answer: {e:?}"));
+        expect_error(r, 413, "payload_too_large").await;
+    }
+    // A declared size far over what is worth reading is answered at once, before the body.
+    let mut tcp = tokio::net::TcpStream::connect(s.base.trim_start_matches("http://")).await.unwrap();
+    let head = format!(
+        "POST /api/v1/subjects HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {TOKEN}\r\n\
+         Content-Type: application/json\r\nContent-Length: 1000000000\r\n\r\n{{\"code\""
+    );
+    tokio::io::AsyncWriteExt::write_all(&mut tcp, head.as_bytes()).await.unwrap();
+    let mut answer = Vec::new();
+    let read = tokio::time::timeout(
+        std::time::Duration::from_secs(10),
+        tokio::io::AsyncReadExt::read_to_end(&mut tcp, &mut answer),
+    )
+    .await;
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(read.is_ok(), "the server waited for a body of 1 GB: {answer}");
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(answer.contains("payload_too_large"), "{answer}");
+    assert_eq!(counts(&s).await, before, "no oversized body changed anything");
+    s.stop().await;
+}

@@ -30,7 +30,7 @@ pub struct ErrorBody {
 pub struct ErrorDetail {
     /// Stable, machine-readable: `bad_request`, `unauthorized`, `not_found`, `conflict`,
     /// `device_busy`, `payload_too_large`, `unsupported_media_type`, `unprocessable`,
-    /// `method_not_allowed`, `unavailable`, `internal`.
+    /// `method_not_allowed`, `request_timeout`, `unavailable`, `internal`.
     pub code: String,
     /// For people.
     pub message: String,
