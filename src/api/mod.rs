@@ -211,7 +211,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(BODY_LIMIT_BYTES))
-        .layer(axum::middleware::from_fn(body::read_whole_body))
+        .layer(axum::middleware::from_fn_with_state(body::BodyPolicy::SERVER, body::read_whole_body))
         .with_state(state)
 }
 
