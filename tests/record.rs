@@ -154,3 +154,52 @@ fn annotations_go_to_the_file_and_the_catalog() {
         .collect();
     assert_eq!(labels, ["grasp onset", "release"]);
 }
+
+/// The recording does not wait for the catalog. Another process holds SQLite's write lock for
+/// 3 s (a long job, a backup, `sqlite3` left in a transaction). Meanwhile the session records
+/// with a queue of 512 samples, a sixth of a second of the default set. Nothing is dropped,
+/// the catalog checkpoints resume once the lock is free, and the final row is written.
+#[test]
+fn a_locked_catalog_does_not_stall_the_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = DataDir::create(dir.path()).unwrap();
+    let mut config = Config::embedded().unwrap();
+    config.recorder.queue_capacity = 512;
+    config.recorder.checkpoint_interval_ms = 200;
+    let request = SessionRequest { scenario: "demo".into(), subject: "s04".into(), ..Default::default() };
+    let session = capture::start(&data, &config, &request).unwrap();
+    std::thread::sleep(Duration::from_millis(600));
+    let checkpoint = |conn: &rusqlite::Connection| -> i64 {
+        conn.query_row("SELECT COALESCE(checkpoint_ns, 0) FROM sessions WHERE id = ?1", [&session.id], |r| {
+            r.get(0)
+        })
+        .unwrap()
+    };
+    let locker = rusqlite::Connection::open(data.catalog()).unwrap();
+    locker.execute_batch("BEGIN IMMEDIATE").unwrap();
+    let held_from = checkpoint(&locker);
+    let written = |live: &[graspdb::catalog::StreamStats]| live.iter().map(|s| s.messages).sum::<u64>();
+    let at_lock = written(&session.live());
+    std::thread::sleep(Duration::from_secs(3));
+    let live = session.live();
+    assert!(live.iter().all(|s| s.drops == 0), "drops while the catalog was locked: {live:?}");
+    // The default set sends about 1 000 messages a second; the writer kept writing them.
+    assert!(written(&live) > at_lock + 2000, "written while locked: {at_lock} -> {}", written(&live));
+    locker.execute_batch("COMMIT").unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let resumed = checkpoint(&locker);
+    assert!(resumed > held_from, "checkpoints resumed after the lock: {held_from} -> {resumed}");
+    let report = session.stop().unwrap();
+    assert_eq!(report.state, SessionState::Complete);
+    for st in &report.streams {
+        assert_eq!(st.drops, 0, "{}", st.topic);
+    }
+    let catalog = Catalog::open(&data.catalog()).unwrap();
+    assert_eq!(catalog.session(&report.session).unwrap().state, SessionState::Complete);
+    let summary = archive::scan(&report.file).unwrap();
+    let streams = catalog.session_streams(&report.session).unwrap();
+    for ch in &summary.channels {
+        let st = streams.iter().find(|s| s.topic == ch.topic).unwrap();
+        assert_eq!(st.messages, ch.messages, "{}", ch.topic);
+    }
+}

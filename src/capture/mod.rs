@@ -110,6 +110,8 @@ pub struct ActiveSession {
     /// The supervisor's own handle on the writer queue: the writer finishes only after
     /// this is dropped, so final metadata written at stop cannot race the finish.
     writer_tx: Option<crossbeam_channel::Sender<streams::Sample>>,
+    /// Writes the live counts into the catalog; finished before the final row.
+    checkpointer: Option<writer::Checkpointer>,
     live: Arc<Mutex<Vec<StreamStats>>>,
     final_metadata: SharedMetadata,
 }
@@ -226,14 +228,21 @@ pub fn start(
         streams: specs.clone(),
         counters: counters.clone(),
         live: live.clone(),
-        catalog: Catalog::open(&data_dir.catalog())?,
-        clock,
         timing: WriterTiming {
             flush_interval: Duration::from_millis(config.recorder.flush_interval_ms),
             checkpoint_interval: Duration::from_millis(config.recorder.checkpoint_interval_ms),
         },
         final_metadata: final_metadata.clone(),
     };
+    let checkpointer = writer::Checkpointer::spawn(
+        Catalog::open(&data_dir.catalog())?,
+        id.clone(),
+        mcap_path.clone(),
+        live.clone(),
+        clock,
+        Duration::from_millis(config.recorder.checkpoint_interval_ms),
+    )
+    .map_err(|source| CaptureError::Thread { name: "checkpoint".into(), source })?;
     let writer = spawn("writer", move || session_writer.run(rx))?;
     if let (Some(stream), Some(msg)) = (tf_static_stream, tf_static) {
         let sample = streams::Sample {
@@ -274,6 +283,7 @@ pub fn start(
         devices,
         writer: Some(writer),
         writer_tx: Some(tx),
+        checkpointer: Some(checkpointer),
         live,
         final_metadata,
     })
@@ -593,6 +603,9 @@ impl ActiveSession {
         drop(self.writer_tx.take());
         let writer = self.writer.take().ok_or_else(|| CaptureError::Panicked("writer".into()))?;
         let report = writer.join().map_err(|_| CaptureError::Panicked("writer".into()))?;
+        if let Some(c) = self.checkpointer.take() {
+            c.finish();
+        }
         let stopped_ns = self.clock.now_ns();
         let mut catalog = Catalog::open(&self.data_dir.catalog())?;
         catalog.add_session_events(&self.id, &events)?;
@@ -660,6 +673,9 @@ impl Drop for ActiveSession {
         drop(self.writer_tx.take());
         if let Some(w) = self.writer.take() {
             let _ = w.join();
+        }
+        if let Some(c) = self.checkpointer.take() {
+            c.finish();
         }
     }
 }

@@ -1,4 +1,10 @@
-//! The session writer thread: samples -> CDR -> MCAP (zstd chunks), flushed and synced.
+//! The session writer thread: samples -> CDR -> MCAP (zstd chunks), flushed and synced; and
+//! the checkpointer thread that copies the writer's live counts into the catalog.
+//!
+//! The writer never touches the catalog. SQLite's write lock can be held by another
+//! connection for seconds (a long job, a backup, a `sqlite3` shell left in a transaction), and
+//! a writer waiting for it would let the device queue overflow and drop samples. The writer
+//! publishes its counts under a mutex; the checkpointer writes them, and may wait.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -8,7 +14,7 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, RecvTimeoutError};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use mcap::records::MessageHeader;
 
 use super::streams::{Payload, Sample, StreamCounters, StreamSpec};
@@ -38,6 +44,7 @@ pub struct WriterReport {
 #[derive(Debug, Clone, Copy)]
 pub struct WriterTiming {
     pub flush_interval: Duration,
+    /// How often the writer publishes its counts, and the checkpointer writes them.
     pub checkpoint_interval: Duration,
 }
 
@@ -89,8 +96,6 @@ pub struct SessionWriter {
     pub streams: Arc<Vec<StreamSpec>>,
     pub counters: Arc<Vec<StreamCounters>>,
     pub live: Arc<Mutex<Vec<StreamStats>>>,
-    pub catalog: Catalog,
-    pub clock: SessionClock,
     pub timing: WriterTiming,
     /// Metadata written at finish (e.g. final clock models), by the supervisor.
     pub final_metadata: SharedMetadata,
@@ -120,7 +125,7 @@ impl SessionWriter {
         let mut cdr = CdrWriter::with_capacity(4096);
         let mut error: Option<WriterError> = None;
         let mut last_flush = Instant::now();
-        let mut last_checkpoint = Instant::now();
+        let mut last_publish = Instant::now();
         loop {
             let sample = match rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(s) => Some(s),
@@ -145,9 +150,9 @@ impl SessionWriter {
                 }
                 last_flush = Instant::now();
             }
-            if last_checkpoint.elapsed() >= self.timing.checkpoint_interval {
-                self.checkpoint(&tally);
-                last_checkpoint = Instant::now();
+            if last_publish.elapsed() >= self.timing.checkpoint_interval {
+                self.publish_live(&tally);
+                last_publish = Instant::now();
             }
         }
         if error.is_none() {
@@ -230,16 +235,61 @@ impl SessionWriter {
             *live = self.merged(tally);
         }
     }
+}
 
-    fn checkpoint(&mut self, tally: &Tally) {
-        self.publish_live(tally);
-        let streams = self.merged(tally);
-        let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
-        let now = i64::try_from(self.clock.now_ns()).unwrap_or(i64::MAX);
-        // A failed checkpoint loses no data (the MCAP has it); the final row is written at stop.
-        if let Err(e) = self.catalog.checkpoint_session(&self.session_id, now, bytes, &streams) {
-            tracing::warn!(session = %self.session_id, "catalog checkpoint failed: {e}");
+/// The checkpointer thread of one session: every interval it writes the writer's published
+/// counts, the file's size and the time into the session's catalog row, so a crash leaves a
+/// row that says how far the recording got. Its catalog waits never reach the writer.
+pub struct Checkpointer {
+    stop: Option<Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Checkpointer {
+    /// Starts the thread. `live` is the writer's published counts of `session_id`.
+    pub fn spawn(
+        mut catalog: Catalog,
+        session_id: String,
+        path: PathBuf,
+        live: Arc<Mutex<Vec<StreamStats>>>,
+        clock: SessionClock,
+        interval: Duration,
+    ) -> std::io::Result<Self> {
+        let (stop, stopped) = crossbeam_channel::bounded::<()>(0);
+        let thread = std::thread::Builder::new().name("checkpoint".into()).spawn(move || {
+            while let Err(RecvTimeoutError::Timeout) = stopped.recv_timeout(interval) {
+                let streams = live.lock().map(|l| l.clone()).unwrap_or_default();
+                if streams.is_empty() {
+                    continue;
+                }
+                let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+                let now = i64::try_from(clock.now_ns()).unwrap_or(i64::MAX);
+                // A failed checkpoint loses no data (the MCAP has it); the final row is written at stop.
+                if let Err(e) = catalog.checkpoint_session(&session_id, now, bytes, &streams) {
+                    tracing::warn!(session = %session_id, "catalog checkpoint failed: {e}");
+                }
+            }
+        })?;
+        Ok(Self { stop: Some(stop), thread: Some(thread) })
+    }
+
+    /// Stops the thread and waits for a checkpoint in progress, so none lands after the
+    /// session's final row.
+    pub fn finish(mut self) {
+        self.end();
+    }
+
+    fn end(&mut self) {
+        drop(self.stop.take());
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
         }
+    }
+}
+
+impl Drop for Checkpointer {
+    fn drop(&mut self) {
+        self.end();
     }
 }
 
