@@ -92,6 +92,11 @@ impl From<CatalogError> for ApiError {
         match e {
             CatalogError::NotFound { .. } => Self::not_found(e.to_string()),
             CatalogError::Conflict { .. } => Self::conflict(e.to_string()),
+            ref busy if busy.is_busy() => Self::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "unavailable",
+                format!("the catalog is locked by another connection; try again ({e})"),
+            ),
             other => Self::internal(other.to_string()),
         }
     }
@@ -153,5 +158,25 @@ impl From<PathRejection> for ApiError {
 impl From<tokio::task::JoinError> for ApiError {
     fn from(e: tokio::task::JoinError) -> Self {
         Self::internal(format!("a worker task failed: {e}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sqlite(code: std::ffi::c_int) -> CatalogError {
+        CatalogError::Sqlite(rusqlite::Error::SqliteFailure(rusqlite::ffi::Error::new(code), None))
+    }
+
+    #[test]
+    fn a_locked_catalog_is_503_and_other_sqlite_errors_stay_500() {
+        for code in [rusqlite::ffi::SQLITE_BUSY, rusqlite::ffi::SQLITE_LOCKED] {
+            let e = ApiError::from(sqlite(code));
+            assert_eq!((e.status, e.code), (StatusCode::SERVICE_UNAVAILABLE, "unavailable"));
+            assert!(e.message.contains("locked by another connection"), "{}", e.message);
+        }
+        let e = ApiError::from(sqlite(rusqlite::ffi::SQLITE_CORRUPT));
+        assert_eq!((e.status, e.code), (StatusCode::INTERNAL_SERVER_ERROR, "internal"));
     }
 }

@@ -55,6 +55,20 @@ pub enum CatalogError {
 
 pub type Result<T, E = CatalogError> = std::result::Result<T, E>;
 
+impl CatalogError {
+    /// True when SQLite gave up waiting for a lock another connection held past the busy
+    /// timeout: nothing is wrong with the request or the catalog, and a retry can succeed.
+    pub fn is_busy(&self) -> bool {
+        let (Self::Sqlite(e) | Self::Open { source: e, .. }) = self else {
+            return false;
+        };
+        matches!(
+            e.sqlite_error_code(),
+            Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
+        )
+    }
+}
+
 /// A connection to the catalog. Cheap to open; one per thread.
 pub struct Catalog {
     conn: Connection,
