@@ -31,11 +31,8 @@ pub struct BodyPolicy {
 
 impl BodyPolicy {
     /// The server's: 64 KiB kept, up to 16 MiB read before a 413, 30 s per body.
-    pub const SERVER: Self = Self {
-        limit: BODY_LIMIT_BYTES as u64,
-        drain_cap: 16 * 1024 * 1024,
-        timeout: Duration::from_secs(30),
-    };
+    pub const SERVER: Self =
+        Self { limit: BODY_LIMIT_BYTES, drain_cap: 16 * 1024 * 1024, timeout: Duration::from_secs(30) };
 }
 
 /// Middleware: buffers the body (at most `policy.limit`) and hands it on, or answers 413 (too

@@ -59,8 +59,9 @@ use crate::catalog::Catalog;
 use crate::jobs::{JobWaker, Registry};
 use crate::paths::DataDir;
 
-/// Largest JSON body accepted (bigger ones get 413).
-pub const BODY_LIMIT_BYTES: usize = 64 * 1024;
+/// Largest request body accepted; bigger ones get 413 from `body::read_whole_body`, the one
+/// place that reads bodies off the connection.
+pub const BODY_LIMIT_BYTES: u64 = 64 * 1024;
 /// How long a graceful shutdown waits for open connections after sessions are stopped.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -210,7 +211,6 @@ pub fn app(state: AppState) -> Router {
         .merge(protected)
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
-        .layer(axum::extract::DefaultBodyLimit::max(BODY_LIMIT_BYTES))
         .layer(axum::middleware::from_fn_with_state(body::BodyPolicy::SERVER, body::read_whole_body))
         .with_state(state)
 }
