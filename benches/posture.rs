@@ -11,7 +11,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use graspdb::datasets::{default_data_dir, images, silhouettes, skin_uci};
+use graspdb::datasets::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::rng::SplitMix64;
 use graspdb::recognition::posture::skin::GaussianSkinModel;
 use graspdb::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
@@ -81,7 +81,13 @@ fn python_reference(masks: &[Mask]) {
 }
 
 fn bench(c: &mut Criterion) {
-    let (_, masks) = images::kimia99(&default_data_dir().join("shapes-kimia99")).unwrap();
+    // the figures are on the public sets (comparable with the authors' and the references')
+    let (Some(kimia), Some(uci), Some(sil)) =
+        (KIMIA99.or_skip(), SKIN_UCI.or_skip(), HAND_SILHOUETTES.or_skip())
+    else {
+        return;
+    };
+    let (_, masks) = images::kimia99(&kimia).unwrap();
     let p = IdscParams::default();
     let descs: Vec<_> = masks.iter().map(|m| idsc::describe(m, &p).unwrap()).collect();
     let sample: Vec<Mask> = masks.iter().step_by(10).cloned().collect();
@@ -125,9 +131,9 @@ fn bench(c: &mut Criterion) {
         })
     });
 
-    let px = skin_uci::load(&default_data_dir().join("skin-uci/Skin_NonSkin.txt")).unwrap();
+    let px = skin_uci::load(&uci.join("Skin_NonSkin.txt")).unwrap();
     let skin = GaussianSkinModel::train(&px, 0.5).unwrap();
-    let (train, _) = silhouettes::load(&default_data_dir().join("hand-silhouettes-stes")).unwrap();
+    let (train, _) = silhouettes::load(&sil).unwrap();
     let names: Vec<String> = silhouettes::CLASS_NAMES.iter().map(|s| s.to_string()).collect();
     let (model, _) =
         PostureModel::train(&train.masks[..1500], &train.labels[..1500], names, PostureParams::default())

@@ -6,14 +6,12 @@
 mod common;
 
 use std::fmt::Write as _;
-use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::{graspdb, json_of};
 use graspdb::catalog::{Catalog, Job, JobState};
-use graspdb::datasets::default_data_dir;
 use graspdb::jobs::{Registry, Runner};
 use graspdb::paths::DataDir;
 use graspdb::recognition::trajectory::cohort::{generate_cohort, CohortParams};
@@ -28,17 +26,6 @@ fn record(d: &Path, label: &str, secs: u32) -> String {
         &["--json", "record", "--scenario", "emu", "--subject", "e01", "--label", label, "--duration", &dur],
     ));
     v["session"].as_str().unwrap().to_string()
-}
-
-/// Every 40th row of the UCI skin file (~6 100 pixels of both labels).
-fn uci_slice(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(default_data_dir().join("skin-uci/Skin_NonSkin.txt")).unwrap();
-    let p = dir.join("pixels.txt");
-    let mut f = std::fs::File::create(&p).unwrap();
-    for l in text.lines().step_by(40) {
-        writeln!(f, "{l}").unwrap();
-    }
-    p
 }
 
 /// A session with a tracker trajectory and no camera: one generated trial imported from CSV.
@@ -166,14 +153,17 @@ fn posture_and_trajectory_jobs_on_recorded_sessions() {
     let side = record(&d, "grasp=side", 9);
     let nocam = import_without_cameras(&d, tmp.path());
 
-    let px = uci_slice(tmp.path());
+    // models from drawn inputs: this test is about the jobs, not about accuracy
+    let px = tmp.path().join("pixels.txt");
+    common::write_drawn_pixels(&px);
     let skin = json_of(&graspdb(&d, &["--json", "train", "skin", "--pixels", px.to_str().unwrap()]))["model"]
         .as_i64()
         .unwrap();
-    let sil = default_data_dir().join("hand-silhouettes-stes");
+    let hands = tmp.path().join("hands");
+    common::write_drawn_hands(&hands, 10, 0);
     let posture = json_of(&graspdb(
         &d,
-        &["--json", "train", "posture", "--silhouettes-pbm", sil.to_str().unwrap(), "--per-class", "10"],
+        &["--json", "train", "posture", "--images", hands.to_str().unwrap(), "--silhouette"],
     ))["model"]
         .as_i64()
         .unwrap();

@@ -1,5 +1,6 @@
-//! `graspdb train|eval posture|skin|idsc|keypoints` through the binary, on small slices of the
-//! shared data sets (debug builds: kept small).
+//! `graspdb train|eval posture|skin|idsc|keypoints` through the binary: the plumbing and the
+//! errors on drawn inputs (no data set needed), the figures on small slices of the public data
+//! sets, skipped with a message where a set is absent (debug builds: kept small).
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -8,20 +9,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use common::{graspdb, json_of};
-use graspdb::datasets::{default_data_dir, images, silhouettes};
+use graspdb::datasets::{images, silhouettes, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::{Mask, RgbImage};
-
-fn mask_png(m: &Mask, path: &Path) {
-    let mut img = RgbImage::filled(m.width, m.height, [0, 0, 0]);
-    for y in 0..m.height {
-        for x in 0..m.width {
-            if m.get(x, y) {
-                img.put(x, y, [255, 255, 255]);
-            }
-        }
-    }
-    images::save_png(&img, path).unwrap();
-}
 
 fn fails_with(out: &std::process::Output, code: i32, needle: &str) {
     assert_eq!(out.status.code(), Some(code), "stderr: {}", String::from_utf8_lossy(&out.stderr));
@@ -29,8 +18,8 @@ fn fails_with(out: &std::process::Output, code: i32, needle: &str) {
     assert!(err.contains(needle), "stderr {err:?} lacks {needle:?}");
 }
 
-fn uci_slice(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(default_data_dir().join("skin-uci/Skin_NonSkin.txt")).unwrap();
+fn uci_slice(uci: &Path, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(uci.join("Skin_NonSkin.txt")).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     // every 40th row: ~6 100 pixels of both labels
     let p = dir.join("pixels.txt");
@@ -42,10 +31,11 @@ fn uci_slice(dir: &Path) -> PathBuf {
 }
 
 #[test]
-fn skin_train_and_eval() {
+fn skin_train_and_eval_on_uci() {
+    let Some(uci) = SKIN_UCI.or_skip() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
-    let px = uci_slice(tmp.path());
+    let px = uci_slice(&uci, tmp.path());
     let v = json_of(&graspdb(&data, &["--json", "train", "skin", "--pixels", px.to_str().unwrap()]));
     assert!(v["model"].as_i64().unwrap() > 0);
     assert!(v["training_fit"]["accuracy"].as_f64().unwrap() > 0.95);
@@ -58,6 +48,17 @@ fn skin_train_and_eval() {
         assert!(acc > 0.95, "{m} accuracy {acc}");
         assert!(v[m]["tpr"].as_f64().unwrap() > 0.9 && v[m]["fpr"].as_f64().unwrap() < 0.05);
     }
+}
+
+#[test]
+fn skin_from_drawn_pixels_masks_and_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let px = tmp.path().join("drawn.txt");
+    let skin_rows = common::write_drawn_pixels(&px);
+    let v = json_of(&graspdb(&data, &["--json", "train", "skin", "--pixels", px.to_str().unwrap()]));
+    assert!(v["model"].as_i64().unwrap() > 0);
+    assert_eq!(v["skin_pixels"].as_u64(), Some(skin_rows as u64), "{v}");
     // image + mask pairs
     let pairs = tmp.path().join("pairs");
     std::fs::create_dir_all(&pairs).unwrap();
@@ -70,7 +71,7 @@ fn skin_train_and_eval() {
         }
     }
     images::save_png(&img, &pairs.join("a.png")).unwrap();
-    mask_png(&mask, &pairs.join("a_mask.png"));
+    common::save_mask_png(&mask, &pairs.join("a_mask.png"));
     let v = json_of(&graspdb(&data, &["--json", "train", "skin", "--masks", pairs.to_str().unwrap()]));
     assert_eq!(v["pixels"].as_u64(), Some(1200));
     assert_eq!(v["skin_pixels"].as_u64(), Some(400));
@@ -81,10 +82,10 @@ fn skin_train_and_eval() {
 }
 
 #[test]
-fn posture_train_eval_and_errors() {
+fn posture_on_hand_silhouettes() {
+    let Some(sil) = HAND_SILHOUETTES.or_skip() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
-    let sil = default_data_dir().join("hand-silhouettes-stes");
     // test split exported as a folder per class (12 per class)
     let d = sil.join("derived");
     let test =
@@ -95,7 +96,7 @@ fn posture_train_eval_and_errors() {
         if count[l] < 12 {
             let dir = folder.join(silhouettes::CLASS_NAMES[l]);
             std::fs::create_dir_all(&dir).unwrap();
-            mask_png(m, &dir.join(format!("{:03}.png", count[l])));
+            common::save_mask_png(m, &dir.join(format!("{:03}.png", count[l])));
             count[l] += 1;
         }
     }
@@ -123,14 +124,37 @@ fn posture_train_eval_and_errors() {
     let acc = v["accuracy"].as_f64().unwrap();
     assert!(acc > 0.5, "accuracy {acc} (chance 0.14)");
     assert_eq!(v["recall"].as_array().unwrap().len(), 7);
+}
 
-    // a model trained from the folder works too, and a skin model is refused as posture model
+/// Training from a class-per-folder set and evaluating on another, and the errors, on drawn hands.
+#[test]
+fn posture_from_drawn_hands_and_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let (train, test) = (tmp.path().join("train"), tmp.path().join("test"));
+    common::write_drawn_hands(&train, 12, 0);
+    common::write_drawn_hands(&test, 6, 100);
     let v = json_of(&graspdb(
         &data,
-        &["--json", "train", "posture", "--images", folder.to_str().unwrap(), "--silhouette", "--name", "f"],
+        &["--json", "train", "posture", "--images", train.to_str().unwrap(), "--silhouette", "--name", "f"],
     ));
-    assert!(v["model"].as_i64().unwrap() > id);
-    let px = uci_slice(tmp.path());
+    let id = v["model"].as_i64().unwrap();
+    assert_eq!(v["images"].as_u64(), Some(24));
+    let ids = id.to_string();
+    let folder = test;
+    let v = json_of(&graspdb(
+        &data,
+        &["--json", "eval", "posture", "--model", &ids, "--images", folder.to_str().unwrap(), "--silhouette"],
+    ));
+    let classes: Vec<&str> = v["classes"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    assert_eq!(classes.len(), 2, "{classes:?}");
+    assert!(classes.contains(&"open") && classes.contains(&"fist"), "{classes:?}");
+    let acc = v["accuracy"].as_f64().unwrap();
+    assert!(acc >= 0.9, "open vs fist on drawn hands: accuracy {acc}");
+
+    // a skin model is refused as posture model
+    let px = tmp.path().join("drawn.txt");
+    common::write_drawn_pixels(&px);
     let skin = json_of(&graspdb(&data, &["--json", "train", "skin", "--pixels", px.to_str().unwrap()]))
         ["model"]
         .as_i64()
@@ -169,9 +193,9 @@ fn colour_training_needs_a_skin_model() {
 fn idsc_retrieval_on_kimia_subset() {
     // 2 classes × 4 shapes in both layouts (debug builds make the full 99 × 98 matches slow: see
     // `kimia99_full` for the whole set)
+    let Some(src) = KIMIA99.or_skip() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
-    let src = default_data_dir().join("shapes-kimia99");
     let flat = tmp.path().join("flat");
     let nested = tmp.path().join("nested");
     for c in [1, 7] {
@@ -198,8 +222,8 @@ fn idsc_retrieval_on_kimia_subset() {
 #[test]
 #[ignore]
 fn kimia99_full() {
+    let Some(src) = KIMIA99.or_skip() else { return };
     let tmp = tempfile::tempdir().unwrap();
-    let src = default_data_dir().join("shapes-kimia99");
     let v = json_of(&graspdb(
         &tmp.path().join("data"),
         &["--json", "eval", "idsc", "--retrieval", src.to_str().unwrap()],

@@ -135,7 +135,7 @@ pub struct EvalArgs {
 
 #[derive(Debug, Args)]
 pub struct SkinEvalArgs {
-    /// UCI-style pixel file (default: the UCI file under the shared data folder).
+    /// UCI-style pixel file (default: `skin-uci/Skin_NonSkin.txt` in the data-set folder, see README).
     #[arg(long)]
     pub pixels: Option<PathBuf>,
     #[arg(long, default_value_t = 42)]
@@ -563,10 +563,12 @@ pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
 }
 
 pub fn eval_skin(a: &SkinEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    let path = a
-        .pixels
-        .clone()
-        .unwrap_or_else(|| crate::datasets::default_data_dir().join("skin-uci/Skin_NonSkin.txt"));
+    let set = crate::datasets::SKIN_UCI;
+    let path = match (&a.pixels, set.find()) {
+        (Some(p), _) => p.clone(),
+        (None, Some(dir)) => dir.join(set.marker),
+        (None, None) => anyhow::bail!("no --pixels given, and the default: {}", set.how_to_get()),
+    };
     let pixels = skin_uci::load(&path)?;
     let r = evaluate_skin(&pixels, a.train_fraction, a.seed, a.prior, a.bins)?;
     let v = serde_json::json!({

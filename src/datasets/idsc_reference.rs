@@ -301,7 +301,7 @@ mod tests {
     ///   moves pair costs by up to 0.6 %: relative error < 1e-2 and identical matched counts.
     #[test]
     fn matches_reference_outputs() {
-        let dir = super::super::default_data_dir().join("idsc-reference");
+        let Some(dir) = super::super::IDSC_REFERENCE.or_skip() else { return };
         let r = compare(&dir).unwrap();
         for s in &r.shapes {
             assert!(s.contour_max_abs < 2e-6, "{s:?}");

@@ -169,7 +169,7 @@ mod tests {
 
     #[test]
     fn kimia_loads() {
-        let dir = super::super::default_data_dir().join("shapes-kimia99");
+        let Some(dir) = super::super::KIMIA99.or_skip() else { return };
         let (set, masks) = kimia99(&dir).unwrap();
         assert_eq!(set.labels.iter().filter(|&&l| l == 0).count(), 11);
         assert!(masks.iter().all(|m| m.width == 128 && m.count() > 100));

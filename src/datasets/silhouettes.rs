@@ -137,7 +137,8 @@ mod tests {
 
     #[test]
     fn real_set_counts() {
-        let (train, test) = load(&super::super::default_data_dir().join("hand-silhouettes-stes")).unwrap();
+        let Some(dir) = super::super::HAND_SILHOUETTES.or_skip() else { return };
+        let (train, test) = load(&dir).unwrap();
         assert_eq!((train.masks.len(), test.masks.len()), (9724, 667));
         assert_eq!(test.labels.iter().filter(|&&l| l == 4).count(), 131);
         assert!(train.masks.iter().all(|m| m.width == 64 && m.height == 64));

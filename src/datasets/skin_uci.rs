@@ -57,7 +57,8 @@ mod tests {
 
     #[test]
     fn real_file_counts() {
-        let v = load(&super::super::default_data_dir().join("skin-uci/Skin_NonSkin.txt")).unwrap();
+        let Some(dir) = super::super::SKIN_UCI.or_skip() else { return };
+        let v = load(&dir.join("Skin_NonSkin.txt")).unwrap();
         assert_eq!(v.len(), 245_057);
         assert_eq!(v.iter().filter(|p| p.skin).count(), 50_859);
     }

@@ -41,3 +41,53 @@ pub fn tf_messages(messages: &[RawMessage]) -> Vec<(u64, TfMessage)> {
 pub fn now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
 }
+
+/// A UCI-format pixel file (`B G R label`, 1 skin, 2 non-skin) of drawn colours: skin tones
+/// (R > G > B, as the emulated cameras and real skin show) and everything else on a coarse grid,
+/// for tests of the skin plumbing that need no data set. Returns the number of skin rows.
+pub fn write_drawn_pixels(path: &Path) -> usize {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let mut skin = 0;
+    for r in (0..=255u32).step_by(15) {
+        for g in (0..=255u32).step_by(15) {
+            for b in (0..=255u32).step_by(15) {
+                let is_skin = r > 95 && g > 40 && b > 20 && r > g + 15 && g > b && r - b > 40;
+                skin += usize::from(is_skin);
+                let _ = writeln!(s, "{b}\t{g}\t{r}\t{}", if is_skin { 1 } else { 2 });
+            }
+        }
+    }
+    std::fs::write(path, s).unwrap();
+    skin
+}
+
+/// A class-per-folder set of drawn hand silhouettes (white on black PNG): `open/` (five fingers
+/// spread, pointing up to 50° either side) and `fist/`, `per_class` each, varied in direction
+/// and spread. `offset` shifts the variations, so two calls give disjoint sets.
+pub fn write_drawn_hands(dir: &Path, per_class: usize, offset: usize) {
+    use graspdb::recognition::posture::shapes::open_or_fist;
+    for (class, open) in [("open", true), ("fist", false)] {
+        let d = dir.join(class);
+        std::fs::create_dir_all(&d).unwrap();
+        for k in 0..per_class {
+            let v = (k + offset) as f64;
+            let up = 90.0 + 50.0 * (v * 0.77).sin();
+            let spread = 70.0 + 40.0 * (v * 1.31).cos().abs();
+            save_mask_png(&open_or_fist(80, open, up, spread), &d.join(format!("{k:03}.png")));
+        }
+    }
+}
+
+/// A mask as a white-on-black PNG.
+pub fn save_mask_png(m: &graspdb::recognition::posture::Mask, path: &Path) {
+    let mut img = graspdb::recognition::posture::RgbImage::filled(m.width, m.height, [0, 0, 0]);
+    for y in 0..m.height {
+        for x in 0..m.width {
+            if m.get(x, y) {
+                img.put(x, y, [255, 255, 255]);
+            }
+        }
+    }
+    graspdb::datasets::images::save_png(&img, path).unwrap();
+}

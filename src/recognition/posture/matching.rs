@@ -962,7 +962,7 @@ mod tests {
     #[test]
     #[ignore]
     fn kimia99_search_equals_plain_search() {
-        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
+        let Some(dir) = crate::datasets::KIMIA99.or_skip() else { return };
         let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
         let p = super::super::IdscParams::default();
         let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
@@ -981,11 +981,11 @@ mod tests {
 
     #[test]
     fn cost_matrix_equals_the_direct_formula() {
-        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
-        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
         let p = super::super::IdscParams::default();
-        let descs: Vec<_> =
-            masks.iter().step_by(11).map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
+        let descs: Vec<_> = super::super::shapes::assorted(96)
+            .iter()
+            .map(|m| super::super::idsc::describe(m, &p).unwrap())
+            .collect();
         let mut worst = 0f32;
         for a in &descs {
             for b in &descs {
@@ -1027,7 +1027,7 @@ mod tests {
     #[test]
     #[ignore]
     fn matching_timing() {
-        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
+        let Some(dir) = crate::datasets::KIMIA99.or_skip() else { return };
         let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
         let p = super::super::IdscParams::default();
         let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
@@ -1182,11 +1182,11 @@ mod tests {
             eprintln!("no AVX2 on this CPU: nothing to compare");
             return;
         }
-        let dir = crate::datasets::default_data_dir().join("shapes-kimia99");
-        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
         let p = super::super::IdscParams::default();
-        let descs: Vec<_> =
-            masks.iter().step_by(9).map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
+        let descs: Vec<_> = super::super::shapes::assorted(96)
+            .iter()
+            .map(|m| super::super::idsc::describe(m, &p).unwrap())
+            .collect();
         for a in &descs {
             for b in &descs {
                 let (n1, n2) = (a.n_points(), b.n_points());

@@ -11,7 +11,8 @@
 //!   canonical-start arcs);
 //! * [`classify`] — one SVM per orientation bin and the frame / silhouette pipelines;
 //! * [`eval`] — evaluation functions returning serialisable reports;
-//! * [`draw`] — an RGB overlay showing why a frame was classified as it was.
+//! * [`draw`] — an RGB overlay showing why a frame was classified as it was;
+//! * [`shapes`] — drawn silhouettes (polar shapes, schematic hands) as test inputs.
 //!
 //! Images are plain data ([`image::RgbImage`], [`image::Mask`]); models are serde-serialisable.
 
@@ -25,6 +26,7 @@ pub mod image;
 pub mod matching;
 pub mod orientation;
 pub mod rng;
+pub mod shapes;
 pub mod skin;
 pub mod svm;
 
