@@ -29,7 +29,6 @@ mod datasets;
 mod devices;
 pub mod error;
 pub(crate) mod jobs;
-mod messages;
 mod metrics;
 pub mod openapi;
 mod scenarios;

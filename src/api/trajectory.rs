@@ -8,8 +8,8 @@ use axum::extract::State;
 use axum::http::header;
 use axum::response::IntoResponse;
 
-use super::messages::{for_each_message, is_device_tf};
 use super::{validate, ApiError, ApiPath, AppState};
+use crate::archive::read::{for_each_message, is_device_tf};
 use crate::encoding::TfMessage;
 
 /// Points kept per frame; beyond it every other point is dropped (the stride doubles).

@@ -5,12 +5,13 @@
 //! tracker stream (via `archive::trajectory`), each camera's `CompressedImage` frames and
 //! its `CameraInfo`, and decodes only the frames it examines.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use serde::Serialize;
 
-use super::read::{read_messages, ReadError};
+use super::read::{for_each_message, try_for_each_message, ReadError};
 use super::trajectory::{read_trajectory, TrajectoryReadError};
 use crate::calibration::marker::{detect_stereo_marker, GrayImage, MarkerError, MarkerParams};
 use crate::calibration::session::{
@@ -40,7 +41,8 @@ pub enum SessionCalibrationError {
     MarkerNeverFound { path: String, stills: usize, last: String },
 }
 
-/// One camera of a session file.
+/// One camera of a session file: its frames' stamps, not their images (an hour of two
+/// cameras is gigabytes); [`load_frames`] reads the few images a procedure looks at.
 #[derive(Debug, Clone)]
 pub struct CameraStream {
     /// Device prefix, e.g. `/camera_left`.
@@ -48,8 +50,16 @@ pub struct CameraStream {
     pub image_topic: String,
     /// The first `CameraInfo` of the camera, when it has one.
     pub info: Option<CameraInfo>,
-    /// Frames in file order: header stamp (ns) and the encoded image.
-    pub frames: Vec<(u64, CompressedImage)>,
+    /// Frames in stamp order.
+    pub frames: Vec<FrameRef>,
+}
+
+/// Where a camera frame is: its stamp (header stamp, or log time where the stamp is 0) and its
+/// place among the image messages of its topic in file order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameRef {
+    pub stamp_ns: u64,
+    pub index: u32,
 }
 
 impl CameraStream {
@@ -75,36 +85,85 @@ impl CameraStream {
     }
 }
 
-/// Every camera of a session file, in topic order. Undecodable messages are skipped.
+/// Every camera of a session file, in topic order, read in one streaming pass (no image is
+/// kept). Undecodable messages are skipped.
 pub fn read_cameras(path: &Path) -> Result<(Vec<CameraStream>, Option<String>), ReadError> {
-    let (messages, damage) = read_messages(path, None)?;
     let mut cams: BTreeMap<String, CameraStream> = BTreeMap::new();
-    for m in messages {
-        let Some((device, _)) = m.topic.rsplit_once('/') else { continue };
-        let is_image = m.schema_name == IMAGE_SCHEMA;
-        if !is_image && m.schema_name != INFO_SCHEMA {
-            continue;
-        }
-        let cam = cams.entry(device.to_string()).or_insert_with(|| CameraStream {
-            device: device.to_string(),
-            image_topic: String::new(),
-            info: None,
-            frames: Vec::new(),
-        });
-        if is_image {
-            let Ok(img) = CompressedImage::decode(&m.data) else { continue };
-            cam.image_topic.clone_from(&m.topic);
-            let stamp = Some(img.header.stamp.as_nanos()).filter(|&s| s > 0).unwrap_or(m.log_time_ns);
-            cam.frames.push((stamp, img));
-        } else if cam.info.is_none() {
-            cam.info = CameraInfo::decode(&m.data).ok();
-        }
-    }
+    let mut seen_per_topic: BTreeMap<String, u32> = BTreeMap::new();
+    let damage = for_each_message(
+        path,
+        |_, schema| schema == IMAGE_SCHEMA || schema == INFO_SCHEMA,
+        |m| {
+            let Some((device, _)) = m.topic.rsplit_once('/') else { return };
+            let cam = cams.entry(device.to_string()).or_insert_with(|| CameraStream {
+                device: device.to_string(),
+                image_topic: String::new(),
+                info: None,
+                frames: Vec::new(),
+            });
+            if m.schema == IMAGE_SCHEMA {
+                // one image topic per camera: the first one of its device
+                if cam.image_topic.is_empty() {
+                    cam.image_topic = m.topic.to_string();
+                } else if cam.image_topic != m.topic {
+                    return;
+                }
+                let seen = seen_per_topic.entry(m.topic.to_string()).or_default();
+                let this = *seen;
+                *seen += 1;
+                let Ok(img) = CompressedImage::decode(m.data) else { return };
+                let stamp_ns = Some(img.header.stamp.as_nanos()).filter(|&s| s > 0).unwrap_or(m.log_time_ns);
+                cam.frames.push(FrameRef { stamp_ns, index: this });
+            } else if cam.info.is_none() {
+                cam.info = CameraInfo::decode(m.data).ok();
+            }
+        },
+    )?;
     let mut out: Vec<CameraStream> = cams.into_values().filter(|c| !c.frames.is_empty()).collect();
     for c in &mut out {
-        c.frames.sort_by_key(|(t, _)| *t);
+        c.frames.sort_by_key(|f| f.stamp_ns);
     }
     Ok((out, damage))
+}
+
+/// The images of the given frames (`(image topic, FrameRef::index)`), in one streaming pass that
+/// ends once all are found. A frame that is not in the file (or does not decode) is missing
+/// from the result.
+pub fn load_frames(
+    path: &Path,
+    wanted: &[(&str, u32)],
+) -> Result<BTreeMap<(String, u32), CompressedImage>, ReadError> {
+    let mut want: BTreeMap<&str, BTreeSet<u32>> = BTreeMap::new();
+    for &(topic, index) in wanted {
+        want.entry(topic).or_default().insert(index);
+    }
+    let mut left = want.values().map(BTreeSet::len).sum::<usize>();
+    let mut seen: BTreeMap<String, u32> = BTreeMap::new();
+    let mut out = BTreeMap::new();
+    if left == 0 {
+        return Ok(out);
+    }
+    try_for_each_message(
+        path,
+        |topic, schema| schema == IMAGE_SCHEMA && want.contains_key(topic),
+        |m| {
+            let index = seen.entry(m.topic.to_string()).or_default();
+            let this = *index;
+            *index += 1;
+            if want.get(m.topic).is_some_and(|set| set.contains(&this)) {
+                left -= 1;
+                if let Ok(img) = CompressedImage::decode(m.data) {
+                    out.insert((m.topic.to_string(), this), img);
+                }
+            }
+            if left == 0 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        },
+    )?;
+    Ok(out)
 }
 
 /// The camera of device `name` (`camera_left` or `/camera_left`).
@@ -238,25 +297,46 @@ pub fn session_correspondences(
             speed: p.still_speed_m_s,
         });
     }
-    let lt: Vec<u64> = left.frames.iter().map(|(t, _)| *t).collect();
-    let rt: Vec<u64> = right.frames.iter().map(|(t, _)| *t).collect();
+    let lt: Vec<u64> = left.frames.iter().map(|f| f.stamp_ns).collect();
+    let rt: Vec<u64> = right.frames.iter().map(|f| f.stamp_ns).collect();
     let pairs = pair_frames(&lt, &rt, (p.max_stereo_offset_s.max(0.0) * 1e9) as u64);
+    // which frame pairs each still position examines, then their images in one pass
+    let examined: Vec<Vec<(usize, usize)>> = stills
+        .iter()
+        .map(|iv| {
+            let inside: Vec<(usize, usize)> = pairs
+                .iter()
+                .copied()
+                .filter(|&(i, j)| [lt[i], rt[j]].iter().all(|t| (iv.start_ns..=iv.end_ns).contains(t)))
+                .collect();
+            spread(inside.len(), p.frames_per_still).into_iter().map(|k| inside[k]).collect()
+        })
+        .collect();
+    let wanted: Vec<(&str, u32)> = examined
+        .iter()
+        .flatten()
+        .flat_map(|&(i, j)| {
+            [
+                (left.image_topic.as_str(), left.frames[i].index),
+                (right.image_topic.as_str(), right.frames[j].index),
+            ]
+        })
+        .collect();
+    let images = load_frames(path, &wanted)?;
+    let image_of = |cam: &CameraStream, i: usize| {
+        images
+            .get(&(cam.image_topic.clone(), cam.frames[i].index))
+            .ok_or_else(|| format!("{} frame {} does not decode", cam.image_topic, cam.frames[i].index))
+    };
     let mut reports = Vec::with_capacity(stills.len());
     let mut last_failure = String::from("no frame pair inside any still interval");
-    for iv in &stills {
-        let inside: Vec<(usize, usize)> = pairs
-            .iter()
-            .copied()
-            .filter(|&(i, j)| [lt[i], rt[j]].iter().all(|t| (iv.start_ns..=iv.end_ns).contains(t)))
-            .collect();
-        let chosen = spread(inside.len(), p.frames_per_still);
+    for (iv, chosen) in stills.iter().zip(&examined) {
         let mut detections: Vec<Detection> = Vec::new();
         let mut failure = None;
-        for &k in &chosen {
-            let (i, j) = inside[k];
+        for &(i, j) in chosen {
             let found = (|| -> Result<Detection, String> {
-                let (lw, lh, ld) = grey(&left.frames[i].1)?;
-                let (rw, rh, rd) = grey(&right.frames[j].1)?;
+                let (lw, lh, ld) = grey(image_of(left, i)?)?;
+                let (rw, rh, rd) = grey(image_of(right, j)?)?;
                 let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
                 let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
                 let (l, r) =

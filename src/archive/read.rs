@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::Read;
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use mcap::records::Record;
@@ -59,16 +60,27 @@ pub const RECORD_LENGTH_LIMIT: usize = 64 << 20;
 
 /// Every record of a file in order, with chunks opened; stops at the first damaged
 /// record and reports it (so an unfinished file yields all its complete records).
-pub fn for_each_record(path: &Path, f: impl FnMut(Record<'_>)) -> Result<Option<String>, ReadError> {
+pub fn for_each_record(path: &Path, mut f: impl FnMut(Record<'_>)) -> Result<Option<String>, ReadError> {
+    try_for_each_record(path, |r| {
+        f(r);
+        ControlFlow::Continue(())
+    })
+}
+
+/// [`for_each_record`] whose callback can end the read early (`ControlFlow::Break`).
+pub fn try_for_each_record(
+    path: &Path,
+    f: impl FnMut(Record<'_>) -> ControlFlow<()>,
+) -> Result<Option<String>, ReadError> {
     let io_err = |source| ReadError::Io { path: path.display().to_string(), source };
     let file = File::open(path).map_err(io_err)?;
     for_each_record_in(file, f).map_err(io_err)
 }
 
-/// [`for_each_record`] over any byte source.
+/// [`try_for_each_record`] over any byte source.
 fn for_each_record_in(
     mut file: impl Read,
-    mut f: impl FnMut(Record<'_>),
+    mut f: impl FnMut(Record<'_>) -> ControlFlow<()>,
 ) -> Result<Option<String>, std::io::Error> {
     let options = LinearReaderOptions::default()
         .with_skip_end_magic(true)
@@ -81,7 +93,11 @@ fn for_each_record_in(
                 reader.notify_read(read);
             }
             Ok(LinearReadEvent::Record { data, opcode }) => match mcap::parse_record(opcode, data) {
-                Ok(record) => f(record),
+                Ok(record) => {
+                    if f(record).is_break() {
+                        return Ok(None);
+                    }
+                }
                 Err(e) => return Ok(Some(format!("bad record (opcode {opcode:#04x}): {e}"))),
             },
             Err(mcap::McapError::UnexpectedEof) => return Ok(Some("file ends inside a record".into())),
@@ -146,31 +162,99 @@ pub fn scan(path: &Path) -> Result<FileSummary, ReadError> {
     Ok(FileSummary { channels: by_topic.into_values().collect(), metadata, damage })
 }
 
-/// Every message of the topics selected by `want` (all when None), in file order.
+/// One message as a streaming read hands it over, borrowed from the reader's buffer.
+#[derive(Debug, Clone, Copy)]
+pub struct Message<'a> {
+    pub topic: &'a str,
+    pub schema: &'a str,
+    pub sequence: u32,
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+    pub data: &'a [u8],
+}
+
+/// Calls `f` for every message whose channel `want(topic, schema)` accepts, in file order, one
+/// at a time: memory stays bounded by the largest record, whatever the file's length. Returns
+/// the damage that ended the read early, if any (an unfinished file is read up to there).
+pub fn for_each_message(
+    path: &Path,
+    want: impl Fn(&str, &str) -> bool,
+    mut f: impl FnMut(&Message<'_>),
+) -> Result<Option<String>, ReadError> {
+    try_for_each_message(path, want, |m| {
+        f(m);
+        ControlFlow::Continue(())
+    })
+}
+
+/// [`for_each_message`] whose callback can end the read early (`ControlFlow::Break`), e.g. on
+/// an error of its own, which it keeps.
+pub fn try_for_each_message(
+    path: &Path,
+    want: impl Fn(&str, &str) -> bool,
+    mut f: impl FnMut(&Message<'_>) -> ControlFlow<()>,
+) -> Result<Option<String>, ReadError> {
+    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
+    // channel id -> (topic, schema name, wanted)
+    let mut channels: BTreeMap<u16, (String, String, bool)> = BTreeMap::new();
+    try_for_each_record(path, |record| match record {
+        Record::Schema { header, .. } => {
+            schemas.insert(header.id, header.name.clone());
+            ControlFlow::Continue(())
+        }
+        Record::Channel(c) => {
+            let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+            let wanted = want(&c.topic, &schema);
+            channels.insert(c.id, (c.topic.clone(), schema, wanted));
+            ControlFlow::Continue(())
+        }
+        Record::Message { header, data } => match channels.get(&header.channel_id) {
+            Some((topic, schema, true)) => f(&Message {
+                topic,
+                schema,
+                sequence: header.sequence,
+                log_time_ns: header.log_time,
+                publish_time_ns: header.publish_time,
+                data: &data,
+            }),
+            _ => ControlFlow::Continue(()),
+        },
+        _ => ControlFlow::Continue(()),
+    })
+}
+
+/// Every message of the topics selected by `want` (all when None), in file order, collected in
+/// memory: for tests and small files; whole sessions are read with [`for_each_message`].
 pub fn read_messages(
     path: &Path,
     want: Option<&[&str]>,
 ) -> Result<(Vec<RawMessage>, Option<String>), ReadError> {
-    let mut ch = Channels::default();
     let mut out = Vec::new();
-    let damage = for_each_record(path, |record| {
-        ch.note(&record);
-        if let Record::Message { header, data } = record {
-            if let Some((topic, schema)) = ch.resolve(header.channel_id) {
-                if want.is_none_or(|w| w.contains(&topic)) {
-                    out.push(RawMessage {
-                        topic: topic.to_string(),
-                        schema_name: schema.to_string(),
-                        sequence: header.sequence,
-                        log_time_ns: header.log_time,
-                        publish_time_ns: header.publish_time,
-                        data: data.into_owned(),
-                    });
-                }
-            }
-        }
-    })?;
+    let damage = for_each_message(
+        path,
+        |topic, _| want.is_none_or(|w| w.contains(&topic)),
+        |m| {
+            out.push(RawMessage {
+                topic: m.topic.to_string(),
+                schema_name: m.schema.to_string(),
+                sequence: m.sequence,
+                log_time_ns: m.log_time_ns,
+                publish_time_ns: m.publish_time_ns,
+                data: m.data.to_vec(),
+            })
+        },
+    )?;
     Ok((out, damage))
+}
+
+/// The MCAP schema name of tracker (and any) transforms.
+pub const TF_SCHEMA: &str = "tf2_msgs/msg/TFMessage";
+/// The MCAP schema name of glove joints.
+pub const JOINT_STATE_SCHEMA: &str = "sensor_msgs/msg/JointState";
+
+/// `/<device>/tf` topics (not `/tf_static`).
+pub fn is_device_tf(topic: &str, schema: &str) -> bool {
+    schema == TF_SCHEMA && topic.ends_with("/tf") && topic.matches('/').count() == 2
 }
 
 #[cfg(test)]
@@ -210,6 +294,7 @@ mod tests {
             if matches!(r, Record::Message { .. }) {
                 messages += 1;
             }
+            ControlFlow::Continue(())
         })
         .unwrap();
         (messages, damage)

@@ -397,7 +397,7 @@ const STATION_COLOURS: [[u8; 3]; 7] = [
 ];
 
 fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    use crate::archive::calibration::{camera_by_name, read_cameras, stereo_pair};
+    use crate::archive::calibration::{camera_by_name, load_frames, read_cameras, stereo_pair};
     use crate::archive::trajectory::read_trajectory;
     use crate::calibration::serde_mat::mat3_from_rows;
     use crate::calibration::session::nearest_sample;
@@ -456,14 +456,18 @@ fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
     } else {
         (rig.left.clone(), left_from_tracker)
     };
-    let t0 = cam.frames.first().map(|f| f.0).unwrap_or(0);
-    let stamps: Vec<u64> = cam.frames.iter().map(|f| f.0).collect();
+    let t0 = cam.frames.first().map(|f| f.stamp_ns).unwrap_or(0);
+    let stamps: Vec<u64> = cam.frames.iter().map(|f| f.stamp_ns).collect();
     let k = match args.time {
         Some(s) if s.is_finite() && s >= 0.0 => nearest_sample(&stamps, t0 + (s * 1e9) as u64).unwrap_or(0),
         Some(s) => anyhow::bail!("--time {s}: expected seconds ≥ 0"),
         None => stamps.len() / 2,
     };
-    let (stamp, frame) = &cam.frames[k];
+    let at = *cam.frames.get(k).ok_or_else(|| anyhow::anyhow!("{}: no frame {k}", cam.image_topic))?;
+    let stamp = &at.stamp_ns;
+    let frame = load_frames(&path, &[(cam.image_topic.as_str(), at.index)])?
+        .remove(&(cam.image_topic.clone(), at.index))
+        .ok_or_else(|| anyhow::anyhow!("{} frame {k} is not in the file", cam.image_topic))?;
     let decoded = image::load_from_memory(&frame.data)
         .with_context(|| format!("{} frame {k} does not decode", cam.image_topic))?
         .to_rgb8();

@@ -4,13 +4,14 @@
 //! job kind; the models come from the catalog.
 
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
 
 use crate::archive::derived::{derived_rel_path, write_derived, DerivedChannel, DerivedMessage, WrittenFile};
-use crate::archive::read_messages;
+use crate::archive::read::{try_for_each_message, Message};
 use crate::catalog::Catalog;
 use crate::catalog::NewDerivedFile;
 use crate::datasets::images;
@@ -152,9 +153,6 @@ pub fn recognize_session(
     skin: &GaussianSkinModel,
     opts: &RecognizeOptions,
 ) -> anyhow::Result<SessionRecognition> {
-    let want: Vec<&str> = topics.iter().map(|s| s.as_str()).collect();
-    let (msgs, damage) = read_messages(path, if want.is_empty() { None } else { Some(&want) })
-        .with_context(|| format!("cannot read {}", path.display()))?;
     if let Some(dir) = &opts.overlay_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
@@ -162,55 +160,35 @@ pub fn recognize_session(
     let mut per_topic: BTreeMap<String, usize> = BTreeMap::new();
     let mut frames = Vec::new();
     let style = DrawStyle::default();
-    for m in msgs.iter().filter(|m| m.schema_name == IMAGE_TYPE) {
-        let k = per_topic.entry(m.topic.clone()).or_default();
-        *k += 1;
-        if !(*k - 1).is_multiple_of(every) {
-            continue;
-        }
-        let mut fr = FrameRecognition {
-            topic: m.topic.clone(),
-            sequence: m.sequence,
-            log_time_ns: m.log_time_ns,
-            stamp_ns: 0,
-            frame_id: String::new(),
-            class: None,
-            probability: None,
-            orientation_deg: None,
-            probabilities: Vec::new(),
-            error: None,
-            overlay: None,
-        };
-        let decoded = decode_frame_parts(&m.data).and_then(|(h, rgb)| {
-            // kept even when the image itself does not decode, so the result lines up
-            (fr.stamp_ns, fr.frame_id) = (h.stamp.as_nanos(), h.frame_id);
-            rgb
-        });
-        match decoded {
-            Err(e) => fr.error = Some(e),
-            Ok(rgb) => match model.predict_frame(&rgb, skin) {
-                Err(e) => fr.error = Some(e.to_string()),
-                Ok(r) => {
-                    fr.class = Some(r.prediction.class_name.clone());
-                    fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
-                    fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
-                    fr.probabilities = r.prediction.probabilities.clone();
-                    if let Some(dir) = &opts.overlay_dir {
-                        let img = draw_frame_result(&rgb, &r, &style);
-                        let name: String = m
-                            .topic
-                            .trim_matches('/')
-                            .chars()
-                            .map(|c| if c.is_alphanumeric() { c } else { '_' })
-                            .collect();
-                        let p = dir.join(format!("{name}_{:08}.png", m.sequence));
-                        images::save_png(&img, &p)?;
-                        fr.overlay = Some(p.display().to_string());
-                    }
+    let mut failure: Option<anyhow::Error> = None;
+    // one frame at a time: memory stays bounded whatever the session's length
+    let damage = try_for_each_message(
+        path,
+        |topic, schema| schema == IMAGE_TYPE && (topics.is_empty() || topics.iter().any(|t| t == topic)),
+        |m| {
+            if !per_topic.contains_key(m.topic) {
+                per_topic.insert(m.topic.to_string(), 0);
+            }
+            let Some(k) = per_topic.get_mut(m.topic) else { return ControlFlow::Continue(()) };
+            *k += 1;
+            if !(*k - 1).is_multiple_of(every) {
+                return ControlFlow::Continue(());
+            }
+            match recognize_frame(m, model, skin, opts.overlay_dir.as_deref(), &style) {
+                Ok(fr) => {
+                    frames.push(fr);
+                    ControlFlow::Continue(())
                 }
-            },
-        }
-        frames.push(fr);
+                Err(e) => {
+                    failure = Some(e);
+                    ControlFlow::Break(())
+                }
+            }
+        },
+    )
+    .with_context(|| format!("cannot read {}", path.display()))?;
+    if let Some(e) = failure {
+        return Err(e);
     }
     let mut summaries = Vec::new();
     for (topic, &n) in &per_topic {
@@ -250,6 +228,59 @@ pub fn recognize_session(
         });
     }
     Ok(SessionRecognition { file: path.display().to_string(), damage, topics: summaries, frames })
+}
+
+/// One camera frame through the models; `Err` only when its overlay cannot be written.
+fn recognize_frame(
+    m: &Message<'_>,
+    model: &PostureModel,
+    skin: &GaussianSkinModel,
+    overlay_dir: Option<&Path>,
+    style: &DrawStyle,
+) -> anyhow::Result<FrameRecognition> {
+    let mut fr = FrameRecognition {
+        topic: m.topic.to_string(),
+        sequence: m.sequence,
+        log_time_ns: m.log_time_ns,
+        stamp_ns: 0,
+        frame_id: String::new(),
+        class: None,
+        probability: None,
+        orientation_deg: None,
+        probabilities: Vec::new(),
+        error: None,
+        overlay: None,
+    };
+    let decoded = decode_frame_parts(m.data).and_then(|(h, rgb)| {
+        // kept even when the image itself does not decode, so the result lines up
+        (fr.stamp_ns, fr.frame_id) = (h.stamp.as_nanos(), h.frame_id);
+        rgb
+    });
+    match decoded {
+        Err(e) => fr.error = Some(e),
+        Ok(rgb) => match model.predict_frame(&rgb, skin) {
+            Err(e) => fr.error = Some(e.to_string()),
+            Ok(r) => {
+                fr.class = Some(r.prediction.class_name.clone());
+                fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
+                fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
+                fr.probabilities = r.prediction.probabilities.clone();
+                if let Some(dir) = overlay_dir {
+                    let img = draw_frame_result(&rgb, &r, style);
+                    let name: String = m
+                        .topic
+                        .trim_matches('/')
+                        .chars()
+                        .map(|c| if c.is_alphanumeric() { c } else { '_' })
+                        .collect();
+                    let p = dir.join(format!("{name}_{:08}.png", m.sequence));
+                    images::save_png(&img, &p)?;
+                    fr.overlay = Some(p.display().to_string());
+                }
+            }
+        },
+    }
+    Ok(fr)
 }
 
 pub fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde_json::json;
 use sha2::{Digest, Sha256};
 
-use crate::api::messages::{for_each_message, is_device_tf, JOINT_STATE_SCHEMA};
+use crate::archive::read::{for_each_message, is_device_tf, JOINT_STATE_SCHEMA};
 use crate::catalog::SessionDevice;
 use crate::encoding::{CdrError, JointState, TfMessage};
 
