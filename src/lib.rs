@@ -32,6 +32,7 @@ pub mod clock;
 pub mod config;
 pub mod datasets;
 pub mod encoding;
+pub mod input;
 pub mod jobs;
 pub mod paths;
 pub mod recognition;
