@@ -4,6 +4,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use thiserror::Error;
+use yaml_rust2::parser::{Event, Parser};
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::calibration::camera::{CameraError, Distortion, PinholeCamera, StereoRig};
@@ -15,6 +16,16 @@ use crate::calibration::serde_mat::mat3_from_rows;
 pub enum ImportError {
     #[error("YAML syntax error: {0}")]
     Yaml(String),
+    #[error("the YAML document is {bytes} bytes; camera files are at most {max} bytes")]
+    TooLarge { bytes: usize, max: usize },
+    #[error("the YAML nests deeper than {max} levels (line {line}); camera files need far less")]
+    TooDeep { max: usize, line: usize },
+    #[error("the YAML has more than {max} values (line {line}); camera files need far less")]
+    TooManyNodes { max: usize, line: usize },
+    #[error("YAML alias `*` at line {line}: aliases are not accepted in camera files (OpenCV and ROS write none)")]
+    Alias { line: usize },
+    #[error("the YAML holds more than one document (line {line})")]
+    SeveralDocuments { line: usize },
     #[error("the document is empty or not a YAML mapping")]
     NotAMapping,
     #[error("missing key `{0}`")]
@@ -42,18 +53,74 @@ impl Matrix {
     }
 }
 
+/// Largest camera file accepted, bytes (an OpenCV stereo file with R1 R2 P1 P2 Q is ~4 KiB).
+pub const MAX_YAML_BYTES: usize = 256 * 1024;
+/// Deepest nesting of mappings and sequences accepted (OpenCV files nest 2 levels).
+pub const MAX_YAML_DEPTH: usize = 16;
+/// Most scalars, mappings and sequences accepted in one file (a stereo file has ~250).
+pub const MAX_YAML_NODES: usize = 10_000;
+
+/// Checks the event stream of `body` against the bounds above before anything is built:
+/// the scan holds one event at a time, so neither aliases ("billion laughs") nor deep
+/// nesting nor a flood of values can make the loader allocate more than the text's size.
+/// `first_line` is the file's line number of the body's first line (errors name file lines).
+fn check_bounds(body: &str, first_line: usize) -> Result<(), ImportError> {
+    if body.len() > MAX_YAML_BYTES {
+        return Err(ImportError::TooLarge { bytes: body.len(), max: MAX_YAML_BYTES });
+    }
+    let mut parser = Parser::new_from_str(body);
+    let (mut depth, mut nodes, mut documents) = (0usize, 0usize, 0usize);
+    loop {
+        let (event, mark) = parser.next_token().map_err(|e| ImportError::Yaml(e.to_string()))?;
+        let line = mark.line() + first_line - 1;
+        match event {
+            Event::StreamEnd => return Ok(()),
+            Event::Alias(_) => return Err(ImportError::Alias { line }),
+            Event::DocumentStart => {
+                documents += 1;
+                if documents > 1 {
+                    return Err(ImportError::SeveralDocuments { line });
+                }
+            }
+            Event::SequenceStart(..) | Event::MappingStart(..) => {
+                depth += 1;
+                if depth > MAX_YAML_DEPTH {
+                    return Err(ImportError::TooDeep { max: MAX_YAML_DEPTH, line });
+                }
+                nodes += 1;
+            }
+            Event::SequenceEnd | Event::MappingEnd => depth = depth.saturating_sub(1),
+            Event::Scalar(..) => nodes += 1,
+            Event::Nothing | Event::StreamStart | Event::DocumentEnd => {}
+        }
+        if nodes > MAX_YAML_NODES {
+            return Err(ImportError::TooManyNodes { max: MAX_YAML_NODES, line });
+        }
+    }
+}
+
 fn load(text: &str) -> Result<Yaml, ImportError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = crate::input::strip_bom(text);
     // OpenCV writes a non-standard `%YAML:1.0` directive that YAML parsers reject.
-    let body = match text.trim_start().strip_prefix("%YAML") {
-        Some(rest) => rest.split_once('\n').map(|(_, b)| b).unwrap_or(""),
-        None => text,
+    let (body, first_line) = match text.trim_start().strip_prefix("%YAML") {
+        Some(rest) => {
+            let skipped = text.len() - rest.len();
+            let first = 2 + text[..skipped].matches('\n').count();
+            (rest.split_once('\n').map(|(_, b)| b).unwrap_or(""), first)
+        }
+        None => (text, 1),
     };
+    check_bounds(body, first_line)?;
     let docs = YamlLoader::load_from_str(body).map_err(|e| ImportError::Yaml(e.to_string()))?;
     match docs.into_iter().next() {
         Some(doc @ Yaml::Hash(_)) => Ok(doc),
         _ => Err(ImportError::NotAMapping),
     }
+}
+
+/// A YAML value for an error message, cut to a short excerpt.
+fn shown(y: &Yaml) -> String {
+    crate::input::excerpt(&format!("{y:?}"))
 }
 
 /// The first of `keys` present in the mapping, with the name that matched.
@@ -81,7 +148,7 @@ fn number(y: &Yaml, key: &str) -> Result<f64, ImportError> {
     };
     v.ok_or_else(|| ImportError::BadValue {
         key: key.to_string(),
-        reason: format!("expected a number, got {y:?}"),
+        reason: format!("expected a number, got {}", shown(y)),
     })
 }
 
@@ -115,18 +182,18 @@ fn matrix(y: &Yaml, key: &str) -> Result<Matrix, ImportError> {
             let data = match &y["data"] {
                 Yaml::Array(items) => items.as_slice(),
                 Yaml::BadValue => return Err(bad("matrix has no `data`".into())),
-                other => return Err(bad(format!("`data` must be a sequence, got {other:?}"))),
+                other => return Err(bad(format!("`data` must be a sequence, got {}", shown(other)))),
             };
             let dim = |name: &str| -> Result<usize, ImportError> {
                 match &y[name] {
                     Yaml::Integer(i) if *i >= 0 => Ok(*i as usize),
                     Yaml::BadValue => Err(bad(format!("matrix has no `{name}`"))),
-                    other => Err(bad(format!("`{name}` must be a non-negative integer, got {other:?}"))),
+                    other => Err(bad(format!("`{name}` must be a non-negative integer, got {}", shown(other)))),
                 }
             };
             (dim("rows")?, dim("cols")?, data)
         }
-        other => return Err(bad(format!("expected a matrix, got {other:?}"))),
+        other => return Err(bad(format!("expected a matrix, got {}", shown(other)))),
     };
     if rows * cols != data.len() {
         return Err(bad(format!("rows × cols = {rows} × {cols} but data has {} values", data.len())));
@@ -299,7 +366,7 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
         other => {
             return Err(ImportError::BadValue {
                 key: "distortion_model".into(),
-                reason: format!("expected a string, got {other:?}"),
+                reason: format!("expected a string, got {}", shown(other)),
             })
         }
     };
@@ -311,7 +378,7 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
     match model.as_str() {
         "plumb_bob" | "rational_polynomial" => {}
         "" if d_all_zero => {}
-        _ => return Err(ImportError::UnsupportedModel(model)),
+        _ => return Err(ImportError::UnsupportedModel(crate::input::excerpt(&model))),
     }
     let mut cam = camera_from(width, height, &k, "camera_matrix", d.as_ref(), "distortion_coefficients")?;
     cam.rectification = shaped(&doc, &["rectification_matrix"], 3, 3)?.map(|m| rows3(&m));
@@ -417,6 +484,66 @@ mod tests {
         // CameraInfo export uses the stored R/P unchanged.
         let (l, _) = ros.camera_infos().unwrap();
         assert_eq!(l.r[1], left.rectification.unwrap()[0][1]);
+    }
+
+    /// The "billion laughs": nine levels of nine aliases each, <512 bytes that a loader
+    /// expanding aliases turns into 9^9 strings.
+    pub(crate) fn alias_bomb() -> String {
+        let mut s = String::from("%YAML:1.0\nimage_width: 640\nimage_height: 480\na0: &a0 [\"lol\"]\n");
+        for i in 1..=9 {
+            let refs = vec![format!("*a{}", i - 1); 9].join(",");
+            s.push_str(&format!("a{i}: &a{i} [{refs}]\n"));
+        }
+        s
+    }
+
+    #[test]
+    fn aliases_are_refused_before_anything_is_built() {
+        // A single harmless alias is refused too: camera files never use them.
+        let one = OPENCV_MONO.replace("image_height: 480", "h: &h 480\nimage_height: *h");
+        assert_eq!(parse_opencv_camera(&one), Err(ImportError::Alias { line: 7 }));
+        let bomb = alias_bomb();
+        assert!(bomb.len() < 512, "{}", bomb.len());
+        for e in [parse_opencv_stereo(&bomb).unwrap_err(), parse_opencv_camera(&bomb).unwrap_err()] {
+            assert_eq!(e, ImportError::Alias { line: 5 }, "{e}");
+            assert!(e.to_string().contains("aliases are not accepted"), "{e}");
+        }
+        assert!(matches!(parse_ros_camera_info(&alias_bomb()), Err(ImportError::Alias { .. })));
+    }
+
+    #[test]
+    fn size_depth_and_node_bombs_are_refused() {
+        let big = format!("{OPENCV_MONO}\n# {}\n", "x".repeat(MAX_YAML_BYTES));
+        assert!(matches!(parse_opencv_camera(&big), Err(ImportError::TooLarge { .. })));
+        // Block nesting is counted on the event stream; flow nesting (`[[[…`) also meets the
+        // scanner's own limit of 255 levels, whichever comes first.
+        let deep: String = (0..100).map(|i| format!("{}k{i}:\n", " ".repeat(i))).collect();
+        let e = parse_opencv_camera(&deep).unwrap_err();
+        assert_eq!(e, ImportError::TooDeep { max: MAX_YAML_DEPTH, line: MAX_YAML_DEPTH + 1 }, "{e}");
+        let flow = format!("a: {}{}\n", "[".repeat(100_000), "]".repeat(100_000));
+        let e = parse_opencv_camera(&flow).unwrap_err();
+        assert!(
+            matches!(&e, ImportError::TooDeep { .. })
+                || matches!(&e, ImportError::Yaml(m) if m.contains("recursion limit")),
+            "{e}"
+        );
+        let flat = format!("a: [{}]\n", vec!["1"; MAX_YAML_NODES + 1].join(","));
+        assert!(flat.len() < MAX_YAML_BYTES);
+        assert!(matches!(parse_opencv_camera(&flat), Err(ImportError::TooManyNodes { .. })));
+        let two = format!("{OPENCV_MONO}\n---\na: 1\n");
+        assert!(matches!(parse_opencv_camera(&two), Err(ImportError::SeveralDocuments { .. })));
+        // The real files are well inside the bounds.
+        for f in [OPENCV_MONO, OPENCV_STEREO, ROS_LEFT, ROS_RIGHT] {
+            assert!(f.len() < MAX_YAML_BYTES / 16);
+        }
+    }
+
+    #[test]
+    fn bad_values_are_echoed_short() {
+        let long = "z".repeat(100_000);
+        let text = OPENCV_MONO.replace("image_width: 640", &format!("image_width: {long}"));
+        let e = parse_opencv_camera(&text).unwrap_err().to_string();
+        assert!(e.len() < 300 && e.contains("zzz…"), "{} bytes: {}", e.len(), crate::input::excerpt(&e));
     }
 
     #[test]

@@ -102,8 +102,9 @@ pub enum CalibrationsCommand {
     Invalidate { id: i64 },
 }
 
-fn read(path: &Path) -> anyhow::Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+/// A text input file of at most `max_bytes` (the parser's own bound: larger is refused unread).
+fn read(path: &Path, max_bytes: usize) -> anyhow::Result<String> {
+    Ok(crate::input::read_text_file(path, max_bytes as u64)?)
 }
 
 pub fn run(
@@ -199,7 +200,10 @@ fn tracker_camera(args: &TrackerCameraArgs, data: &DataDir, out: &Output) -> any
     use crate::calibrate::{Input, Request};
     use crate::calibration::session::SessionCalibrationParams;
     let input = match (&args.points, &args.session) {
-        (Some(p), _) => Input::Csv { text: read(p)?, source: p.display().to_string() },
+        (Some(p), _) => Input::Csv {
+            text: read(p, crate::calibration::procedure::MAX_CSV_BYTES)?,
+            source: p.display().to_string(),
+        },
         (None, Some(id)) => Input::Session {
             id: id.clone(),
             options: SessionCalibrationOptions {
@@ -217,7 +221,7 @@ fn tracker_camera(args: &TrackerCameraArgs, data: &DataDir, out: &Output) -> any
         (None, None) => anyhow::bail!("give --points FILE or --session ID"),
     };
     let stereo = match &args.stereo {
-        Some(p) => Some((read(p)?, p.display().to_string())),
+        Some(p) => Some((read(p, crate::calibration::import::MAX_YAML_BYTES)?, p.display().to_string())),
         None => None,
     };
     let request = Request {
