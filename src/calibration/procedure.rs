@@ -85,7 +85,20 @@ pub enum CsvError {
     NonFinite { line: usize, column: String, value: String },
     #[error("the CSV has a header but no data rows")]
     NoRows,
+    #[error("the CSV is {bytes} bytes; at most {max} are accepted")]
+    TooLarge { bytes: usize, max: usize },
+    #[error("line {line}: more than {max} columns")]
+    TooManyColumns { line: usize, max: usize },
+    #[error("line {line}: more than {max} points; a calibration needs far fewer")]
+    TooManyRows { line: usize, max: usize },
 }
+
+/// Largest correspondence CSV accepted, bytes.
+pub const MAX_CSV_BYTES: usize = 1 << 20;
+/// Most correspondences accepted (a calibration uses tens).
+pub const MAX_CSV_POINTS: usize = 10_000;
+/// Most columns a header may have.
+pub const MAX_CSV_COLUMNS: usize = 64;
 
 const TRACKER: [&str; 3] = ["tracker_x", "tracker_y", "tracker_z"];
 const PIXELS: [&str; 4] = ["left_u", "left_v", "right_u", "right_v"];
@@ -96,18 +109,24 @@ const CAMERA: [&str; 3] = ["camera_x", "camera_y", "camera_z"];
 /// may come in any order and extra columns are ignored; blank lines and lines starting with `#` are
 /// skipped.
 pub fn parse_correspondences_csv(text: &str) -> Result<Correspondences, CsvError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    if text.len() > MAX_CSV_BYTES {
+        return Err(CsvError::TooLarge { bytes: text.len(), max: MAX_CSV_BYTES });
+    }
+    let text = crate::input::strip_bom(text);
     let mut lines = text
         .lines()
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
     let (hline, header) = lines.next().ok_or(CsvError::Empty)?;
+    if header.split(',').count() > MAX_CSV_COLUMNS {
+        return Err(CsvError::TooManyColumns { line: hline, max: MAX_CSV_COLUMNS });
+    }
     let names: Vec<String> =
         header.split(',').map(|s| s.trim().trim_matches('"').to_ascii_lowercase()).collect();
     for (i, n) in names.iter().enumerate() {
         if names[..i].contains(n) {
-            return Err(CsvError::DuplicateColumn { line: hline, name: n.clone() });
+            return Err(CsvError::DuplicateColumn { line: hline, name: crate::input::excerpt(n) });
         }
     }
     let find = |want: &[&str]| -> (Vec<usize>, Vec<String>) {
@@ -140,21 +159,26 @@ pub fn parse_correspondences_csv(text: &str) -> Result<Correspondences, CsvError
     let mut stereo_rows = Vec::new();
     let mut camera_rows = Vec::new();
     for (line, row) in lines {
-        let fields: Vec<&str> = row.split(',').map(|s| s.trim().trim_matches('"')).collect();
+        if stereo_rows.len() + camera_rows.len() >= MAX_CSV_POINTS {
+            return Err(CsvError::TooManyRows { line, max: MAX_CSV_POINTS });
+        }
+        let fields: Vec<&str> =
+            row.split(',').take(names.len() + 1).map(|s| s.trim().trim_matches('"')).collect();
         if fields.len() != names.len() {
-            return Err(CsvError::WrongFieldCount { line, expected: names.len(), found: fields.len() });
+            let found = row.split(',').count();
+            return Err(CsvError::WrongFieldCount { line, expected: names.len(), found });
         }
         let num = |i: usize| -> Result<f64, CsvError> {
             let v: f64 = fields[i].parse().map_err(|_| CsvError::BadNumber {
                 line,
                 column: names[i].clone(),
-                value: fields[i].to_string(),
+                value: crate::input::excerpt(fields[i]),
             })?;
             if !v.is_finite() {
                 return Err(CsvError::NonFinite {
                     line,
                     column: names[i].clone(),
-                    value: fields[i].to_string(),
+                    value: crate::input::excerpt(fields[i]),
                 });
             }
             Ok(v)
@@ -626,6 +650,26 @@ mod tests {
             parse_correspondences_csv("tracker_x,tracker_x\n"),
             Err(CsvError::DuplicateColumn { .. })
         ));
+    }
+
+    #[test]
+    fn csv_bombs_are_refused_and_echo_little() {
+        let header = "tracker_x,tracker_y,tracker_z,left_u,left_v,right_u,right_v\n";
+        let big = format!("{header}{}", "1,2,3,4,5,6,7\n".repeat(MAX_CSV_BYTES / 14 + 1));
+        assert!(matches!(parse_correspondences_csv(&big), Err(CsvError::TooLarge { .. })));
+        let many = format!("{header}{}", "1,2,3,4,5,6,7\n".repeat(MAX_CSV_POINTS + 1));
+        assert!(many.len() <= MAX_CSV_BYTES);
+        let e = parse_correspondences_csv(&many).unwrap_err();
+        assert_eq!(e, CsvError::TooManyRows { line: MAX_CSV_POINTS + 2, max: MAX_CSV_POINTS });
+        let wide = format!("{}\n", vec!["c"; MAX_CSV_COLUMNS + 1].join(","));
+        assert!(matches!(parse_correspondences_csv(&wide), Err(CsvError::TooManyColumns { line: 1, .. })));
+        let commas = format!("{header}{}\n", ",".repeat(500_000));
+        let e = parse_correspondences_csv(&commas).unwrap_err();
+        assert_eq!(e, CsvError::WrongFieldCount { line: 2, expected: 7, found: 500_001 });
+        let field = "9".repeat(500_000) + "x";
+        let e = parse_correspondences_csv(&format!("{header}{field},2,3,4,5,6,7\n")).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.len() < 200 && msg.contains("999…"), "{msg}");
     }
 
     fn stereo_input(s: &crate::calibration::synthetic::Scenario) -> Correspondences {
