@@ -4,7 +4,11 @@
 //!
 //! CSV: a header line `t_s,<role>_x,<role>_y,<role>_z[,<role>_qw,<role>_qx,<role>_qy,<role>_qz]...`
 //! for any of the roles thumb, index, middle, ring, little, wrist, object; metres and seconds;
-//! empty lines and lines starting with `#` are ignored.
+//! empty lines and lines starting with `#` are ignored; a leading UTF-8 byte-order mark is
+//! skipped. Times are seconds (relative, or Unix time): finite, at most [`MAX_ABS_TIME_SECS`]
+//! in magnitude, increasing by at least [`MIN_STEP_SECS`] per row, spanning at most
+//! [`MAX_SPAN_SECS`]. The file, its lines and its rows are bounded too ([`MAX_CSV_BYTES`],
+//! [`MAX_LINE_BYTES`], [`MAX_ROWS`]).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -53,26 +57,50 @@ impl TrajectoryCsv {
     }
 }
 
+/// Largest trajectory CSV read, bytes.
+pub const MAX_CSV_BYTES: u64 = 256 << 20;
+/// Longest line, bytes (a row of all 7 roles with quaternions is ~700 bytes).
+pub const MAX_LINE_BYTES: usize = 4096;
+/// Most samples (rows) in one file.
+pub const MAX_ROWS: usize = 5_000_000;
+/// Longest session an import may span, seconds (24 h).
+pub const MAX_SPAN_SECS: f64 = 86_400.0;
+/// Smallest step between rows, seconds: timestamps are integer nanoseconds and rates derived
+/// from them (BIDS `SamplingFrequency`) must stay meaningful, so 1 µs (1 MHz) at most.
+pub const MIN_STEP_SECS: f64 = 1e-6;
+/// Largest |t_s|, seconds: relative times or Unix time (1e10 s is the year 2286); beyond this
+/// an f64 no longer resolves microsecond steps.
+pub const MAX_ABS_TIME_SECS: f64 = 1e10;
+
 fn known_role(r: &str) -> bool {
     FINGERTIP_ROLES.contains(&r) || r == WRIST_ROLE || r == OBJECT_ROLE
 }
 
 /// Parses trajectory CSV text (see the module docs); `path` only names the file in errors.
 pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
+    use crate::input::excerpt;
     let err = |line: usize, message: String| ImportError::Csv { path: path.to_string(), line, message };
-    let mut lines = text
+    let mut lines = crate::input::strip_bom(text)
         .lines()
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((hline, header)) = lines.next() else {
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+        .map(|(i, l)| {
+            if l.len() > MAX_LINE_BYTES {
+                Err(err(i, format!("line of {} bytes (at most {MAX_LINE_BYTES}): {:?}", l.len(), excerpt(l))))
+            } else {
+                Ok((i, l))
+            }
+        });
+    let Some(first) = lines.next() else {
         return Err(err(1, "empty file: expected a header line starting with t_s".into()));
     };
+    let (hline, header) = first?;
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     if cols.first() != Some(&"t_s") {
         return Err(err(
             hline,
-            format!("the first column must be t_s, found {:?}", cols.first().unwrap_or(&"")),
+            format!("the first column must be t_s, found {:?}", excerpt(cols.first().unwrap_or(&""))),
         ));
     }
     // column -> (role, slot): slot 0..3 position x,y,z; 3..7 quaternion w,x,y,z
@@ -80,13 +108,15 @@ pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
     let mut seen: BTreeMap<String, [bool; 7]> = BTreeMap::new();
     for c in &cols[1..] {
         let Some((role, axis)) = c.rsplit_once('_') else {
-            return Err(err(hline, format!("column {c:?} is not <role>_<x|y|z|qw|qx|qy|qz>")));
+            return Err(err(hline, format!("column {:?} is not <role>_<x|y|z|qw|qx|qy|qz>", excerpt(c))));
         };
         if !known_role(role) {
             return Err(err(
                 hline,
                 format!(
-                    "column {c:?}: unknown role {role:?} (thumb, index, middle, ring, little, wrist, object)"
+                    "column {:?}: unknown role {:?} (thumb, index, middle, ring, little, wrist, object)",
+                    excerpt(c),
+                    excerpt(role)
                 ),
             ));
         }
@@ -101,7 +131,11 @@ pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
             _ => {
                 return Err(err(
                     hline,
-                    format!("column {c:?}: unknown axis {axis:?} (x, y, z, qw, qx, qy, qz)"),
+                    format!(
+                        "column {:?}: unknown axis {:?} (x, y, z, qw, qx, qy, qz)",
+                        excerpt(c),
+                        excerpt(axis)
+                    ),
                 ))
             }
         };
@@ -131,27 +165,27 @@ pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
     if out.positions.is_empty() {
         return Err(err(hline, "no position column (<role>_x, _y, _z)".into()));
     }
-    for (line, l) in lines {
+    for row in lines {
+        let (line, l) = row?;
+        if out.t_s.len() >= MAX_ROWS {
+            return Err(err(line, format!("more than {MAX_ROWS} samples")));
+        }
         let fields: Vec<&str> = l.split(',').map(str::trim).collect();
         if fields.len() != cols.len() {
             return Err(err(line, format!("{} fields, the header has {}", fields.len(), cols.len())));
         }
         let mut vals = Vec::with_capacity(fields.len());
         for (i, f) in fields.iter().enumerate() {
-            let v: f64 =
-                f.parse().map_err(|_| err(line, format!("column {}: {f:?} is not a number", cols[i])))?;
+            let v: f64 = f
+                .parse()
+                .map_err(|_| err(line, format!("column {}: {:?} is not a number", cols[i], excerpt(f))))?;
             if !v.is_finite() {
-                return Err(err(line, format!("column {}: {f:?} is not finite", cols[i])));
+                return Err(err(line, format!("column {}: {:?} is not finite", cols[i], excerpt(f))));
             }
             vals.push(v);
         }
         let t = vals[0];
-        if out.t_s.last().is_some_and(|&p| t <= p) {
-            return Err(err(
-                line,
-                format!("t_s {t} does not increase (previous {})", out.t_s.last().copied().unwrap_or(0.0)),
-            ));
-        }
+        check_time(t, out.t_s.first().copied(), out.t_s.last().copied()).map_err(|m| err(line, m))?;
         out.t_s.push(t);
         let mut pos: BTreeMap<&str, [f64; 3]> = BTreeMap::new();
         let mut quat: BTreeMap<&str, [f64; 4]> = BTreeMap::new();
@@ -183,6 +217,49 @@ pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
     Ok(out)
 }
 
+/// Seconds for a message: plain for everyday values, scientific for huge or tiny ones (the
+/// plain form of 1e300 has 301 digits).
+fn secs(t: f64) -> String {
+    if t != 0.0 && !(1e-3..1e7).contains(&t.abs()) {
+        format!("{t:e}")
+    } else {
+        format!("{t}")
+    }
+}
+
+/// Checks one row's `t_s` against the first and the previous row's.
+fn check_time(t: f64, first: Option<f64>, previous: Option<f64>) -> Result<(), String> {
+    if t.abs() > MAX_ABS_TIME_SECS {
+        return Err(format!(
+            "t_s {} is beyond ±{MAX_ABS_TIME_SECS:e} s (seconds, relative or Unix time)",
+            secs(t)
+        ));
+    }
+    if let Some(p) = previous {
+        if t <= p {
+            return Err(format!("t_s {} does not increase (previous {})", secs(t), secs(p)));
+        }
+        if t - p < MIN_STEP_SECS {
+            return Err(format!(
+                "t_s {} is {:e} s after the previous row; steps must be at least {MIN_STEP_SECS:e} s",
+                secs(t),
+                t - p
+            ));
+        }
+    }
+    if let Some(f) = first {
+        if t - f > MAX_SPAN_SECS {
+            return Err(format!(
+                "t_s {} is {:.0} s after the first row ({}); an import spans at most {MAX_SPAN_SECS} s (24 h)",
+                secs(t),
+                t - f,
+                secs(f)
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// What to import.
 #[derive(Debug, Clone)]
 pub struct ImportRequest<'a> {
@@ -212,7 +289,8 @@ pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<
         let p = path.display().to_string();
         move |source| ImportError::Io { path: p, source }
     };
-    let text = std::fs::read_to_string(req.file).map_err(io(req.file))?;
+    let text = crate::input::read_text_file(req.file, MAX_CSV_BYTES)
+        .map_err(|e| ImportError::Invalid(e.to_string()))?;
     let source_sha256 = super::sha256_file(req.file).map_err(io(req.file))?;
     let csv = parse_csv(&text, &src)?;
     if !csv.positions.contains_key(OBJECT_ROLE) && req.object.is_none() {
@@ -383,6 +461,56 @@ mod tests {
         assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
         let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,1,1\n", "f.csv").err();
         assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+    }
+
+    fn csv_message(text: &str) -> (usize, String) {
+        match parse_csv(text, "f.csv") {
+            Err(ImportError::Csv { line, message, .. }) => (line, message),
+            other => panic!("expected a CSV error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn time_range_and_steps_are_bounded() {
+        const H: &str = "t_s,index_x,index_y,index_z\n";
+        let (line, m) = csv_message(&format!("{H}0,0,0,0\n1e300,0,0,0\n"));
+        assert_eq!(line, 3);
+        assert!(m.contains("beyond"), "{m}");
+        let (line, m) = csv_message(&format!("{H}-1e18,0,0,0\n0,0,0,0\n"));
+        assert_eq!(line, 2);
+        assert!(m.contains("beyond"), "{m}");
+        let (line, m) = csv_message(&format!("{H}0,0,0,0\n1e-15,0,0,0\n"));
+        assert_eq!(line, 3);
+        assert!(m.contains("steps must be at least 1e-6 s"), "{m}");
+        let (line, m) = csv_message(&format!("{H}# c\n0,0,0,0\n1,0,0,0\n90000,0,0,0\n"));
+        assert_eq!(line, 5);
+        assert!(m.contains("at most 86400 s"), "{m}");
+        // Unix time and a negative start are fine when the steps and the span are.
+        let c = parse_csv(&format!("{H}1766257200.0,0,0,0\n1766257200.004,0,0,0\n"), "f.csv").unwrap();
+        assert_eq!(c.t_s.len(), 2);
+        let c = parse_csv(&format!("{H}-0.5,0,0,0\n-0.49999,0,0,0\n86399.5,0,0,0\n"), "f.csv").unwrap();
+        assert_eq!(c.t_s.len(), 3);
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped() {
+        let c = parse_csv("\u{feff}t_s,index_x,index_y,index_z\n0,1,2,3\n0.5,4,5,6\n", "f.csv").unwrap();
+        assert_eq!(c.t_s, vec![0.0, 0.5]);
+        assert_eq!(c.positions["index"][1], [4.0, 5.0, 6.0]);
+    }
+
+    #[test]
+    fn huge_fields_are_refused_with_a_short_excerpt() {
+        let field = "9".repeat(10 << 20) + "x";
+        let (line, m) = csv_message(&format!("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,{field},0,0\n"));
+        assert_eq!(line, 3);
+        assert!(m.len() < 200 && m.contains("999…"), "{} bytes", m.len());
+        let (line, m) = csv_message("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,1e,0,0\n");
+        assert_eq!((line, m.as_str()), (3, "column index_x: \"1e\" is not a number"));
+        let wide = format!("t_s,{}\n", "z".repeat(10_000));
+        let (line, m) = csv_message(&wide);
+        assert_eq!(line, 1);
+        assert!(m.len() < 200, "{m}");
     }
 
     #[test]
