@@ -12,11 +12,16 @@ pub const DEFAULT_CONFIG: &str = include_str!("default_config.toml");
 pub enum ConfigError {
     #[error("cannot read config {path}: {source}")]
     Read { path: PathBuf, source: std::io::Error },
+    #[error("config {path} is larger than {max} bytes; refusing to read it")]
+    TooLarge { path: PathBuf, max: u64 },
     #[error("invalid config {origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("invalid config {origin}: {message}")]
     Invalid { origin: String, message: String },
 }
+
+/// Largest config file read, bytes (the documented example is ~6 KiB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 
 /// The whole configuration.
 #[derive(Debug, Clone, Deserialize)]
@@ -332,16 +337,31 @@ impl Config {
         match path {
             None => Self::embedded(),
             Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|source| ConfigError::Read { path: p.to_path_buf(), source })?;
+                use crate::input::{read_text_file, ReadTextError};
+                let text = read_text_file(p, MAX_CONFIG_BYTES).map_err(|e| match e {
+                    ReadTextError::Io { source, .. } => ConfigError::Read { path: p.to_path_buf(), source },
+                    ReadTextError::TooLarge { max_bytes, .. } => {
+                        ConfigError::TooLarge { path: p.to_path_buf(), max: max_bytes }
+                    }
+                    ReadTextError::NotUtf8 { offset, .. } => ConfigError::Parse {
+                        origin: p.display().to_string(),
+                        message: format!("not UTF-8 text (invalid byte at offset {offset})"),
+                    },
+                })?;
                 Self::parse(&text, &p.display().to_string())
             }
         }
     }
 
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text)
-            .map_err(|e| ConfigError::Parse { origin: origin.into(), message: e.to_string() })?;
+        if text.len() as u64 > MAX_CONFIG_BYTES {
+            return Err(ConfigError::TooLarge { path: origin.into(), max: MAX_CONFIG_BYTES });
+        }
+        // TOML errors quote the offending line: each line of the message is cut to an excerpt.
+        let config: Config = toml::from_str(crate::input::strip_bom(text)).map_err(|e| ConfigError::Parse {
+            origin: origin.into(),
+            message: e.to_string().lines().map(crate::input::excerpt).collect::<Vec<_>>().join("\n"),
+        })?;
         config.validate(origin)?;
         Ok(config)
     }
@@ -491,5 +511,26 @@ mod tests {
         assert!(Config::parse(short, "x").unwrap_err().to_string().contains("api.tokens"));
         let typo = "[api]\nlisten = '127.0.0.1:9000'\ntoken = 'x'\n";
         assert!(Config::parse(typo, "x").unwrap_err().to_string().contains("token"));
+    }
+
+    #[test]
+    fn config_bombs_are_refused_with_short_messages() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big.toml");
+        std::fs::write(&p, "# x\n".repeat(MAX_CONFIG_BYTES as usize)).unwrap();
+        let err = Config::load(Some(&p)).unwrap_err();
+        assert!(matches!(err, ConfigError::TooLarge { .. }), "{err}");
+        // Deep nesting: the TOML parser's own recursion limit answers, not the stack.
+        let deep = format!("x = {}{}\n", "[".repeat(100_000), "]".repeat(100_000));
+        let err = Config::parse(&deep, "x").unwrap_err();
+        assert!(matches!(err, ConfigError::Parse { .. }), "{err}");
+        assert!(err.to_string().len() < 2000, "{} bytes", err.to_string().len());
+        // A bad 900 KB value is not echoed whole.
+        let long = format!("[recorder]\nflush_interval_ms = {}x\n", "9".repeat(900_000));
+        let err = Config::parse(&long, "x").unwrap_err().to_string();
+        assert!(err.len() < 2000 && err.contains("…"), "{} bytes", err.len());
+        // A byte-order mark is skipped.
+        let bom = format!("\u{feff}{}", include_str!("../deploy/graspdb.example.toml"));
+        assert_eq!(Config::parse(&bom, "bom").unwrap().recorder.flush_interval_ms, 500);
     }
 }
