@@ -186,6 +186,10 @@ pub fn routes() -> Router<AppState> {
         .route("/jobs/{id}", get(show).delete(cancel))
 }
 
+fn invalid_job(e: serde_json::Error) -> ApiError {
+    ApiError::unprocessable(format!("invalid job: {}", crate::input::short_message(&e.to_string())))
+}
+
 /// Sessions a query may match.
 const MAX_SESSIONS: usize = 10_000;
 /// Session ids a body may list (1000 ids are ~40 KiB of the 64 KiB body limit).
@@ -204,10 +208,10 @@ pub async fn submit(
             return Err(ApiError::unprocessable("give exactly one of session_ids and query"))
         }
         (true, false) => NewJob::ByIds(
-            serde_json::from_value(raw).map_err(|e| ApiError::unprocessable(format!("invalid job: {e}")))?,
+            serde_json::from_value(raw).map_err(invalid_job)?,
         ),
         (false, true) => NewJob::ByQuery(
-            serde_json::from_value(raw).map_err(|e| ApiError::unprocessable(format!("invalid job: {e}")))?,
+            serde_json::from_value(raw).map_err(invalid_job)?,
         ),
     };
     let (kind_name, params, ids, query) = match body {
@@ -220,7 +224,11 @@ pub async fn submit(
         .get(&kind_name)
         .ok_or_else(|| {
             let known: Vec<&str> = state.inner.registry.kinds().map(|k| k.name()).collect();
-            ApiError::unprocessable(format!("unknown job kind {kind_name:?} (known: {})", known.join(", ")))
+            ApiError::unprocessable(format!(
+                "unknown job kind {:?} (known: {})",
+                crate::input::excerpt(&kind_name),
+                known.join(", ")
+            ))
         })?
         .clone();
     let params = params.unwrap_or(serde_json::Value::Null);

@@ -18,7 +18,8 @@ pub fn name(what: &str, value: &str) -> Result<(), ApiError> {
         Ok(())
     } else {
         Err(ApiError::unprocessable(format!(
-            "{what} {value:?}: 1 to 64 letters, digits, _ or -, starting with a letter or digit"
+            "{what} {:?}: 1 to 64 letters, digits, _ or -, starting with a letter or digit",
+            crate::input::excerpt(value)
         )))
     }
 }
@@ -40,7 +41,9 @@ pub fn session_id(value: &str) -> Result<String, ApiError> {
         .ok()
         .filter(|_| value.len() == 36)
         .map(|u| u.hyphenated().to_string())
-        .ok_or_else(|| ApiError::bad_request(format!("{value:?} is not a session id (a UUID)")))
+        .ok_or_else(|| {
+            ApiError::bad_request(format!("{:?} is not a session id (a UUID)", crate::input::excerpt(value)))
+        })
 }
 
 /// A label key.
@@ -52,7 +55,8 @@ pub fn label_key(key: &str) -> Result<(), ApiError> {
         Ok(())
     } else {
         Err(ApiError::unprocessable(format!(
-            "label key {key:?}: 1 to 64 letters, digits or _ . : -, starting with a letter or digit"
+            "label key {:?}: 1 to 64 letters, digits or _ . : -, starting with a letter or digit",
+            crate::input::excerpt(key)
         )))
     }
 }

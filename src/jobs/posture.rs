@@ -34,15 +34,24 @@ struct Params {
     skin_model: Option<i64>,
 }
 
+/// Most camera topics one job may name, and the longest name.
+const MAX_TOPICS: usize = 64;
+const MAX_TOPIC_LEN: usize = 256;
+
 fn parse(params: &Value) -> Result<Params, String> {
     let p: Params = serde_json::from_value(params.clone()).map_err(|e| {
-        format!("posture parameters: {e} (expected {{\"model\": ID, \"every\"?: N, \"topics\"?: [..], \"skin_model\"?: ID}})")
+        format!("posture parameters: {} (expected {{\"model\": ID, \"every\"?: N, \"topics\"?: [..], \"skin_model\"?: ID}})", crate::input::short_message(&e.to_string()))
     })?;
     if p.every == Some(0) {
         return Err("posture parameters: every must be at least 1".into());
     }
     if p.topics.as_ref().is_some_and(|t| t.iter().any(|s| s.is_empty())) {
         return Err("posture parameters: empty topic name".into());
+    }
+    if p.topics.as_ref().is_some_and(|t| t.len() > MAX_TOPICS || t.iter().any(|s| s.len() > MAX_TOPIC_LEN)) {
+        return Err(format!(
+            "posture parameters: at most {MAX_TOPICS} topics of at most {MAX_TOPIC_LEN} bytes each"
+        ));
     }
     Ok(p)
 }
