@@ -43,7 +43,8 @@ pub struct ReferencePair {
 
 fn read_csv(path: &Path) -> Result<Vec<Vec<f64>>, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    text.lines()
+    crate::input::strip_bom(&text)
+        .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
@@ -52,7 +53,7 @@ fn read_csv(path: &Path) -> Result<Vec<Vec<f64>>, DatasetError> {
                     v.trim().parse::<f64>().map_err(|_| DatasetError::Parse {
                         path: path.to_path_buf(),
                         line: i + 1,
-                        message: format!("bad number {v:?}"),
+                        message: format!("bad number {:?}", crate::input::excerpt(v)),
                     })
                 })
                 .collect()
@@ -117,7 +118,7 @@ pub fn load_shape(dir: &Path, name: &str) -> Result<ReferenceShape, DatasetError
 pub fn load_pairs(path: &Path) -> Result<Vec<ReferencePair>, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
+    for (i, line) in crate::input::strip_bom(&text).lines().enumerate() {
         let f: Vec<&str> = line.split('\t').collect();
         let bad =
             || DatasetError::Parse { path: path.to_path_buf(), line: i + 1, message: "bad pair line".into() };

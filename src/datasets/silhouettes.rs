@@ -82,14 +82,15 @@ pub fn parse_pbm_records(bytes: &[u8], path: &Path) -> Result<Vec<Mask>, Dataset
 
 /// Parses a label file (one integer per line).
 pub fn parse_labels(text: &str, path: &Path) -> Result<Vec<usize>, DatasetError> {
-    text.lines()
+    crate::input::strip_bom(text)
+        .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
             l.trim().parse().map_err(|_| DatasetError::Parse {
                 path: path.to_path_buf(),
                 line: i + 1,
-                message: format!("bad label {l:?}"),
+                message: format!("bad label {:?}", crate::input::excerpt(l)),
             })
         })
         .collect()
@@ -121,6 +122,11 @@ pub fn load(dir: &Path) -> Result<(SilhouetteSet, SilhouetteSet), DatasetError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn labels_skip_a_byte_order_mark() {
+        assert_eq!(parse_labels("\u{feff}3\n\n5\n", Path::new("x")).unwrap(), vec![3, 5]);
+    }
 
     #[test]
     fn parses_records() {

@@ -10,7 +10,7 @@ use super::{io_err, DatasetError};
 /// Parses the UCI rows (blank lines skipped; any other malformed line is an error with its number).
 pub fn parse(text: &str, path: &Path) -> Result<Vec<LabelledPixel>, DatasetError> {
     let mut out = Vec::new();
-    for (ln, line) in text.lines().enumerate() {
+    for (ln, line) in crate::input::strip_bom(text).lines().enumerate() {
         let line = line.trim();
         if line.is_empty() {
             continue;
@@ -22,12 +22,12 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<LabelledPixel>, DatasetError
         }
         let mut v = [0u8; 3];
         for k in 0..3 {
-            v[k] = f[k].parse().map_err(|_| bad(format!("bad channel value {:?}", f[k])))?;
+            v[k] = f[k].parse().map_err(|_| bad(format!("bad channel value {:?}", crate::input::excerpt(f[k]))))?;
         }
         let skin = match f[3] {
             "1" => true,
             "2" => false,
-            other => return Err(bad(format!("label {other:?} is neither 1 nor 2"))),
+            other => return Err(bad(format!("label {:?} is neither 1 nor 2", crate::input::excerpt(other)))),
         };
         out.push(LabelledPixel { rgb: [v[2], v[1], v[0]], skin });
     }
@@ -53,6 +53,15 @@ mod tests {
         assert!(v[0].skin && !v[1].skin);
         assert!(matches!(parse("1 2 3 4\n", p), Err(DatasetError::Parse { line: 1, .. })));
         assert!(matches!(parse("1 2 3\n", p), Err(DatasetError::Parse { .. })));
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_bad_values_are_cut() {
+        let p = Path::new("x");
+        assert_eq!(parse("\u{feff}1\t2\t3\t1\n", p).unwrap()[0].rgb, [3, 2, 1]);
+        let long = format!("1 2 {} 1\n", "9".repeat(100_000));
+        let e = parse(&long, p).unwrap_err().to_string();
+        assert!(e.len() < 300 && e.contains("999…"), "{} bytes", e.len());
     }
 
     #[test]
