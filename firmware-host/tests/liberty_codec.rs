@@ -572,3 +572,41 @@ fn item_lists_parse() {
     assert_eq!(HostCommand::WhoAmI.to_bytes(), b"\x16\r");
     assert!((Units::Inches.metres_per_unit() - 0.0254).abs() < 1e-12);
 }
+
+/// A multi-megabyte dump decodes every frame through `decode_all` (binary and ASCII): the
+/// input is fed in pieces below the decoder's buffer bound, not dropped beyond it.
+#[test]
+fn decode_all_keeps_every_frame_of_a_multi_megabyte_dump() {
+    let items = DRIVER_ITEMS.to_vec();
+    let n = 60_000u32;
+    let rec = |i: u32| {
+        let mut r = StationRecord::new((i % 4 + 1) as u8);
+        let x = i as f32 * 0.001;
+        r.position = Some([x, -x, 12.5]);
+        r.quaternion = Some([1.0, 0.0, 0.0, 0.0]);
+        r.timestamp_ms = Some(i * 4);
+        r.frame_count = Some(i / 4);
+        r
+    };
+    let mut binary = Vec::new();
+    for i in 0..n {
+        encode_binary_into(&mut binary, &rec(i), &items);
+    }
+    assert!(binary.len() > 2 << 20, "{} bytes", binary.len());
+    let ev = decode_all(&items, DecodeMode::Auto, &binary);
+    let got = records(&ev);
+    assert_eq!((got.len(), ev.len()), (n as usize, n as usize), "every event a record");
+    assert_eq!(got.last(), Some(&project(rec(n - 1), &items)));
+
+    let mut ascii = Vec::new();
+    for i in 0..n {
+        encode_ascii_into(&mut ascii, &rec(i), &items);
+    }
+    assert!(ascii.len() > 4 << 20, "{} bytes", ascii.len());
+    for mode in [DecodeMode::Auto, DecodeMode::Ascii] {
+        let ev = decode_all(&items, mode, &ascii);
+        let got = records(&ev);
+        assert_eq!((got.len(), ev.len()), (n as usize, n as usize), "{mode:?}: every event a record");
+        assert_eq!(got.last().and_then(|r| r.frame_count), Some((n - 1) / 4));
+    }
+}

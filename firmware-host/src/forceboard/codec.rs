@@ -393,13 +393,19 @@ impl Decoder {
     }
 }
 
-/// Decodes a complete byte string (push, finish, drain).
+/// Decodes a complete byte string of any length: pushed in pieces well below [`MAX_BUFFER`]
+/// with the events drained after each, then finished.
 pub fn decode_all(bytes: &[u8], channels: Option<u8>) -> Vec<Event> {
     let mut dec = Decoder::new();
     dec.set_channels(channels);
-    dec.push(bytes);
+    let mut out = Vec::new();
+    for piece in bytes.chunks(MAX_BUFFER / 16) {
+        dec.push(piece);
+        out.extend(std::iter::from_fn(|| dec.next_event()));
+    }
     dec.finish();
-    std::iter::from_fn(|| dec.next_event()).collect()
+    out.extend(std::iter::from_fn(|| dec.next_event()));
+    out
 }
 
 #[cfg(test)]
@@ -408,6 +414,26 @@ mod tests {
 
     fn reading(counts: &[u16]) -> Event {
         Event::Reading(Reading { counts: counts.to_vec() })
+    }
+
+    #[test]
+    fn decode_all_keeps_every_reading_of_a_multi_megabyte_dump() {
+        // 24,040 readings is the dump that used to come back with only its last 5,013.
+        let n = 300_000usize;
+        let mut bytes = Vec::new();
+        for i in 0..n {
+            let c = (i % 1024) as u16;
+            bytes.extend_from_slice(&encode_reading(&[c, 1023 - c, 5, 600]));
+        }
+        assert!(bytes.len() > 3 << 20, "{} bytes", bytes.len());
+        for channels in [None, Some(4)] {
+            let ev = decode_all(&bytes, channels);
+            assert_eq!(ev.len(), n, "every event is a reading, no error");
+            assert!(ev.iter().all(|e| matches!(e, Event::Reading(_))));
+            let c = ((n - 1) % 1024) as u16;
+            assert_eq!(ev.last(), Some(&reading(&[c, 1023 - c, 5, 600])));
+            assert_eq!(ev[0], reading(&[0, 1023, 5, 600]));
+        }
     }
 
     #[test]

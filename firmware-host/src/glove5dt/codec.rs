@@ -603,20 +603,53 @@ impl Decoder {
     }
 }
 
-/// Decodes a complete byte string (push, finish, drain), expecting `acks` acknowledgements.
+/// Decodes a complete byte string of any length, expecting `acks` acknowledgements: pushed in
+/// pieces well below [`MAX_BUFFER`] with the events drained after each, then finished.
 pub fn decode_all(bytes: &[u8], acks: u32) -> Vec<Event> {
     let mut dec = Decoder::new();
     for _ in 0..acks {
         dec.expect_ack();
     }
-    dec.push(bytes);
+    let mut out = Vec::new();
+    for piece in bytes.chunks(MAX_BUFFER / 16) {
+        dec.push(piece);
+        out.extend(std::iter::from_fn(|| dec.next_event()));
+    }
     dec.finish();
-    std::iter::from_fn(|| dec.next_event()).collect()
+    out.extend(std::iter::from_fn(|| dec.next_event()));
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn decode_all_keeps_every_sample_of_a_multi_megabyte_dump() {
+        // 18,048 samples is the dump that used to come back with only its last 7,281.
+        let n = 400_000usize;
+        let mut bytes = encode_info(&GloveInfo {
+            version_major: 1,
+            version_minor: 2,
+            right_hand: true,
+            pitch_roll: true,
+        })
+        .to_vec();
+        for i in 0..n {
+            let k = (i % 251) as u8;
+            let s = GloveSample { fingers: [k, k / 2, 255 - k, 7, 200], pitch: 128, roll: (i % 7) as u8 };
+            bytes.extend_from_slice(&encode_sample(&s));
+        }
+        assert!(bytes.len() > 3 << 20, "{} bytes", bytes.len());
+        let ev = decode_all(&bytes, 0);
+        let samples = ev.iter().filter(|e| matches!(e, Event::Sample(_))).count();
+        let errors: Vec<_> = ev.iter().filter(|e| matches!(e, Event::Error(_))).take(3).collect();
+        assert_eq!((samples, errors.len()), (n, 0), "first errors {errors:?}");
+        assert!(matches!(ev[0], Event::Info(GloveInfo { right_hand: true, .. })));
+        let k = ((n - 1) % 251) as u8;
+        let last = GloveSample { fingers: [k, k / 2, 255 - k, 7, 200], pitch: 128, roll: ((n - 1) % 7) as u8 };
+        assert_eq!(ev.last(), Some(&Event::Sample(last)));
+    }
 
     fn sample(k: u8) -> GloveSample {
         GloveSample { fingers: [k, 10, 20, 30, 40], pitch: 128, roll: 127 }

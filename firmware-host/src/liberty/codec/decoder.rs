@@ -774,10 +774,16 @@ impl Decoder {
     }
 }
 
-/// Decodes a complete byte string (push, finish, drain).
+/// Decodes a complete byte string of any length: pushed in pieces well below [`MAX_BUFFER`]
+/// with the events drained after each, then finished.
 pub fn decode_all(items: &[Item], mode: DecodeMode, bytes: &[u8]) -> Vec<Event> {
     let mut dec = Decoder::with_mode(items.to_vec(), mode);
-    dec.push(bytes);
+    let mut out = Vec::new();
+    for piece in bytes.chunks(MAX_BUFFER / 16) {
+        dec.push(piece);
+        out.extend(std::iter::from_fn(|| dec.next_event()));
+    }
     dec.finish();
-    std::iter::from_fn(|| dec.next_event()).collect()
+    out.extend(std::iter::from_fn(|| dec.next_event()));
+    out
 }
