@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use firmware_host::liberty::codec::{parse_item_list, Decoder, Event, DRIVER_ITEMS};
+use firmware_host::liberty::codec::{parse_item_list, Decoder as LibertyDecoder, Event, DRIVER_ITEMS};
 
 use super::Output;
 
@@ -34,108 +34,143 @@ pub struct DecodeArgs {
     pub file: Option<PathBuf>,
 }
 
+/// Bytes read from the input and pushed into the codec at a time: well below every codec's
+/// input bound (64 KiB), so nothing is dropped however large the dump is.
+const READ_CHUNK: usize = 4096;
+
 pub fn run(args: &DecodeArgs, _out: &Output) -> anyhow::Result<()> {
-    let bytes = read_input(args.file.as_ref())?;
-    match args.protocol {
-        Protocol::Liberty => decode_liberty(&bytes, args.items.as_deref()),
-        Protocol::Glove5dt => {
-            use firmware_host::glove5dt::codec::{decode_all, Event as G};
-            emit_lines(&bytes, decode_all(&bytes, 0), |ev| match ev {
-                G::Sample(s) => (true, serde_json::json!({"sample": s})),
-                G::Info(i) => (false, serde_json::json!({"info": i})),
-                G::Ack => (false, serde_json::json!({"ack": true})),
-                G::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
-            })
-        }
-        Protocol::Forceboard => {
-            use firmware_host::forceboard::codec::{decode_all, Event as F};
-            emit_lines(&bytes, decode_all(&bytes, args.channels), |ev| match ev {
-                F::Reading(r) => (true, serde_json::json!({"counts": r.counts})),
-                F::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
-            })
-        }
-    }
-}
-
-fn read_input(file: Option<&PathBuf>) -> anyhow::Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    match file {
-        Some(p) if p.as_os_str() != "-" => {
-            bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
-        }
-        _ => {
-            std::io::stdin().read_to_end(&mut bytes).context("cannot read stdin")?;
-        }
-    }
-    Ok(bytes)
-}
-
-/// JSON lines of decoded events, then the summary line. `line` says whether an event is
-/// a frame and gives its JSON; anything with an "error" key counts as an error.
-fn emit_lines<E>(
-    bytes: &[u8],
-    events: Vec<E>,
-    line: impl Fn(E) -> (bool, serde_json::Value),
-) -> anyhow::Result<()> {
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
-    let (mut frames, mut errors) = (0u64, 0u64);
-    for ev in events {
-        let (frame, value) = line(ev);
-        frames += u64::from(frame);
-        errors += u64::from(value.get("error").is_some());
-        writeln!(out, "{value}")?;
-    }
-    writeln!(
-        out,
-        "{}",
-        serde_json::json!({"summary": {"frames": frames, "errors": errors, "bytes": bytes.len()}})
-    )?;
-    out.flush()?;
-    Ok(())
-}
-
-fn decode_liberty(bytes: &[u8], items: Option<&str>) -> anyhow::Result<()> {
-    let items = match items {
-        Some(text) => parse_item_list(text).map_err(|e| anyhow::anyhow!("--items {text:?}: {e}"))?,
-        None => DRIVER_ITEMS.to_vec(),
+    let (input, name): (Box<dyn Read>, String) = match args.file.as_ref() {
+        Some(p) if p.as_os_str() != "-" => (
+            Box::new(std::fs::File::open(p).with_context(|| format!("cannot read {}", p.display()))?),
+            p.display().to_string(),
+        ),
+        _ => (Box::new(std::io::stdin().lock()), "stdin".into()),
     };
-    let mut decoder = Decoder::new(items);
+    let mut codec: Box<dyn Codec> = match args.protocol {
+        Protocol::Liberty => {
+            let items = match args.items.as_deref() {
+                Some(text) => parse_item_list(text).map_err(|e| anyhow::anyhow!("--items {text:?}: {e}"))?,
+                None => DRIVER_ITEMS.to_vec(),
+            };
+            Box::new(LibertyDecoder::new(items))
+        }
+        Protocol::Glove5dt => Box::new(firmware_host::glove5dt::codec::Decoder::new()),
+        Protocol::Forceboard => {
+            let mut d = firmware_host::forceboard::codec::Decoder::new();
+            d.set_channels(args.channels);
+            Box::new(d)
+        }
+    };
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    let (mut frames, mut errors) = (0u64, 0u64);
-    let mut emit = |ev: Event, out: &mut dyn Write| -> anyhow::Result<()> {
-        let line = match ev {
-            Event::Record(r) => {
-                frames += 1;
-                serde_json::to_value(&r)?
+    match decode_stream(input, &name, codec.as_mut(), &mut out) {
+        // The reader went away (`decode … | head`): that is how such a pipe ends, not an error.
+        Err(e) if stdout_closed(&e) => Ok(()),
+        other => other,
+    }
+}
+
+fn stdout_closed(e: &anyhow::Error) -> bool {
+    e.downcast_ref::<std::io::Error>().is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+}
+
+/// One codec behind the byte-stream loop: push bytes, take events as JSON lines.
+trait Codec {
+    fn push(&mut self, bytes: &[u8]);
+    fn finish(&mut self);
+    /// The next event: whether it is a frame, and its JSON line (an "error" key counts as an error).
+    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>>;
+}
+
+impl Codec for LibertyDecoder {
+    fn push(&mut self, bytes: &[u8]) {
+        LibertyDecoder::push(self, bytes);
+    }
+    fn finish(&mut self) {
+        LibertyDecoder::finish(self);
+    }
+    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
+        Ok(match self.next_event() {
+            None => None,
+            Some(Event::Record(r)) => Some((true, serde_json::to_value(&r)?)),
+            Some(Event::StationMap { detected, active }) => {
+                Some((false, serde_json::json!({"station_map": {"detected": detected, "active": active}})))
             }
-            Event::StationMap { detected, active } => {
-                serde_json::json!({"station_map": {"detected": detected, "active": active}})
-            }
-            Event::WhoAmI(text) => serde_json::json!({"who_am_i": text}),
-            Event::Error(e) => {
-                errors += 1;
-                serde_json::json!({"error": e.to_string()})
-            }
-        };
-        writeln!(out, "{line}")?;
+            Some(Event::WhoAmI(text)) => Some((false, serde_json::json!({"who_am_i": text}))),
+            Some(Event::Error(e)) => Some((false, serde_json::json!({"error": e.to_string()}))),
+        })
+    }
+}
+
+impl Codec for firmware_host::glove5dt::codec::Decoder {
+    fn push(&mut self, bytes: &[u8]) {
+        firmware_host::glove5dt::codec::Decoder::push(self, bytes);
+    }
+    fn finish(&mut self) {
+        firmware_host::glove5dt::codec::Decoder::finish(self);
+    }
+    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
+        use firmware_host::glove5dt::codec::Event as G;
+        Ok(self.next_event().map(|ev| match ev {
+            G::Sample(s) => (true, serde_json::json!({"sample": s})),
+            G::Info(i) => (false, serde_json::json!({"info": i})),
+            G::Ack => (false, serde_json::json!({"ack": true})),
+            G::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
+        }))
+    }
+}
+
+impl Codec for firmware_host::forceboard::codec::Decoder {
+    fn push(&mut self, bytes: &[u8]) {
+        firmware_host::forceboard::codec::Decoder::push(self, bytes);
+    }
+    fn finish(&mut self) {
+        firmware_host::forceboard::codec::Decoder::finish(self);
+    }
+    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
+        use firmware_host::forceboard::codec::Event as F;
+        Ok(self.next_event().map(|ev| match ev {
+            F::Reading(r) => (true, serde_json::json!({"counts": r.counts})),
+            F::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
+        }))
+    }
+}
+
+/// Reads `input` in [`READ_CHUNK`] pieces through `codec`, printing one JSON line per event
+/// as it comes, then the summary line. Memory stays bounded whatever the input's size.
+fn decode_stream(
+    mut input: impl Read,
+    name: &str,
+    codec: &mut dyn Codec,
+    out: &mut impl Write,
+) -> anyhow::Result<()> {
+    let mut buf = vec![0u8; READ_CHUNK];
+    let (mut frames, mut errors, mut bytes) = (0u64, 0u64, 0u64);
+    let mut drain = |codec: &mut dyn Codec, out: &mut dyn Write| -> anyhow::Result<()> {
+        while let Some((frame, value)) = codec.next_line()? {
+            frames += u64::from(frame);
+            errors += u64::from(value.get("error").is_some());
+            writeln!(out, "{value}")?;
+        }
         Ok(())
     };
-    for chunk in bytes.chunks(4096) {
-        decoder.push(chunk);
-        while let Some(ev) = decoder.next_event() {
-            emit(ev, &mut out)?;
-        }
+    loop {
+        let n = match input.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(anyhow::Error::new(e).context(format!("cannot read {name}"))),
+        };
+        bytes += n as u64;
+        codec.push(&buf[..n]);
+        drain(codec, out)?;
     }
-    decoder.finish();
-    while let Some(ev) = decoder.next_event() {
-        emit(ev, &mut out)?;
-    }
+    codec.finish();
+    drain(codec, out)?;
     writeln!(
         out,
         "{}",
-        serde_json::json!({"summary": {"frames": frames, "errors": errors, "bytes": bytes.len()}})
+        serde_json::json!({"summary": {"frames": frames, "errors": errors, "bytes": bytes}})
     )?;
     out.flush()?;
     Ok(())
