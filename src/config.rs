@@ -358,10 +358,11 @@ impl Config {
             return Err(ConfigError::TooLarge { path: origin.into(), max: MAX_CONFIG_BYTES });
         }
         // TOML errors quote the offending line: each line of the message is cut to an excerpt.
-        let config: Config = toml::from_str(crate::input::strip_bom(text)).map_err(|e| ConfigError::Parse {
-            origin: origin.into(),
-            message: e.to_string().lines().map(crate::input::excerpt).collect::<Vec<_>>().join("\n"),
-        })?;
+        let config: Config =
+            toml::from_str(crate::input::strip_bom(text)).map_err(|e| ConfigError::Parse {
+                origin: origin.into(),
+                message: e.to_string().lines().map(crate::input::excerpt).collect::<Vec<_>>().join("\n"),
+            })?;
         config.validate(origin)?;
         Ok(config)
     }

@@ -81,10 +81,13 @@ mod tests {
     #[test]
     fn short_message_keeps_both_ends() {
         assert_eq!(short_message("invalid type: string \"a\""), "invalid type: string \"a\"");
-        let msg = format!("invalid type: string \"{}\", expected i64 at line 1 column 60012", "A".repeat(60_000));
+        let msg =
+            format!("invalid type: string \"{}\", expected i64 at line 1 column 60012", "A".repeat(60_000));
         let s = short_message(&msg);
         assert_eq!(s.chars().count(), 3 * EXCERPT_CHARS + 1);
-        assert!(s.starts_with("invalid type: string \"AAA") && s.ends_with("expected i64 at line 1 column 60012"));
+        assert!(
+            s.starts_with("invalid type: string \"AAA") && s.ends_with("expected i64 at line 1 column 60012")
+        );
     }
 
     #[test]

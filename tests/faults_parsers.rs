@@ -52,7 +52,10 @@ async fn calibration_runs_refuse_yaml_and_csv_bombs_with_422() {
     let csv = points_csv();
     // The valid pair is accepted (so the refusals below are about the bombs).
     let r = server
-        .post("/api/v1/calibrations", json!({"points_csv": csv, "stereo_yaml": IDEAL_STEREO, "dry_run": true}))
+        .post(
+            "/api/v1/calibrations",
+            json!({"points_csv": csv, "stereo_yaml": IDEAL_STEREO, "dry_run": true}),
+        )
         .send()
         .await
         .unwrap();
@@ -184,7 +187,14 @@ fn calibrate_cli_refuses_yaml_bombs_and_oversized_files() {
     std::fs::write(&big_points, "1,2,3,4,5,6,7\n".repeat(100_000)).unwrap();
     let out = common::graspdb(
         dir.path(),
-        &["calibrate", "tracker-camera", "--points", big_points.to_str().unwrap(), "--stereo", good.to_str().unwrap()],
+        &[
+            "calibrate",
+            "tracker-camera",
+            "--points",
+            big_points.to_str().unwrap(),
+            "--stereo",
+            good.to_str().unwrap(),
+        ],
     );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
@@ -199,7 +209,18 @@ fn import_trajectory_bounds_times_strips_a_bom_and_echoes_little() {
         std::fs::write(&p, text).unwrap();
         common::graspdb(
             dir.path(),
-            &["--json", "import", "trajectory", p.to_str().unwrap(), "--scenario", "csv", "--subject", "c01", "--object", "0.3,0,0"],
+            &[
+                "--json",
+                "import",
+                "trajectory",
+                p.to_str().unwrap(),
+                "--scenario",
+                "csv",
+                "--subject",
+                "c01",
+                "--object",
+                "0.3,0,0",
+            ],
         )
     };
     const H: &str = "t_s,index_x,index_y,index_z\n";
@@ -227,7 +248,8 @@ fn import_trajectory_bounds_times_strips_a_bom_and_echoes_little() {
 fn config_size_bomb_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("big.toml");
-    std::fs::write(&config, format!("[recorder]\nflush_interval_ms = 500\n# {}\n", "x".repeat(2 << 20))).unwrap();
+    std::fs::write(&config, format!("[recorder]\nflush_interval_ms = 500\n# {}\n", "x".repeat(2 << 20)))
+        .unwrap();
     let out = std::process::Command::new(common::bin())
         .args(["--config", config.to_str().unwrap(), "devices", "probe"])
         .output()

@@ -207,12 +207,8 @@ pub async fn submit(
         (true, true) | (false, false) => {
             return Err(ApiError::unprocessable("give exactly one of session_ids and query"))
         }
-        (true, false) => NewJob::ByIds(
-            serde_json::from_value(raw).map_err(invalid_job)?,
-        ),
-        (false, true) => NewJob::ByQuery(
-            serde_json::from_value(raw).map_err(invalid_job)?,
-        ),
+        (true, false) => NewJob::ByIds(serde_json::from_value(raw).map_err(invalid_job)?),
+        (false, true) => NewJob::ByQuery(serde_json::from_value(raw).map_err(invalid_job)?),
     };
     let (kind_name, params, ids, query) = match body {
         NewJob::ByIds(b) => (b.kind, b.params, Some(b.session_ids), None),

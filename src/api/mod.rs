@@ -282,9 +282,9 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
         if !v.is_object() {
             return Err(ApiError::unprocessable("the body must be a JSON object"));
         }
-        serde_json::from_value(v)
-            .map(Self)
-            .map_err(|e| ApiError::unprocessable(format!("invalid body: {}", crate::input::short_message(&e.to_string()))))
+        serde_json::from_value(v).map(Self).map_err(|e| {
+            ApiError::unprocessable(format!("invalid body: {}", crate::input::short_message(&e.to_string())))
+        })
     }
 }
 

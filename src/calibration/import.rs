@@ -22,7 +22,9 @@ pub enum ImportError {
     TooDeep { max: usize, line: usize },
     #[error("the YAML has more than {max} values (line {line}); camera files need far less")]
     TooManyNodes { max: usize, line: usize },
-    #[error("YAML alias `*` at line {line}: aliases are not accepted in camera files (OpenCV and ROS write none)")]
+    #[error(
+        "YAML alias `*` at line {line}: aliases are not accepted in camera files (OpenCV and ROS write none)"
+    )]
     Alias { line: usize },
     #[error("the YAML holds more than one document (line {line})")]
     SeveralDocuments { line: usize },
@@ -188,7 +190,9 @@ fn matrix(y: &Yaml, key: &str) -> Result<Matrix, ImportError> {
                 match &y[name] {
                     Yaml::Integer(i) if *i >= 0 => Ok(*i as usize),
                     Yaml::BadValue => Err(bad(format!("matrix has no `{name}`"))),
-                    other => Err(bad(format!("`{name}` must be a non-negative integer, got {}", shown(other)))),
+                    other => {
+                        Err(bad(format!("`{name}` must be a non-negative integer, got {}", shown(other))))
+                    }
                 }
             };
             (dim("rows")?, dim("cols")?, data)

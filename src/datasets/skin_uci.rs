@@ -22,7 +22,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<LabelledPixel>, DatasetError
         }
         let mut v = [0u8; 3];
         for k in 0..3 {
-            v[k] = f[k].parse().map_err(|_| bad(format!("bad channel value {:?}", crate::input::excerpt(f[k]))))?;
+            v[k] = f[k]
+                .parse()
+                .map_err(|_| bad(format!("bad channel value {:?}", crate::input::excerpt(f[k]))))?;
         }
         let skin = match f[3] {
             "1" => true,

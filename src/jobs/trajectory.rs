@@ -27,13 +27,12 @@ struct Params {
 }
 
 fn parse(params: &Value) -> Result<Params, String> {
-    let p: Params = serde_json::from_value(params.clone())
-        .map_err(|e| {
-            format!(
-                "trajectory parameters: {} (expected {{\"model\": ID, \"threshold\"?: p}})",
-                crate::input::short_message(&e.to_string())
-            )
-        })?;
+    let p: Params = serde_json::from_value(params.clone()).map_err(|e| {
+        format!(
+            "trajectory parameters: {} (expected {{\"model\": ID, \"threshold\"?: p}})",
+            crate::input::short_message(&e.to_string())
+        )
+    })?;
     if let Some(t) = p.threshold {
         if !(t.is_finite() && t > 0.0 && t <= 1.0) {
             return Err("trajectory parameters: threshold must be in (0, 1]".into());

@@ -647,7 +647,8 @@ mod tests {
         assert_eq!((samples, errors.len()), (n, 0), "first errors {errors:?}");
         assert!(matches!(ev[0], Event::Info(GloveInfo { right_hand: true, .. })));
         let k = ((n - 1) % 251) as u8;
-        let last = GloveSample { fingers: [k, k / 2, 255 - k, 7, 200], pitch: 128, roll: ((n - 1) % 7) as u8 };
+        let last =
+            GloveSample { fingers: [k, k / 2, 255 - k, 7, 200], pitch: 128, roll: ((n - 1) % 7) as u8 };
         assert_eq!(ev.last(), Some(&Event::Sample(last)));
     }
 
