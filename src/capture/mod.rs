@@ -12,6 +12,7 @@ pub mod force;
 pub mod gaps;
 pub mod glove;
 pub mod liberty;
+pub mod limits;
 pub mod serial;
 pub mod streams;
 pub mod supervisor;
@@ -84,6 +85,9 @@ pub struct SessionReport {
     pub sha256: String,
     pub streams: Vec<StreamStats>,
     pub error: Option<String>,
+    /// The writer's error when it failed (a full disk, a file-size limit): the session then
+    /// ended early, `interrupted` (recovered) or `failed` (kept as written).
+    pub writer_error: Option<String>,
     /// CPU seconds of this process's threads up to the stop: the recorder's own (device
     /// threads, writer, main) and everything else (emulators on this machine).
     pub cpu: cpu::CpuSplit,
@@ -114,6 +118,8 @@ pub struct ActiveSession {
     checkpointer: Option<writer::Checkpointer>,
     live: Arc<Mutex<Vec<StreamStats>>>,
     final_metadata: SharedMetadata,
+    /// The writer's error, as soon as it failed.
+    failure: writer::WriterFailure,
 }
 
 /// Opens the devices and starts recording.
@@ -126,7 +132,7 @@ pub fn start(
         return Err(CaptureError::NoDevices);
     }
     // Devices first: a device that fails to open leaves no session behind.
-    let catalog = Catalog::open(&data_dir.catalog())?;
+    let mut catalog = Catalog::open(&data_dir.catalog())?;
     let known_subject = match catalog.subject_by_code(&request.subject) {
         Ok(s) => Some(s.id),
         Err(CatalogError::NotFound { .. }) => None,
@@ -188,41 +194,55 @@ pub fn start(
         std::fs::create_dir_all(parent)
             .map_err(|source| CaptureError::Create { path: parent.to_path_buf(), source })?;
     }
+    limits::ignore_file_size_signal();
     let file = create_locked(&mcap_path)?;
     let sync_handle =
         file.try_clone().map_err(|source| CaptureError::Create { path: mcap_path.clone(), source })?;
-
-    catalog.create_session(&NewSession {
-        id: &id,
-        scenario_id: scenario.id,
-        subject_id: subject.id,
-        labels: &request.labels,
-        started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
-        mcap_path: &rel_path.to_string_lossy(),
-    })?;
-    for dev in &opened {
-        let device_id = catalog.upsert_device(&dev.name, dev.kind, &dev.model, &dev.serial, &dev.info)?;
-        catalog.add_session_device(&id, device_id, &dev.info)?;
-    }
-    catalog.link_session_calibrations(&id, &setup.calibrations.iter().map(|c| c.id).collect::<Vec<_>>())?;
-
+    // The file's header first, then the rows: a start refused for want of space (or any
+    // other reason) leaves neither an empty file nor a row behind.
     let (writer, channel_ids) = match writer::open_mcap(&mcap_path, file, &specs, &metadata) {
         Ok(w) => w,
         Err(e) => {
-            catalog.fail_session(&id, catalog_now(&clock), &e.to_string())?;
+            remove_unstarted(&mcap_path);
             return Err(e.into());
         }
     };
+    let rows = (|| -> Result<(), CatalogError> {
+        catalog.create_session(&NewSession {
+            id: &id,
+            scenario_id: scenario.id,
+            subject_id: subject.id,
+            labels: &request.labels,
+            started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
+            mcap_path: &rel_path.to_string_lossy(),
+        })?;
+        for dev in &opened {
+            let device_id = catalog.upsert_device(&dev.name, dev.kind, &dev.model, &dev.serial, &dev.info)?;
+            catalog.add_session_device(&id, device_id, &dev.info)?;
+        }
+        catalog.link_session_calibrations(&id, &setup.calibrations.iter().map(|c| c.id).collect::<Vec<_>>())
+    })();
+    if let Err(e) = rows {
+        drop(writer);
+        remove_unstarted(&mcap_path);
+        if let Err(de) = catalog.delete_session(&id) {
+            if !matches!(de, CatalogError::NotFound { .. }) {
+                tracing::error!(session = %id, "a refused start left its catalog row: {de}");
+            }
+        }
+        return Err(e.into());
+    }
     let specs = Arc::new(specs);
     let counters: Arc<Vec<StreamCounters>> =
         Arc::new(specs.iter().map(|_| StreamCounters::default()).collect());
     let live = Arc::new(Mutex::new(Vec::new()));
     let final_metadata = Arc::new(Mutex::new(Vec::new()));
     let (tx, rx) = crossbeam_channel::bounded(config.recorder.queue_capacity);
+    let failure = writer::WriterFailure::default();
     let session_writer = SessionWriter {
         path: mcap_path.clone(),
         session_id: id.clone(),
-        writer,
+        writer: Some(writer),
         sync_handle,
         channel_ids,
         streams: specs.clone(),
@@ -233,6 +253,7 @@ pub fn start(
             checkpoint_interval: Duration::from_millis(config.recorder.checkpoint_interval_ms),
         },
         final_metadata: final_metadata.clone(),
+        failure: failure.clone(),
     };
     let checkpointer = writer::Checkpointer::spawn(
         Catalog::open(&data_dir.catalog())?,
@@ -286,6 +307,7 @@ pub fn start(
         checkpointer: Some(checkpointer),
         live,
         final_metadata,
+        failure,
     })
 }
 
@@ -489,8 +511,11 @@ fn create_locked(path: &Path) -> Result<File, CaptureError> {
     Ok(file)
 }
 
-fn catalog_now(clock: &SessionClock) -> i64 {
-    i64::try_from(clock.now_ns()).unwrap_or(i64::MAX)
+/// Removes the file of a start that was refused before anything was recorded.
+fn remove_unstarted(path: &Path) {
+    if let Err(e) = std::fs::remove_file(path) {
+        tracing::error!("a refused start left {}: {e}", path.display());
+    }
 }
 
 fn session_metadata(id: &str, req: &SessionRequest, started_ns: u64) -> BTreeMap<String, String> {
@@ -564,6 +589,11 @@ impl ActiveSession {
         self.writer.as_ref().is_none_or(|w| w.is_finished())
     }
 
+    /// The writer's error, from the moment it failed (the session is then stopping).
+    pub fn writer_error(&self) -> Option<String> {
+        self.failure.get()
+    }
+
     /// The fault-injection handle of an emulated device (unplug, stall, garbage, ...).
     pub fn emulator_faults(&self, device: &str) -> Option<firmware_host::emu::FaultHandle> {
         self.devices.iter().find(|d| d.name == device).and_then(|d| d.faults.clone())
@@ -608,31 +638,14 @@ impl ActiveSession {
         }
         let stopped_ns = self.clock.now_ns();
         let mut catalog = Catalog::open(&self.data_dir.catalog())?;
-        catalog.add_session_events(&self.id, &events)?;
         if let Some(e) = report.error {
-            // The file is intact up to its last flush: recover it like a crashed session.
-            tracing::error!(session = %self.id, "writer failed, recovering the file: {e}");
-            let recovered =
-                archive::recover_session(&self.data_dir, &mut catalog, &self.id, Some(&e.to_string()));
-            let session = catalog.session(&self.id)?;
-            let streams = catalog.session_streams(&self.id)?;
-            if let Err(re) = recovered {
-                tracing::error!(session = %self.id, "recovery failed, retried at next start: {re}");
+            // Gap events are worth keeping, but not at the price of the session's final state.
+            if let Err(ce) = catalog.add_session_events(&self.id, &events) {
+                tracing::error!(session = %self.id, "{} gap events not stored: {ce}", events.len());
             }
-            return Ok(SessionReport {
-                session: self.id.clone(),
-                state: session.state,
-                file: self.mcap_path.clone(),
-                started_ns: self.started_ns,
-                stopped_ns,
-                duration_secs: (stopped_ns.saturating_sub(self.started_ns)) as f64 / 1e9,
-                bytes: u64::try_from(session.bytes).unwrap_or(0),
-                sha256: session.sha256.unwrap_or_default(),
-                streams,
-                error: Some(e.to_string()),
-                cpu,
-            });
+            return self.finish_after_writer_failure(&mut catalog, &e, report.streams, stopped_ns, cpu);
         }
+        catalog.add_session_events(&self.id, &events)?;
         let sha256 = archive::sha256_file(&self.mcap_path)
             .map_err(|source| CaptureError::Create { path: self.mcap_path.clone(), source })?;
         let error = (!device_errors.is_empty()).then(|| device_errors.join("; "));
@@ -657,9 +670,152 @@ impl ActiveSession {
             sha256,
             streams: report.streams,
             error,
+            writer_error: None,
             cpu,
         })
     }
+}
+
+impl ActiveSession {
+    /// Ends a session whose writer failed: recovers (indexes) the file up to its last flush
+    /// when there is room for the copy (`interrupted`); otherwise keeps the file as written
+    /// and counts what it holds (`failed`). Either way the row leaves `recording` and says why.
+    fn finish_after_writer_failure(
+        &self,
+        catalog: &mut Catalog,
+        error: &writer::WriterError,
+        writer_streams: Vec<StreamStats>,
+        stopped_ns: u64,
+        cpu: cpu::CpuSplit,
+    ) -> Result<SessionReport, CaptureError> {
+        let cause = format!("the writer failed, so the recording was stopped: {error}");
+        let len = std::fs::metadata(&self.mcap_path).map(|m| m.len()).unwrap_or(0);
+        let dir = self.mcap_path.parent().unwrap_or(self.data_dir.root());
+        let recovered = limits::room_for_copy(dir, len).and_then(|()| {
+            let note = format!("{cause}; recovered up to the last flush");
+            archive::recover_session(&self.data_dir, catalog, &self.id, Some(&note))
+                .map_err(|e| e.to_string())
+        });
+        let writer_error = error.to_string();
+        let report = |state, bytes, sha256, streams, text| SessionReport {
+            session: self.id.clone(),
+            state,
+            file: self.mcap_path.clone(),
+            started_ns: self.started_ns,
+            stopped_ns,
+            duration_secs: (stopped_ns.saturating_sub(self.started_ns)) as f64 / 1e9,
+            bytes,
+            sha256,
+            streams,
+            error: Some(text),
+            writer_error: Some(writer_error.clone()),
+            cpu,
+        };
+        let why = match recovered {
+            Ok(_) => {
+                let session = catalog.session(&self.id)?;
+                let streams = catalog.session_streams(&self.id)?;
+                let text = session.error.clone().unwrap_or_else(|| cause.clone());
+                return Ok(report(
+                    session.state,
+                    u64::try_from(session.bytes).unwrap_or(0),
+                    session.sha256.unwrap_or_default(),
+                    streams,
+                    text,
+                ));
+            }
+            Err(why) => why,
+        };
+        // The writer cut the file back to its last flush: a clean MCAP prefix without an
+        // index, which streaming readers read whole. Count what it holds.
+        let scanned = archive::scan(&self.mcap_path).unwrap_or_default();
+        let streams = readable_streams(&scanned, writer_streams);
+        let messages: u64 = streams.iter().map(|s| s.messages).sum();
+        let last_ns = streams.iter().filter_map(|s| s.last_log_ns).max().unwrap_or(self.started_ns);
+        let text = format!(
+            "{cause}{NOT_INDEXED}{why}): the file is kept as written, {messages} messages \
+             (the first {:.1} s) readable by a streaming MCAP reader; the next start of graspdb \
+             (or `graspdb sessions recover`) indexes it once there is room",
+            last_ns.saturating_sub(self.started_ns) as f64 / 1e9
+        );
+        let sha256 = archive::sha256_file(&self.mcap_path)
+            .map_err(|source| CaptureError::Create { path: self.mcap_path.clone(), source })?;
+        catalog.finish_session(
+            &self.id,
+            SessionState::Failed,
+            i64::try_from(stopped_ns).unwrap_or(i64::MAX),
+            len,
+            &sha256,
+            &streams,
+            Some(&text),
+        )?;
+        catalog.mark_kept_as_written(&self.id)?;
+        tracing::error!(session = %self.id, "{text}");
+        Ok(report(SessionState::Failed, len, sha256, streams, text))
+    }
+}
+
+/// Where the cause ends in the error of a session kept as written.
+const NOT_INDEXED: &str = "; not indexed (";
+
+/// Indexes the files of sessions kept as written after a writer failure (see
+/// [`ActiveSession::stop`]) now that there is room: each becomes `interrupted`, its error
+/// keeping the cause. Sessions still without room are reported as skipped.
+pub fn index_kept_files(data_dir: &DataDir, catalog: &mut Catalog) -> Vec<archive::RecoveryReport> {
+    let kept = match catalog.sessions_kept_as_written() {
+        Ok(k) => k,
+        Err(e) => {
+            tracing::error!("cannot list the sessions kept as written: {e}");
+            return Vec::new();
+        }
+    };
+    let mut reports = Vec::new();
+    for (id, error) in kept {
+        let path = match catalog.session(&id) {
+            Ok(s) => data_dir.resolve(&s.mcap_path),
+            Err(e) => {
+                tracing::error!(session = %id, "{e}");
+                continue;
+            }
+        };
+        let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        let dir = path.parent().unwrap_or(data_dir.root());
+        let cause = error.as_deref().and_then(|e| e.split(NOT_INDEXED).next()).unwrap_or("the writer failed");
+        let note = format!("{cause}; indexed at a later start");
+        let result = limits::room_for_copy(dir, len).and_then(|()| {
+            archive::recover_session(data_dir, catalog, &id, Some(&note)).map_err(|e| e.to_string())
+        });
+        match result {
+            Ok(r) => reports.push(r),
+            Err(why) => reports.push(archive::RecoveryReport {
+                session: id.clone(),
+                file: path.clone(),
+                messages: 0,
+                original_bytes: len,
+                recovered_bytes: 0,
+                damage: None,
+                skipped: Some(format!("kept as written, not indexed yet: {why}")),
+            }),
+        }
+    }
+    reports
+}
+
+/// Per stream, what the file holds (scanned) with the recorder's drops, errors and gaps.
+fn readable_streams(scanned: &archive::FileSummary, recorded: Vec<StreamStats>) -> Vec<StreamStats> {
+    recorded
+        .into_iter()
+        .map(|s| match scanned.channels.iter().find(|c| c.topic == s.topic) {
+            Some(c) => StreamStats {
+                messages: c.messages,
+                bytes: c.bytes,
+                first_log_ns: c.first_log_ns,
+                last_log_ns: c.last_log_ns,
+                ..s
+            },
+            None => StreamStats { messages: 0, bytes: 0, first_log_ns: None, last_log_ns: None, ..s },
+        })
+        .collect()
 }
 
 impl Drop for ActiveSession {

@@ -10,7 +10,7 @@
 //! Every method blocks (device I/O, joins, SQLite); async callers use `spawn_blocking`.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -93,6 +93,8 @@ pub struct LiveStatus {
     /// Seconds left of the requested duration, if one was given.
     pub remaining_secs: Option<f64>,
     pub streams: Vec<StreamLive>,
+    /// The writer's error once it failed: the session is being stopped and finalised.
+    pub error: Option<String>,
 }
 
 /// A session that has started.
@@ -112,6 +114,8 @@ pub struct Supervisor {
     watchdog: Mutex<Option<JoinHandle<()>>>,
     /// Reports of sessions the watchdog ended, for the API to show what happened.
     ended: Mutex<VecDeque<(String, Result<SessionReport, String>)>>,
+    /// Sessions whose writer failed (a full disk, a file-size limit) since this start.
+    writer_failures: AtomicU64,
 }
 
 impl Supervisor {
@@ -124,6 +128,7 @@ impl Supervisor {
             shutting_down: AtomicBool::new(false),
             watchdog: Mutex::new(None),
             ended: Mutex::new(VecDeque::new()),
+            writer_failures: AtomicU64::new(0),
         });
         let weak = Arc::downgrade(&sup);
         let handle = std::thread::Builder::new()
@@ -238,6 +243,9 @@ impl Supervisor {
             .ok_or_else(|| SupervisorError::NotRecording(id.to_string()))?;
         let session =
             lock(&running.session).take().ok_or_else(|| SupervisorError::Stopping(id.to_string()))?;
+        if session.writer_error().is_some() {
+            self.writer_failures.fetch_add(1, Ordering::Relaxed);
+        }
         let report = session.stop();
         let mut inner = lock(&self.inner);
         inner.sessions.remove(id);
@@ -298,6 +306,11 @@ impl Supervisor {
         }
     }
 
+    /// How many sessions' writers failed since this supervisor started.
+    pub fn writer_failures(&self) -> u64 {
+        self.writer_failures.load(Ordering::Relaxed)
+    }
+
     /// Sessions the watchdog ended since the last call (duration reached, writer or devices gone).
     pub fn take_ended(&self) -> Vec<(String, Result<SessionReport, String>)> {
         lock(&self.ended).drain(..).collect()
@@ -346,7 +359,8 @@ fn release(inner: &mut Inner, devices: &[String], owned: impl Fn(&Slot) -> bool)
 }
 
 fn live_status(running: &Running) -> LiveStatus {
-    let current = lock(&running.session).as_ref().map(ActiveSession::live).unwrap_or_default();
+    let (current, error) =
+        lock(&running.session).as_ref().map(|s| (s.live(), s.writer_error())).unwrap_or_default();
     let history = lock(&running.history);
     let streams = current
         .iter()
@@ -381,6 +395,7 @@ fn live_status(running: &Running) -> LiveStatus {
         elapsed_secs: running.started.elapsed().as_secs_f64(),
         remaining_secs: running.deadline.map(|d| d.saturating_duration_since(Instant::now()).as_secs_f64()),
         streams,
+        error,
     }
 }
 
@@ -403,10 +418,11 @@ fn watchdog(sup: Weak<Supervisor>) {
                 let guard = lock(&running.session);
                 match guard.as_ref() {
                     None => (false, ""),
+                    // The writer logged its error; end the session now, whatever its duration.
+                    Some(s) if s.writer_ended() => (true, "the writer stopped early"),
                     Some(_) if running.deadline.is_some_and(|d| Instant::now() >= d) => {
                         (true, "duration reached")
                     }
-                    Some(s) if s.writer_ended() => (true, "the writer stopped early"),
                     Some(s) if s.devices_ended() => (true, "every device stopped"),
                     Some(s) => {
                         if snapshot_due {

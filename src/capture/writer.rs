@@ -5,6 +5,12 @@
 //! connection for seconds (a long job, a backup, a `sqlite3` shell left in a transaction), and
 //! a writer waiting for it would let the device queue overflow and drop samples. The writer
 //! publishes its counts under a mutex; the checkpointer writes them, and may wait.
+//!
+//! A write, flush or sync error (a full disk, a file-size limit) ends the writer at once:
+//! it publishes the error in [`WriterFailure`], writes nothing more, cuts the file back to
+//! the end of its last durable flush (so it stays a clean, readable MCAP prefix, and the
+//! space of the half-written chunk is free again for the catalog) and returns. The recorder
+//! sees the thread end, stops the devices and finalises the session.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -25,10 +31,23 @@ use crate::encoding::{CdrWriter, RawBytes, MESSAGE_ENCODING};
 /// Errors of the writer boundary.
 #[derive(Debug, thiserror::Error)]
 pub enum WriterError {
-    #[error("MCAP write to {path} failed: {source}")]
+    #[error("MCAP write to {path} failed: {}", with_causes(.source))]
     Mcap { path: PathBuf, source: mcap::McapError },
     #[error("I/O on {path} failed: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+}
+
+/// An error with the errors under it ("I/O error from writing: No space left on device"):
+/// what the operator needs is usually the innermost one.
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
 }
 
 /// What the writer hands back when the session ends.
@@ -36,8 +55,26 @@ pub enum WriterError {
 pub struct WriterReport {
     pub streams: Vec<StreamStats>,
     pub bytes: u64,
-    /// The first write error; the file is intact up to the last flush before it.
+    /// The first write error; the file is intact up to the last flush before it (and was
+    /// cut back to that length).
     pub error: Option<WriterError>,
+}
+
+/// The writer's first error, shared with the recorder and the live views as soon as it
+/// happens (the thread ends right after).
+#[derive(Debug, Clone, Default)]
+pub struct WriterFailure(Arc<std::sync::OnceLock<String>>);
+
+impl WriterFailure {
+    /// Records the error text; the first one wins.
+    pub fn set(&self, error: &WriterError) {
+        let _ = self.0.set(error.to_string());
+    }
+
+    /// The error text, once the writer has failed.
+    pub fn get(&self) -> Option<String> {
+        self.0.get().cloned()
+    }
 }
 
 /// Timing of the writer.
@@ -89,7 +126,8 @@ pub fn open_mcap(
 pub struct SessionWriter {
     pub path: PathBuf,
     pub session_id: String,
-    pub writer: McapFile,
+    /// None once the writer failed (dropped without finishing: nothing more is written).
+    pub writer: Option<McapFile>,
     /// A second handle on the file for `sync_data` (shares the lock and the description).
     pub sync_handle: File,
     pub channel_ids: Vec<u16>,
@@ -99,6 +137,8 @@ pub struct SessionWriter {
     pub timing: WriterTiming,
     /// Metadata written at finish (e.g. final clock models), by the supervisor.
     pub final_metadata: SharedMetadata,
+    /// Set at the first write error.
+    pub failure: WriterFailure,
 }
 
 struct Tally {
@@ -124,6 +164,8 @@ impl SessionWriter {
         };
         let mut cdr = CdrWriter::with_capacity(4096);
         let mut error: Option<WriterError> = None;
+        // The file length after the last flush that reached the disk: a clean MCAP prefix.
+        let mut durable_len = self.sync_handle.metadata().map(|m| m.len()).unwrap_or(0);
         let mut last_flush = Instant::now();
         let mut last_publish = Instant::now();
         loop {
@@ -133,20 +175,18 @@ impl SessionWriter {
                 Err(RecvTimeoutError::Disconnected) => break,
             };
             if let Some(sample) = sample {
-                if error.is_none() {
-                    if let Err(e) = self.write(&mut tally, &mut cdr, &sample) {
-                        tracing::error!(session = %self.session_id, "{e}; no further samples are written");
-                        error = Some(e);
-                    }
-                } else if let Some(c) = self.counters.get(sample.stream) {
-                    // A failed sink writes nothing more; what arrives is lost and counted.
-                    c.drops.fetch_add(1, Ordering::Relaxed);
+                if let Err(e) = self.write(&mut tally, &mut cdr, &sample) {
+                    error = Some(e);
+                    break;
                 }
             }
-            if error.is_none() && last_flush.elapsed() >= self.timing.flush_interval {
-                if let Err(e) = self.flush() {
-                    tracing::error!(session = %self.session_id, "{e}; no further samples are written");
-                    error = Some(e);
+            if last_flush.elapsed() >= self.timing.flush_interval {
+                match self.flush() {
+                    Ok(()) => durable_len = self.sync_handle.metadata().map_or(durable_len, |m| m.len()),
+                    Err(e) => {
+                        error = Some(e);
+                        break;
+                    }
                 }
                 last_flush = Instant::now();
             }
@@ -158,9 +198,43 @@ impl SessionWriter {
         if error.is_none() {
             error = self.finish().err();
         }
+        // A failed finish (no room for the summary) also leaves a clean prefix behind.
+        if let Some(e) = &error {
+            self.fail(e, durable_len);
+            // What is still queued is lost, and counted; later sends find the writer gone
+            // and end their device threads.
+            for s in rx.try_iter() {
+                self.count_drop(&s);
+            }
+        }
+        drop(rx);
         self.publish_live(&tally);
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         WriterReport { streams: self.merged(&tally), bytes, error }
+    }
+
+    /// Ends the writer after `error`: publishes it, drops the MCAP writer without writing
+    /// anything more, and cuts the file back to `durable_len` (the end of the last flush).
+    fn fail(&mut self, error: &WriterError, durable_len: u64) {
+        self.failure.set(error);
+        tracing::error!(
+            session = %self.session_id,
+            "{error}; the recording stops here, the file is kept up to its last flush ({durable_len} bytes)"
+        );
+        if let Some(writer) = self.writer.take() {
+            // `into_inner` skips the summary; `into_parts` drops the buffered bytes unwritten.
+            let (file, _unwritten) = writer.into_inner().into_parts();
+            drop(file);
+        }
+        if let Err(e) = self.sync_handle.set_len(durable_len).and_then(|()| self.sync_handle.sync_all()) {
+            tracing::error!(session = %self.session_id, "cannot cut {} back to {durable_len} bytes: {e}", self.path.display());
+        }
+    }
+
+    fn count_drop(&self, sample: &Sample) {
+        if let Some(c) = self.counters.get(sample.stream) {
+            c.drops.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     fn write(&mut self, tally: &mut Tally, cdr: &mut CdrWriter, sample: &Sample) -> Result<(), WriterError> {
@@ -189,7 +263,7 @@ impl SessionWriter {
             log_time: sample.log_time_ns,
             publish_time: sample.publish_time_ns,
         };
-        self.writer
+        self.mcap()?
             .write_to_known_channel(&header, cdr.as_bytes())
             .map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
         let st = &mut tally.stats[sample.stream];
@@ -205,19 +279,26 @@ impl SessionWriter {
 
     /// Ends the current chunk, writes it out and makes it durable.
     fn flush(&mut self) -> Result<(), WriterError> {
-        self.writer.flush().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        self.mcap()?.flush().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
         self.sync_handle.sync_data().map_err(|source| WriterError::Io { path: self.path.clone(), source })
     }
 
     fn finish(&mut self) -> Result<(), WriterError> {
         let metadata = self.final_metadata.lock().map(|m| m.clone()).unwrap_or_default();
         for (name, entries) in metadata {
-            self.writer
+            self.mcap()?
                 .write_metadata(&mcap::records::Metadata { name, metadata: entries })
                 .map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
         }
-        self.writer.finish().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        self.mcap()?.finish().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
         self.sync_handle.sync_all().map_err(|source| WriterError::Io { path: self.path.clone(), source })
+    }
+
+    fn mcap(&mut self) -> Result<&mut McapFile, WriterError> {
+        self.writer.as_mut().ok_or_else(|| WriterError::Mcap {
+            path: self.path.clone(),
+            source: mcap::McapError::AttemptedWriteAfterFailure,
+        })
     }
 
     fn merged(&self, tally: &Tally) -> Vec<StreamStats> {

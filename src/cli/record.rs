@@ -72,7 +72,7 @@ pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow
             break;
         }
         if session.writer_ended() {
-            tracing::error!("the writer stopped early; finishing the session");
+            // The writer has logged its error; the session ends now, not at --duration.
             break;
         }
         if session.devices_ended() {
@@ -107,7 +107,26 @@ pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow
             100.0 * report.cpu.emulator_secs / secs
         ));
         s
-    })
+    })?;
+    if let Some(e) = &report.writer_error {
+        // Printed above (state and error, text or JSON); the exit code says it too.
+        return Err(RecordFailed {
+            session: report.session.clone(),
+            state: report.state.as_str(),
+            error: e.clone(),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// A session that ended early because its file could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("session {session} ended {state}: {error}")]
+pub struct RecordFailed {
+    pub session: String,
+    pub state: &'static str,
+    pub error: String,
 }
 
 fn progress_bar(out: &Output, duration: Option<Duration>) -> Option<indicatif::ProgressBar> {

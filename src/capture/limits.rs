@@ -1,0 +1,64 @@
+//! What the file system lets the recorder write: the file-size limit signal, free space and
+//! the file-size limit, so a full disk or `ulimit -f` ends a session with a message.
+//!
+//! This is the one capture module with `unsafe` (a signal disposition; see the note).
+
+use std::path::Path;
+
+/// Makes a file-size limit (`ulimit -f`, RLIMIT_FSIZE) an error instead of a kill: with
+/// SIGXFSZ ignored, a write past the limit fails with EFBIG, the writer stops like on a
+/// full disk, and the session ends with that message instead of a silent exit 153.
+pub fn ignore_file_size_signal() {
+    use nix::sys::signal::{signal, SigHandler, Signal};
+    // SAFETY: SIG_IGN installs no handler code, so nothing runs in signal context; the call
+    // only changes the process's disposition of SIGXFSZ, which nothing else in graspdb uses.
+    #[allow(unsafe_code)]
+    let result = unsafe { signal(Signal::SIGXFSZ, SigHandler::SigIgn) };
+    if let Err(e) = result {
+        tracing::warn!("cannot ignore SIGXFSZ (a file-size limit would end the process): {e}");
+    }
+}
+
+/// Bytes an unprivileged process may still write on the file system holding `path`.
+pub fn free_bytes(path: &Path) -> Option<u64> {
+    let st = nix::sys::statvfs::statvfs(path).ok()?;
+    Some(u64::from(st.blocks_available()).saturating_mul(u64::from(st.fragment_size())))
+}
+
+/// The largest file this process may write (RLIMIT_FSIZE), when limited.
+pub fn file_size_limit() -> Option<u64> {
+    use nix::sys::resource::{getrlimit, Resource, RLIM_INFINITY};
+    let (soft, _hard) = getrlimit(Resource::RLIMIT_FSIZE).ok()?;
+    (soft != RLIM_INFINITY).then_some(soft)
+}
+
+/// Whether a copy of `len` bytes (recovery's indexed rewrite of a session file) fits: in the
+/// free space of `dir` and under the file-size limit, with room to spare for the catalog.
+pub fn room_for_copy(dir: &Path, len: u64) -> Result<(), String> {
+    let needed = len.saturating_add(len / 8).saturating_add(4 << 20);
+    if let Some(limit) = file_size_limit() {
+        if needed > limit {
+            return Err(format!("a copy of {len} bytes would pass the file-size limit of {limit} bytes"));
+        }
+    }
+    match free_bytes(dir) {
+        Some(free) if free < needed => {
+            Err(format!("{free} bytes free on the disk, a copy of {len} bytes needs about {needed}"))
+        }
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn free_space_of_a_real_directory_is_known_and_a_huge_copy_does_not_fit() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(free_bytes(dir.path()).is_some());
+        let err = room_for_copy(dir.path(), u64::MAX / 2).unwrap_err();
+        assert!(err.contains("bytes"), "{err}");
+        assert!(room_for_copy(dir.path(), 0).is_ok() || free_bytes(dir.path()).unwrap() < (4 << 20));
+    }
+}
