@@ -34,6 +34,7 @@ const MIGRATIONS: &[(&str, &str)] = &[
     ("0002_session_events", include_str!("../../migrations/0002_session_events.sql")),
     ("0003_scenario_models", include_str!("../../migrations/0003_scenario_models.sql")),
     ("0004_derived_files", include_str!("../../migrations/0004_derived_files.sql")),
+    ("0005_sessions_kept_as_written", include_str!("../../migrations/0005_sessions_kept_as_written.sql")),
 ];
 
 /// Errors of the catalog boundary.

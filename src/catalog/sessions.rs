@@ -220,7 +220,8 @@ impl Catalog {
     ) -> Result<()> {
         let tx = self.conn.transaction()?;
         let n = tx.execute(
-            "UPDATE sessions SET state = ?2, stopped_ns = ?3, bytes = ?4, sha256 = ?5, error = ?6
+            "UPDATE sessions SET state = ?2, stopped_ns = ?3, bytes = ?4, sha256 = ?5, error = ?6,
+                    kept_as_written = 0
              WHERE id = ?1",
             params![session_id, state.as_str(), stopped_ns, to_i64(bytes), sha256, error],
         )?;
@@ -231,6 +232,21 @@ impl Catalog {
         upsert_streams(&tx, session_id, streams)?;
         tx.commit()?;
         Ok(())
+    }
+
+    /// Flags a finished session's file as kept as written (a clean prefix without an index,
+    /// after its writer failed with no room to index it); recovery indexes it later.
+    pub fn mark_kept_as_written(&self, session_id: &str) -> Result<()> {
+        self.conn.execute("UPDATE sessions SET kept_as_written = 1 WHERE id = ?1", [session_id])?;
+        Ok(())
+    }
+
+    /// Sessions whose file is kept as written, waiting to be indexed: (id, error text).
+    pub fn sessions_kept_as_written(&self) -> Result<Vec<(String, Option<String>)>> {
+        let mut stmt =
+            self.conn.prepare("SELECT id, error FROM sessions WHERE kept_as_written = 1 ORDER BY id")?;
+        let rows = stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?;
+        Ok(rows.collect::<Result<Vec<_>, _>>()?)
     }
 
     /// Marks a session failed without touching its file (nothing could be recovered).

@@ -139,7 +139,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 fn open_data_dir(cli: &Cli) -> anyhow::Result<DataDir> {
     let data = DataDir::create(&cli.data_dir).context("data directory")?;
     let mut catalog = Catalog::open(&data.catalog())?;
-    let recovered = archive::recover_all(&data, &mut catalog)?;
+    let mut recovered = archive::recover_all(&data, &mut catalog)?;
+    recovered.extend(crate::capture::index_kept_files(&data, &mut catalog));
     for r in recovered {
         match &r.skipped {
             None => eprintln!(

@@ -62,7 +62,8 @@ pub fn run(cmd: &SessionsCommand, data: &DataDir, out: &Output) -> anyhow::Resul
         SessionsCommand::Recover => {
             // Opening the data directory already recovered what could be; run once more
             // so the command reports on its own what it did.
-            let reports = archive::recover_all(data, &mut catalog)?;
+            let mut reports = archive::recover_all(data, &mut catalog)?;
+            reports.extend(crate::capture::index_kept_files(data, &mut catalog));
             out.emit(&reports, || {
                 if reports.is_empty() {
                     return "no unfinished sessions\n".to_string();
