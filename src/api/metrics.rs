@@ -31,6 +31,8 @@ pub async fn metrics(State(state): State<AppState>) -> Result<impl IntoResponse,
         let _ = writeln!(text, "graspdb_sessions{{state=\"{}\"}} {n}", st.as_str());
     }
     let _ = writeln!(text, "# HELP graspdb_sessions_active Sessions this server is recording now.\n# TYPE graspdb_sessions_active gauge\ngraspdb_sessions_active {recording}");
+    let failures = state.supervisor().writer_failures();
+    let _ = writeln!(text, "# HELP graspdb_writer_failures_total Sessions ended early since this start because their file could not be written (full disk, file-size limit).\n# TYPE graspdb_writer_failures_total counter\ngraspdb_writer_failures_total {failures}");
     let total_bytes: u64 = sessions.iter().map(|(_, _, b)| b).sum();
     let _ = writeln!(text, "# HELP graspdb_session_bytes Bytes of session files in the catalog.\n# TYPE graspdb_session_bytes gauge\ngraspdb_session_bytes {total_bytes}");
     let per_device: [MetricOf; 5] = [

@@ -257,6 +257,9 @@ pub struct LiveOut {
     pub elapsed_secs: f64,
     pub remaining_secs: Option<f64>,
     pub streams: Vec<StreamLiveOut>,
+    /// The writer's error (a full disk, a file-size limit): the session is being stopped,
+    /// and the `end` event that follows gives its final state.
+    pub error: Option<String>,
 }
 
 impl From<LiveStatus> for LiveOut {
@@ -268,6 +271,7 @@ impl From<LiveStatus> for LiveOut {
             elapsed_secs: l.elapsed_secs,
             remaining_secs: l.remaining_secs,
             streams: l.streams.into_iter().map(Into::into).collect(),
+            error: l.error,
         }
     }
 }
@@ -647,7 +651,8 @@ pub async fn annotate(
 }
 
 /// Server-Sent Events: a `counters` event (a `LiveOut`) once a second while recording, then
-/// one `end` event (`{"session", "state"}`) and the stream closes.
+/// one `end` event (`{"session", "state", "error"}`: the final state, and why it ended early
+/// when it did) and the stream closes.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/live", tag = "sessions",
     params(SessionPath),
     responses((status = 200, description = "An event stream", content_type = "text/event-stream", body = String)))]
@@ -682,8 +687,14 @@ pub async fn live(
                 return Some((Ok(e), (state, id, closing, n + 1, false)));
             }
             let lookup = id.clone();
-            let st = state.db(move |c| Ok(c.session(&lookup)?.state.as_str())).await.unwrap_or("unknown");
-            let body = serde_json::json!({ "session": id, "state": st }).to_string();
+            let (st, error) = state
+                .db(move |c| {
+                    let s = c.session(&lookup)?;
+                    Ok((s.state.as_str(), s.error))
+                })
+                .await
+                .unwrap_or(("unknown", None));
+            let body = serde_json::json!({ "session": id, "state": st, "error": error }).to_string();
             Some((Ok(Event::default().event("end").data(body)), (state, id, closing, n + 1, true)))
         },
     );

@@ -111,6 +111,7 @@ async function loadSessions(append) {
     cell(tr, s.duration_secs === null ? "–" : s.duration_secs.toFixed(1) + " s", "num");
     cell(tr, s.messages, "num");
     cell(tr, bytes(s.bytes), "num");
+    cell(tr, s.error || "", s.error ? "error-text" : "");
     body.appendChild(tr);
   }
   cursor = page.next_cursor;
@@ -172,6 +173,11 @@ async function loadSession(id) {
   $("s-summary").textContent = `${s.scenario} · ${s.subject} · ${utc(s.started_ns)} · ` +
     `${s.duration_secs === null ? "recording" : s.duration_secs.toFixed(1) + " s"} · ${s.messages} messages · ` +
     `${bytes(s.bytes)}${labels ? " · " + labels : ""}`;
+  // Why it ended early (a full disk, a file-size limit) or what went wrong on the way:
+  // the writer's error shows while the session is being stopped, then the row's.
+  const error = (s.live && s.live.error) || s.error;
+  $("s-error").textContent = error ? "error: " + error : "";
+  $("s-error").hidden = !error;
   const recording = s.state === "recording";
   $("s-stop").hidden = !recording;
   $("s-annotate").hidden = !recording;
