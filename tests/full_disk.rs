@@ -5,6 +5,7 @@
 //! The file-size limit is real (`ulimit -f` in `sh`, so RLIMIT_FSIZE for the child). The full
 //! disk is a real small tmpfs when this test runs as root and `mount` works; otherwise those
 //! tests print "skipped" and pass.
+#![allow(clippy::unwrap_used)] // the helpers below are test code too
 
 mod common;
 

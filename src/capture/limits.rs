@@ -20,6 +20,8 @@ pub fn ignore_file_size_signal() {
 }
 
 /// Bytes an unprivileged process may still write on the file system holding `path`.
+// fsblkcnt_t and c_ulong are u64 on 64-bit Linux, narrower elsewhere.
+#[allow(clippy::useless_conversion)]
 pub fn free_bytes(path: &Path) -> Option<u64> {
     let st = nix::sys::statvfs::statvfs(path).ok()?;
     Some(u64::from(st.blocks_available()).saturating_mul(u64::from(st.fragment_size())))
