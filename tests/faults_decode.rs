@@ -113,3 +113,29 @@ fn decode_into_a_closed_pipe_exits_quietly() {
     assert_eq!(out.status.code(), Some(0), "stderr: {stderr}");
     assert_eq!(stderr, "", "nothing on stderr");
 }
+
+/// Every command's output goes through one writer that ends quietly when the reader has gone
+/// (`graspdb openapi | head -3`: before, `print!` panicked with "failed printing to stdout").
+#[test]
+fn command_output_into_a_closed_pipe_exits_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [&["openapi"][..], &["--json", "openapi"][..]] {
+        let mut child = Command::new(common::bin())
+            .arg("--data-dir")
+            .arg(dir.path())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut reader = BufReader::new(child.stdout.take().unwrap());
+        let mut first = String::new();
+        reader.read_line(&mut first).unwrap();
+        assert!(first.starts_with('{'), "{first}");
+        drop(reader); // the document is ~100 KB: far more than the pipe holds
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: stderr: {stderr}");
+        assert!(!stderr.contains("panicked") && !stderr.contains("Broken pipe"), "{args:?}: {stderr}");
+    }
+}

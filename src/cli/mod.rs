@@ -128,10 +128,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let data = open_data_dir(&cli)?;
             serve::run(args, &cli, &data, &out)
         }
-        Command::Openapi => {
-            print!("{}", crate::api::openapi::to_json());
-            Ok(())
-        }
+        Command::Openapi => write_stdout(&crate::api::openapi::to_json()),
     }
 }
 
@@ -162,16 +159,26 @@ impl Output {
     /// Prints `value` as JSON, or the text made by `text` otherwise.
     pub fn emit<T: serde::Serialize>(&self, value: &T, text: impl FnOnce() -> String) -> anyhow::Result<()> {
         if self.json {
-            println!("{}", serde_json::to_string_pretty(value)?);
+            write_stdout(&format!("{}\n", serde_json::to_string_pretty(value)?))
         } else {
-            print!("{}", text());
+            write_stdout(&text())
         }
-        Ok(())
     }
 
     /// Progress bars only on a terminal and never with `--json`.
     pub fn interactive(&self) -> bool {
         !self.json && std::io::stderr().is_terminal()
+    }
+}
+
+/// Writes a command's output. A reader that went away (`graspdb sessions list | head`) ends the
+/// output quietly: what it read is what it wanted, so that is no error.
+pub(crate) fn write_stdout(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
     }
 }
 
