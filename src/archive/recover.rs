@@ -2,11 +2,18 @@
 //!
 //! Every complete record of the unfinished file is rewritten into a finalised, indexed
 //! MCAP next to it; the copy is read back and compared before it replaces the original.
+//!
+//! A session's data go by three names while it is recovered: `<id>.mcap` (the original,
+//! later the copy), `<id>.mcap.recovering` (the copy being written) and `<id>.mcap.partial`
+//! (the original moved aside). Any of them present means the session has data, and a
+//! recovery killed at any step is finished by the next one (see [`SessionFiles::settle`]).
+//! One process recovers at a time per data directory ([`RECOVERY_LOCK_FILE`]).
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use mcap::records::{MessageHeader, Record};
 use serde::Serialize;
@@ -14,6 +21,37 @@ use serde::Serialize;
 use super::read::{for_each_record, scan, ReadError};
 use crate::catalog::{Catalog, CatalogError, SessionFilter, SessionState, StreamStats};
 use crate::paths::DataDir;
+
+/// The lock file, in the data directory, held while a session is recovered.
+pub const RECOVERY_LOCK_FILE: &str = "recovery.lock";
+
+/// Fault injection for tests and `tests/faults/`: `GRASPDB_RECOVERY_FAULT=<step>` ends the
+/// process at that step of recovery, as a kill would (nothing after it runs).
+pub const FAULT_ENV: &str = "GRASPDB_RECOVERY_FAULT";
+/// `GRASPDB_RECOVERY_PAUSE=<step>:<ms>` sleeps at that step (to make recoverers overlap).
+pub const PAUSE_ENV: &str = "GRASPDB_RECOVERY_PAUSE";
+/// The exit status of a process ended by [`FAULT_ENV`].
+pub const FAULT_EXIT_CODE: i32 = 86;
+/// The steps of a recovery, in order: after the first message is handed to the copy, after
+/// the copy is written and verified, after the original is moved to `.partial`, after the
+/// copy is renamed to `<id>.mcap`, after `.partial` is removed (before the catalog row).
+pub const RECOVERY_STEPS: [&str; 5] =
+    ["copying", "copied", "original-moved", "copy-in-place", "original-removed"];
+
+/// A point between two steps of recovery, where the test hooks act.
+fn fault_point(step: &str) {
+    if let Some(ms) = std::env::var(PAUSE_ENV)
+        .ok()
+        .and_then(|v| v.split_once(':').filter(|(s, _)| *s == step).and_then(|(_, ms)| ms.parse().ok()))
+    {
+        eprintln!("{PAUSE_ENV}: pausing {ms} ms at recovery step {step}");
+        std::thread::sleep(Duration::from_millis(ms));
+    }
+    if std::env::var(FAULT_ENV).is_ok_and(|v| v == step) {
+        eprintln!("{FAULT_ENV}: ending the process at recovery step {step}");
+        std::process::exit(FAULT_EXIT_CODE);
+    }
+}
 
 /// Errors of recovery.
 #[derive(Debug, thiserror::Error)]
@@ -38,8 +76,10 @@ pub struct RecoveryReport {
     pub messages: u64,
     pub original_bytes: u64,
     pub recovered_bytes: u64,
-    /// Why the original stopped being readable (None: it was complete after all).
+    /// Why the original stopped being readable (None: it ended at a record boundary).
     pub damage: Option<String>,
+    /// How the original ended, in words (also the session's note).
+    pub ending: Option<String>,
     pub skipped: Option<String>,
 }
 
@@ -48,6 +88,19 @@ pub struct RecoveryReport {
 pub struct RewriteStats {
     pub messages: u64,
     pub damage: Option<String>,
+    /// The original had its footer: the recorder finished the file.
+    pub footer: bool,
+}
+
+impl RewriteStats {
+    /// How the original ended, in words.
+    pub fn ending(&self) -> String {
+        match (&self.damage, self.footer) {
+            (Some(d), _) => format!("the file was cut off: {d}"),
+            (None, true) => "the file was complete, with its footer; the catalog row was not".into(),
+            (None, false) => "the file ends after its last whole record, without summary or footer".into(),
+        }
+    }
 }
 
 /// Rewrites every complete record of `src` into a finished MCAP at `dst`.
@@ -86,10 +139,17 @@ pub fn recover_file(src: &Path, dst: &Path) -> Result<RewriteStats, RecoveryErro
             Record::Message { header, data } => match channel_map.get(&header.channel_id) {
                 Some(&channel_id) => {
                     stats.messages += 1;
-                    writer.write_to_known_channel(&MessageHeader { channel_id, ..header }, &data)
+                    let written =
+                        writer.write_to_known_channel(&MessageHeader { channel_id, ..header }, &data);
+                    if stats.messages == 1 {
+                        fault_point("copying");
+                    }
+                    written
                 }
                 None => Ok(()),
             },
+            // The note of an earlier recovery is not carried over: this copy gets its own.
+            Record::Metadata(m) if m.name == "recovery" => Ok(()),
             Record::Metadata(m) => writer.write_metadata(&m),
             _ => Ok(()),
         };
@@ -100,9 +160,14 @@ pub fn recover_file(src: &Path, dst: &Path) -> Result<RewriteStats, RecoveryErro
     if let Some(e) = failure {
         return Err(write_err(e));
     }
+    stats.damage = damage;
+    // The end magic follows the footer: only a finished file ends with it.
+    stats.footer = stats.damage.is_none()
+        && ends_with_magic(src).map_err(|source| RecoveryError::Io { path: src.to_path_buf(), source })?;
     let note = BTreeMap::from([
         ("recovered_messages".to_string(), stats.messages.to_string()),
-        ("damage".to_string(), damage.clone().unwrap_or_default()),
+        ("damage".to_string(), stats.damage.clone().unwrap_or_default()),
+        ("ending".to_string(), stats.ending()),
     ]);
     writer
         .write_metadata(&mcap::records::Metadata { name: "recovery".into(), metadata: note })
@@ -110,30 +175,248 @@ pub fn recover_file(src: &Path, dst: &Path) -> Result<RewriteStats, RecoveryErro
     writer.finish().map_err(write_err)?;
     drop(writer);
     sync.sync_all().map_err(io_err)?;
-    stats.damage = damage;
     Ok(stats)
 }
 
 /// The copy must be a complete MCAP holding exactly the messages written.
 fn verify(dst: &Path, expected: u64) -> Result<super::FileSummary, RecoveryError> {
-    let summary = scan(dst)?;
-    let found: u64 = summary.channels.iter().map(|c| c.messages).sum();
-    let bytes = std::fs::read(dst).map_err(|source| RecoveryError::Io { path: dst.to_path_buf(), source })?;
-    let indexed = mcap::Summary::read(&bytes)
-        .map_err(|e| RecoveryError::Verify { path: dst.to_path_buf(), detail: e.to_string() })?;
-    let indexed_count = indexed.and_then(|s| s.stats.map(|st| st.message_count)).ok_or_else(|| {
-        RecoveryError::Verify { path: dst.to_path_buf(), detail: "no summary statistics".into() }
-    })?;
-    if summary.damage.is_some() || found != expected || indexed_count != expected {
+    let (summary, found) = verify_whole(dst)?;
+    if found != expected {
         return Err(RecoveryError::Verify {
             path: dst.to_path_buf(),
+            detail: format!("{found} messages read back, {expected} written"),
+        });
+    }
+    Ok(summary)
+}
+
+/// A complete MCAP: read to its end without damage, with a summary that counts the
+/// messages read. Returns the scan and the message count.
+fn verify_whole(path: &Path) -> Result<(super::FileSummary, u64), RecoveryError> {
+    // Cheap first: a finished file ends with the magic (an unfinished one is not read whole).
+    if !ends_with_magic(path).map_err(io_error(path))? {
+        return Err(RecoveryError::Verify { path: path.to_path_buf(), detail: "no end magic".into() });
+    }
+    let summary = scan(path)?;
+    let found: u64 = summary.channels.iter().map(|c| c.messages).sum();
+    let bytes =
+        std::fs::read(path).map_err(|source| RecoveryError::Io { path: path.to_path_buf(), source })?;
+    let indexed = mcap::Summary::read(&bytes)
+        .map_err(|e| RecoveryError::Verify { path: path.to_path_buf(), detail: e.to_string() })?;
+    let indexed_count = indexed.and_then(|s| s.stats.map(|st| st.message_count)).ok_or_else(|| {
+        RecoveryError::Verify { path: path.to_path_buf(), detail: "no summary statistics".into() }
+    })?;
+    if summary.damage.is_some() || found != indexed_count {
+        return Err(RecoveryError::Verify {
+            path: path.to_path_buf(),
             detail: format!(
-                "{found} messages read back, {indexed_count} in the summary, {expected} written ({:?})",
+                "{found} messages read back, {indexed_count} in the summary ({:?})",
                 summary.damage
             ),
         });
     }
-    Ok(summary)
+    Ok((summary, found))
+}
+
+fn ends_with_magic(path: &Path) -> std::io::Result<bool> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut file = File::open(path)?;
+    let len = file.metadata()?.len();
+    let magic = mcap::MAGIC;
+    if len < 2 * magic.len() as u64 {
+        return Ok(false);
+    }
+    file.seek(SeekFrom::Start(len - magic.len() as u64))?;
+    let mut end = vec![0u8; magic.len()];
+    file.read_exact(&mut end)?;
+    Ok(end == magic)
+}
+
+/// A recovered copy, verified.
+struct Recovered {
+    summary: super::FileSummary,
+    messages: u64,
+    damage: Option<String>,
+    ending: String,
+}
+
+/// The copy recovery wrote and finished at `path`, if that is what the file is: complete
+/// and carrying recovery's note. Anything else (absent, cut off, a recorder's file) is None.
+fn finished_copy(path: &Path) -> Option<Recovered> {
+    if !path.exists() {
+        return None;
+    }
+    let (summary, messages) = match verify_whole(path) {
+        Ok(v) => v,
+        Err(e) => {
+            tracing::debug!("{} is not a finished copy: {e}", path.display());
+            return None;
+        }
+    };
+    let note = summary.metadata.iter().rev().find(|(name, _)| name == "recovery")?.1.clone();
+    let damage = note.get("damage").filter(|d| !d.is_empty()).cloned();
+    let ending = note
+        .get("ending")
+        .cloned()
+        .unwrap_or_else(|| RewriteStats { messages, damage: damage.clone(), footer: false }.ending());
+    Some(Recovered { summary, messages, damage, ending })
+}
+
+/// The names a session's data have during its recovery.
+struct SessionFiles {
+    /// `<id>.mcap`: the recorder's file, and the finished copy once it is in place.
+    original: PathBuf,
+    /// `<id>.mcap.recovering`: the copy being written.
+    recovering: PathBuf,
+    /// `<id>.mcap.partial`: the original, moved aside while the copy takes its name.
+    partial: PathBuf,
+}
+
+impl SessionFiles {
+    fn of(original: &Path) -> Self {
+        Self {
+            original: original.to_path_buf(),
+            recovering: original.with_extension("mcap.recovering"),
+            partial: original.with_extension("mcap.partial"),
+        }
+    }
+
+    fn any_exists(&self) -> bool {
+        [&self.original, &self.recovering, &self.partial].iter().any(|p| p.exists())
+    }
+
+    /// The size of the data as recorded (the original, wherever it is now).
+    fn recorded_bytes(&self) -> u64 {
+        if self.partial.exists() {
+            file_len(&self.partial)
+        } else if self.original.exists() {
+            file_len(&self.original)
+        } else {
+            file_len(&self.recovering)
+        }
+    }
+
+    /// Leaves exactly one file, the verified copy at `<id>.mcap`, from whatever state an
+    /// earlier recovery was killed in:
+    /// - only `.recovering`: if finished it is the copy, else it is all there is of the
+    ///   original, so it is treated as one (moved to `.partial`);
+    /// - `.partial` present: it is the original; the copy is a finished `.recovering`
+    ///   (killed between the renames), else a finished `<id>.mcap` (killed before
+    ///   `.partial` was removed), else it is made again from `.partial`;
+    /// - only `<id>.mcap`: a finished copy whose catalog row was not written is kept;
+    ///   otherwise it is the original and is copied (a finished `.recovering` beside it is
+    ///   used as the copy), moved aside, replaced, removed.
+    fn settle(&self) -> Result<Recovered, RecoveryError> {
+        if !self.original.exists() && !self.partial.exists() {
+            if let Some(done) = finished_copy(&self.recovering) {
+                rename(&self.recovering, &self.original)?;
+                sync_parent(&self.original)?;
+                return Ok(done);
+            }
+            rename(&self.recovering, &self.partial)?;
+        }
+        if self.partial.exists() {
+            let done = if let Some(done) = finished_copy(&self.recovering) {
+                rename(&self.recovering, &self.original)?;
+                done
+            } else if let Some(done) = finished_copy(&self.original) {
+                done
+            } else {
+                let done = self.copy_of(&self.partial)?;
+                rename(&self.recovering, &self.original)?;
+                done
+            };
+            sync_parent(&self.original)?;
+            remove(&self.partial)?;
+            remove_if_present(&self.recovering)?;
+            sync_parent(&self.original)?;
+            return Ok(done);
+        }
+        if let Some(done) = finished_copy(&self.original) {
+            remove_if_present(&self.recovering)?;
+            return Ok(done);
+        }
+        let done = match finished_copy(&self.recovering) {
+            Some(done) => done,
+            None => self.copy_of(&self.original)?,
+        };
+        fault_point("copied");
+        // Swap: the original is kept under another name until the copy is in place.
+        rename(&self.original, &self.partial)?;
+        fault_point("original-moved");
+        rename(&self.recovering, &self.original)?;
+        sync_parent(&self.original)?;
+        fault_point("copy-in-place");
+        remove(&self.partial)?;
+        sync_parent(&self.original)?;
+        fault_point("original-removed");
+        Ok(done)
+    }
+
+    /// Writes `.recovering` from `src` and verifies it.
+    fn copy_of(&self, src: &Path) -> Result<Recovered, RecoveryError> {
+        let stats = recover_file(src, &self.recovering)?;
+        let summary = verify(&self.recovering, stats.messages)?;
+        Ok(Recovered { summary, messages: stats.messages, ending: stats.ending(), damage: stats.damage })
+    }
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RecoveryError {
+    let path = path.to_path_buf();
+    move |source| RecoveryError::Io { path, source }
+}
+
+fn rename(from: &Path, to: &Path) -> Result<(), RecoveryError> {
+    std::fs::rename(from, to).map_err(io_error(from))
+}
+
+fn remove(path: &Path) -> Result<(), RecoveryError> {
+    std::fs::remove_file(path).map_err(io_error(path))
+}
+
+fn remove_if_present(path: &Path) -> Result<(), RecoveryError> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_error(path)(e)),
+        _ => Ok(()),
+    }
+}
+
+/// Makes the renames and removals in the file's directory durable.
+fn sync_parent(path: &Path) -> Result<(), RecoveryError> {
+    match path.parent() {
+        Some(dir) => File::open(dir).and_then(|d| d.sync_all()).map_err(io_error(dir)),
+        None => Ok(()),
+    }
+}
+
+/// The data directory's recovery lock, held while one session is recovered.
+struct RecoveryLock {
+    _held: File,
+}
+
+impl RecoveryLock {
+    /// Takes the lock, waiting (with a message) while another process holds it.
+    fn acquire(data_dir: &DataDir) -> Result<Self, RecoveryError> {
+        let path = data_dir.root().join(RECOVERY_LOCK_FILE);
+        let file = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(io_error(&path))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                tracing::warn!(
+                    "another process is recovering a session in {}; waiting for it",
+                    data_dir.root().display()
+                );
+                file.lock().map_err(io_error(&path))?;
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io_error(&path)(e)),
+        }
+        Ok(Self { _held: file })
+    }
 }
 
 /// True when another process still holds the session file (a live recording).
@@ -149,45 +432,42 @@ fn file_len(path: &Path) -> u64 {
 }
 
 /// Recovers one session in `recording` state; `note` is stored as its error text.
+///
+/// Takes the data directory's recovery lock (waiting for another recoverer), then
+/// re-reads the session: one another process ended meanwhile is left as it is.
 pub fn recover_session(
     data_dir: &DataDir,
     catalog: &mut Catalog,
     id: &str,
     note: Option<&str>,
 ) -> Result<RecoveryReport, RecoveryError> {
+    let _lock = RecoveryLock::acquire(data_dir)?;
     let session = catalog.session(id)?;
     let path = data_dir.resolve(&session.mcap_path);
-    let original_bytes = file_len(&path);
+    let files = SessionFiles::of(&path);
     let mut report = RecoveryReport {
         session: id.to_string(),
         file: path.clone(),
         messages: 0,
-        original_bytes,
+        original_bytes: files.recorded_bytes(),
         recovered_bytes: 0,
         damage: None,
+        ending: None,
         skipped: None,
     };
-    if !path.exists() {
+    if session.state != SessionState::Recording {
+        report.skipped =
+            Some(format!("already {} (another process ended or recovered it)", session.state.as_str()));
+        return Ok(report);
+    }
+    if !files.any_exists() {
         let why = "session file missing: nothing was recorded";
         catalog.fail_session(id, session.checkpoint_ns.unwrap_or(session.started_ns), why)?;
         report.skipped = Some(why.into());
         return Ok(report);
     }
-    let tmp = path.with_extension("mcap.recovering");
-    let stats = recover_file(&path, &tmp)?;
-    let summary = verify(&tmp, stats.messages)?;
-    // Swap: the original is kept under another name until the copy is in place.
-    let partial = path.with_extension("mcap.partial");
-    let io_err = |p: &Path| {
-        let p = p.to_path_buf();
-        move |source| RecoveryError::Io { path: p, source }
-    };
-    std::fs::rename(&path, &partial).map_err(io_err(&path))?;
-    std::fs::rename(&tmp, &path).map_err(io_err(&tmp))?;
-    if let Some(dir) = path.parent() {
-        File::open(dir).and_then(|d| d.sync_all()).map_err(io_err(dir))?;
-    }
-    std::fs::remove_file(&partial).map_err(io_err(&partial))?;
+    let recovered = files.settle()?;
+    let summary = &recovered.summary;
 
     let checkpointed = catalog.session_streams(id)?;
     let streams: Vec<StreamStats> = summary
@@ -212,14 +492,11 @@ pub fn recover_session(
         .collect();
     let last_ns = streams.iter().filter_map(|s| s.last_log_ns).max();
     let stopped_ns = last_ns.map_or(session.started_ns, |t| i64::try_from(t).unwrap_or(i64::MAX));
-    let sha = super::sha256_file(&path).map_err(io_err(&path))?;
+    let sha = super::sha256_file(&path).map_err(io_error(&path))?;
     let recovered_bytes = file_len(&path);
-    let error = note.map(str::to_string).unwrap_or_else(|| {
-        format!(
-            "recovered after an unfinished recording ({})",
-            stats.damage.as_deref().unwrap_or("file was complete")
-        )
-    });
+    let error = note
+        .map(str::to_string)
+        .unwrap_or_else(|| format!("recovered after an unfinished recording ({})", recovered.ending));
     catalog.finish_session(
         id,
         SessionState::Interrupted,
@@ -229,10 +506,11 @@ pub fn recover_session(
         &streams,
         Some(&error),
     )?;
-    tracing::warn!(session = id, messages = stats.messages, "recovered an unfinished session");
-    report.messages = stats.messages;
+    tracing::warn!(session = id, messages = recovered.messages, "recovered an unfinished session");
+    report.messages = recovered.messages;
     report.recovered_bytes = recovered_bytes;
-    report.damage = stats.damage;
+    report.damage = recovered.damage;
+    report.ending = Some(recovered.ending);
     Ok(report)
 }
 
@@ -262,10 +540,95 @@ pub fn recover_all(data_dir: &DataDir, catalog: &mut Catalog) -> Result<Vec<Reco
                     original_bytes: file_len(&path),
                     recovered_bytes: 0,
                     damage: None,
+                    ending: None,
                     skipped: Some(e.to_string()),
                 });
             }
         }
     }
     Ok(reports)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalog::NewSession;
+
+    /// An MCAP writer of `n` small messages on one channel, written to `path`.
+    fn write_messages(path: &Path, n: u32) -> mcap::Writer<BufWriter<File>> {
+        let file = File::create(path).unwrap();
+        let mut w = mcap::WriteOptions::new().chunk_size(Some(2048)).create(BufWriter::new(file)).unwrap();
+        let schema = w.add_schema("graspdb_msgs/msg/RawBytes", "ros2msg", b"uint8[] data").unwrap();
+        let channel = w.add_channel(schema, "/tracker/tf", "cdr", &BTreeMap::new()).unwrap();
+        for i in 0..n {
+            let header = MessageHeader {
+                channel_id: channel,
+                sequence: i,
+                log_time: 1_000 + u64::from(i),
+                publish_time: 0,
+            };
+            w.write_to_known_channel(&header, &[i as u8; 64]).unwrap();
+        }
+        w
+    }
+
+    fn new_session(data: &DataDir, catalog: &Catalog, id: &str) -> PathBuf {
+        let sc = catalog.ensure_scenario("demo").unwrap();
+        let su = catalog.ensure_subject("s01").unwrap();
+        let rel = format!("sessions/{id}.mcap");
+        catalog
+            .create_session(&NewSession {
+                id,
+                scenario_id: sc.id,
+                subject_id: su.id,
+                labels: &BTreeMap::new(),
+                started_ns: 10,
+                mcap_path: &rel,
+            })
+            .unwrap();
+        data.resolve(&rel)
+    }
+
+    /// Issue 12, item 6: a file without its footer got the note "file was complete". The
+    /// note now says how the original ended: finished with a footer, ending at a record
+    /// boundary without summary or footer, or cut off inside a record.
+    #[test]
+    fn the_note_says_how_the_original_ended() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = DataDir::create(dir.path()).unwrap();
+        let mut catalog = Catalog::open(&data.catalog()).unwrap();
+
+        let finished = new_session(&data, &catalog, "finished");
+        write_messages(&finished, 300).finish().unwrap();
+
+        // Flushed (chunks closed, as the recorder does) but never finished: a file that ends
+        // at a record boundary with no summary or footer.
+        let unfooted = new_session(&data, &catalog, "unfooted");
+        let mut w = write_messages(&unfooted, 300);
+        w.flush().unwrap();
+        let flushed = std::fs::read(&unfooted).unwrap();
+        drop(w);
+        std::fs::write(&unfooted, &flushed).unwrap();
+
+        // The same cut two thirds of the way in (inside a chunk or its index).
+        let cut = new_session(&data, &catalog, "cut");
+        std::fs::write(&cut, &flushed[..flushed.len() * 2 / 3]).unwrap();
+
+        let reports = recover_all(&data, &mut catalog).unwrap();
+        assert_eq!(reports.len(), 3);
+        assert!(reports.iter().all(|r| r.skipped.is_none()), "{reports:?}");
+        let note = |id: &str| catalog.session(id).unwrap().error.unwrap();
+        assert!(note("finished").contains("complete, with its footer"), "{}", note("finished"));
+        let unfooted_note = note("unfooted");
+        assert!(unfooted_note.contains("without summary or footer"), "{unfooted_note}");
+        assert!(!unfooted_note.contains("complete"), "{unfooted_note}");
+        assert!(note("cut").contains("cut off"), "{}", note("cut"));
+        let count = |id: &str| -> u64 {
+            assert_eq!(catalog.session(id).unwrap().state, SessionState::Interrupted);
+            catalog.session_streams(id).unwrap().iter().map(|s| s.messages).sum()
+        };
+        assert_eq!(count("finished"), 300);
+        assert_eq!(count("unfooted"), 300);
+        assert!((100..300).contains(&count("cut")), "{}", count("cut"));
+    }
 }

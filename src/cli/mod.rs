@@ -107,8 +107,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             record::run(args, &cli, &data, &out)
         }
         Command::Sessions(cmd) => {
-            let data = open_data_dir(&cli)?;
-            sessions::run(cmd, &data, &out)
+            let (data, recovered) = open_data_dir_recovering(&cli)?;
+            sessions::run(cmd, &data, recovered, &out)
         }
         Command::Calibrate(cmd) => {
             let data = open_data_dir(&cli)?;
@@ -137,10 +137,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 
 /// Opens the data directory and recovers sessions a killed recorder left behind.
 fn open_data_dir(cli: &Cli) -> anyhow::Result<DataDir> {
+    Ok(open_data_dir_recovering(cli)?.0)
+}
+
+/// [`open_data_dir`], also returning what its recovery did. Every start also removes the
+/// export spools a killed export left (those no live export holds).
+fn open_data_dir_recovering(cli: &Cli) -> anyhow::Result<(DataDir, Vec<archive::RecoveryReport>)> {
     let data = DataDir::create(&cli.data_dir).context("data directory")?;
     let mut catalog = Catalog::open(&data.catalog())?;
     let recovered = archive::recover_all(&data, &mut catalog)?;
-    for r in recovered {
+    for r in &recovered {
         match &r.skipped {
             None => eprintln!(
                 "recovered unfinished session {} ({} messages) -> interrupted",
@@ -149,7 +155,15 @@ fn open_data_dir(cli: &Cli) -> anyhow::Result<DataDir> {
             Some(why) => eprintln!("session {}: {why}", r.session),
         }
     }
-    Ok(data)
+    match crate::api::clean_stale_spools(&data.root().join("exports")) {
+        Ok(removed) => {
+            for dir in removed {
+                eprintln!("removed the spool of an export that did not finish: {}", dir.display());
+            }
+        }
+        Err(e) => eprintln!("cannot clean the export spools: {e}"),
+    }
+    Ok((data, recovered))
 }
 
 /// How results are printed.

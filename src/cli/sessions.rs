@@ -38,7 +38,13 @@ struct SessionDetail {
     derived: Vec<crate::catalog::DerivedFile>,
 }
 
-pub fn run(cmd: &SessionsCommand, data: &DataDir, out: &Output) -> anyhow::Result<()> {
+/// `recovered_at_start`: what the start of this process recovered (before the command ran).
+pub fn run(
+    cmd: &SessionsCommand,
+    data: &DataDir,
+    recovered_at_start: Vec<archive::RecoveryReport>,
+    out: &Output,
+) -> anyhow::Result<()> {
     let mut catalog = Catalog::open(&data.catalog())?;
     match cmd {
         SessionsCommand::List { scenario, subject, state, limit } => {
@@ -60,9 +66,14 @@ pub fn run(cmd: &SessionsCommand, data: &DataDir, out: &Output) -> anyhow::Resul
             out.emit(&detail, || show_text(&detail))
         }
         SessionsCommand::Recover => {
-            // Opening the data directory already recovered what could be; run once more
-            // so the command reports on its own what it did.
-            let reports = archive::recover_all(data, &mut catalog)?;
+            // Opening the data directory already recovered what could be: that is this
+            // command's work, reported with what a second pass does (a session whose
+            // recorder ended meanwhile, a retry). A session in both keeps the later report.
+            let mut reports = recovered_at_start;
+            for r in archive::recover_all(data, &mut catalog)? {
+                reports.retain(|earlier| earlier.session != r.session);
+                reports.push(r);
+            }
             out.emit(&reports, || {
                 if reports.is_empty() {
                     return "no unfinished sessions\n".to_string();
