@@ -52,6 +52,7 @@ use axum::Router;
 use serde::de::DeserializeOwned;
 use tokio::sync::watch;
 
+pub use datasets::spool::clean_stale as clean_stale_spools;
 pub use error::ApiError;
 
 use crate::capture::supervisor::Supervisor;

@@ -6,10 +6,12 @@
 //! (`format=bids-motion`: `dataset_description.json`, `participants.tsv`,
 //! `sub-*/ses-*/motion/*`). A writer thread produces the tar into a bounded channel the
 //! response body drains; MCAP files are copied from disk in 64 KiB pieces, BIDS files are
-//! spooled to `<data>/exports/` first (so their checksums can open the archive) and removed
-//! afterwards. Nothing is built whole in memory.
+//! spooled to `<data>/exports/spool-*` first (so their checksums can open the archive) and
+//! removed afterwards; a start removes the spools a killed export left ([`spool`]). Nothing
+//! is built whole in memory.
 
 pub mod bids;
+pub mod spool;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
@@ -222,17 +224,6 @@ impl Write for ChannelWriter {
     }
 }
 
-/// A spool directory removed when dropped.
-struct Spool(PathBuf);
-
-impl Drop for Spool {
-    fn drop(&mut self) {
-        if let Err(e) = std::fs::remove_dir_all(&self.0) {
-            tracing::warn!("cannot remove the spool {}: {e}", self.0.display());
-        }
-    }
-}
-
 fn header(size: u64) -> tar::Header {
     let mut h = tar::Header::new_gnu();
     h.set_size(size);
@@ -312,9 +303,9 @@ fn write_archive<W: Write>(
             }
         }
         DatasetFormat::BidsMotion => {
-            let dir = exports.join(format!("spool-{}", uuid::Uuid::now_v7()));
-            std::fs::create_dir_all(&dir)?;
-            _spool = Spool(dir.clone());
+            let spool = spool::Spool::create(exports)?;
+            let dir = spool.path().to_path_buf();
+            _spool = spool;
             for it in items {
                 let x = &it.summary.session;
                 let task = scenarios.get(&x.scenario).map_or("", |s| s.task.as_str());
