@@ -1,5 +1,6 @@
 //! A recorder killed with SIGKILL: the next start recovers the session, also when the
 //! recovery itself is killed at any step or two processes recover at once.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
