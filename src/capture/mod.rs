@@ -794,6 +794,7 @@ pub fn index_kept_files(data_dir: &DataDir, catalog: &mut Catalog) -> Vec<archiv
                 original_bytes: len,
                 recovered_bytes: 0,
                 damage: None,
+                ending: None,
                 skipped: Some(format!("kept as written, not indexed yet: {why}")),
             }),
         }
