@@ -38,10 +38,13 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
         }
         tokens.push(t.clone());
     }
-    let generated = if tokens.is_empty() {
-        let t = token_file(data.root()).context("access token")?;
+    // Only a token made by this start is shown: a later start (whose output lands in the
+    // journal) names the file instead.
+    let token_file = data.root().join(TOKEN_FILE);
+    let from_file = if tokens.is_empty() {
+        let (t, origin) = token_file_token(&token_file).context("access token")?;
         tokens.push(t.clone());
-        Some(t)
+        Some((t, origin))
     } else {
         None
     };
@@ -56,17 +59,25 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
         let registry = Arc::new(Registry::builtin());
         let runner = Runner::start(data.clone(), registry.clone())?;
         let state = api::AppState::new(data.clone(), supervisor, registry, runner.waker(), &tokens);
-        let token_file = data.root().join(TOKEN_FILE);
+        let new_token = match &from_file {
+            Some((t, TokenOrigin::Created)) => Some(t.as_str()),
+            _ => None,
+        };
+        let token_file_shown = from_file.as_ref().map(|_| token_file.display().to_string());
         let info = serde_json::json!({
             "address": format!("http://{addr}/"),
-            "token": generated,
-            "token_file": generated.as_ref().map(|_| token_file.display().to_string()),
+            "token": new_token,
+            "token_file": token_file_shown,
         });
         out.emit(&info, || {
             let mut s = format!("graspdb serving on http://{addr}/  (dashboard at /, API at /api/v1)\n");
-            match &generated {
-                Some(t) => s.push_str(&format!("access token: {t}\n  (kept in {})\n", token_file.display())),
-                None => s.push_str("access token: as configured (api.tokens / --token / GRASPDB_TOKEN)\n"),
+            match (&from_file, new_token) {
+                (Some(_), Some(t)) => s.push_str(&format!(
+                    "access token (new): {t}\n  (kept in {}; shown only this once)\n",
+                    token_file.display()
+                )),
+                (Some(_), None) => s.push_str(&format!("access token: in {}\n", token_file.display())),
+                (None, _) => s.push_str("access token: as configured (api.tokens / --token / GRASPDB_TOKEN)\n"),
             }
             s
         })?;
@@ -77,11 +88,17 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
     })
 }
 
-/// The token in `<data>/api-token`, created (random, 0600) on first start.
-fn token_file(root: &Path) -> anyhow::Result<String> {
-    let path = root.join(TOKEN_FILE);
-    match std::fs::read_to_string(&path) {
-        Ok(t) if t.trim().len() >= 16 => return Ok(t.trim().to_string()),
+/// Whether the token file was there or made now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TokenOrigin {
+    Existing,
+    Created,
+}
+
+/// The token in `path` (`<data>/api-token`), created (random, 0600) on first start.
+fn token_file_token(path: &Path) -> anyhow::Result<(String, TokenOrigin)> {
+    match std::fs::read_to_string(path) {
+        Ok(t) if t.trim().len() >= 16 => return Ok((t.trim().to_string(), TokenOrigin::Existing)),
         Ok(_) => bail!("{} holds no usable token (delete it to make a new one)", path.display()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
         Err(e) => return Err(e).with_context(|| path.display().to_string()),
@@ -93,10 +110,10 @@ fn token_file(root: &Path) -> anyhow::Result<String> {
     options.write(true).create_new(true);
     #[cfg(unix)]
     std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
-    let mut f = options.open(&path).with_context(|| path.display().to_string())?;
+    let mut f = options.open(path).with_context(|| path.display().to_string())?;
     std::io::Write::write_all(&mut f, format!("{token}\n").as_bytes())?;
     f.sync_all()?;
-    Ok(token)
+    Ok((token, TokenOrigin::Created))
 }
 
 /// SIGINT or SIGTERM.
