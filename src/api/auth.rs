@@ -22,17 +22,25 @@ impl FromRequestParts<AppState> for Authorized {
             .ok_or_else(|| ApiError::unauthorized("missing header Authorization: Bearer <token>"))?;
         let text =
             header.to_str().map_err(|_| ApiError::unauthorized("Authorization header is not ASCII"))?;
-        let token = text
-            .strip_prefix("Bearer ")
-            .or_else(|| text.strip_prefix("bearer "))
-            .ok_or_else(|| ApiError::unauthorized("Authorization must be `Bearer <token>`"))?
-            .trim();
+        let token = bearer_token(text)
+            .ok_or_else(|| ApiError::unauthorized("Authorization must be `Bearer <token>`"))?;
         if state.token_valid(token) {
             Ok(Authorized)
         } else {
             Err(ApiError::unauthorized("invalid token"))
         }
     }
+}
+
+/// The token of `Bearer <token>`. The scheme's name is case-insensitive (RFC 9110
+/// section 11.1) and one or more spaces follow it.
+fn bearer_token(header: &str) -> Option<&str> {
+    let (scheme, rest) = header.split_once(' ')?;
+    if !scheme.eq_ignore_ascii_case("bearer") {
+        return None;
+    }
+    let token = rest.trim_start_matches(' ').trim_end();
+    (!token.is_empty()).then_some(token)
 }
 
 /// Tokens are compared as SHA-256 digests in constant time, so neither the length nor
@@ -77,5 +85,15 @@ mod tests {
         assert!(!t.valid("another-token-012"));
         assert!(!t.valid(""));
         assert!(!Tokens::new(&[]).valid(""));
+    }
+
+    #[test]
+    fn the_scheme_is_case_insensitive() {
+        for h in ["Bearer abc", "bearer abc", "BEARER abc", "bEaReR   abc", "Bearer abc "] {
+            assert_eq!(bearer_token(h), Some("abc"), "{h:?}");
+        }
+        for h in ["Bearerabc", "Basic abc", "Bearer", "Bearer ", "Bearers abc", " Bearer abc"] {
+            assert_eq!(bearer_token(h), None, "{h:?}");
+        }
     }
 }

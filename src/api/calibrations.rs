@@ -1,7 +1,7 @@
 //! `/api/v1/calibrations`: stored calibrations, and tracker-to-camera calibration runs
 //! (the same workflow as `graspdb calibrate tracker-camera`, see `crate::calibrate`).
 
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
@@ -9,7 +9,7 @@ use serde::Deserialize;
 use utoipa::{IntoParams, ToSchema};
 
 use super::sessions::CalibrationOut;
-use super::{validate, ApiError, ApiJson, ApiPath, AppState};
+use super::{validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::archive::calibration::SessionCalibrationOptions;
 use crate::calibrate::{CalibrateError, Input, Request};
 use crate::calibration::session::SessionCalibrationParams;
@@ -62,6 +62,7 @@ pub struct NewCalibrationRun {
 
 /// Filter of the list.
 #[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
 pub struct ListQuery {
     /// Only this kind (`tracker_camera`, `glove_range`); another value lists nothing.
@@ -77,7 +78,7 @@ pub fn routes() -> Router<AppState> {
     responses((status = 200, description = "Calibrations", body = Vec<CalibrationOut>)))]
 pub async fn list(
     State(state): State<AppState>,
-    Query(q): Query<ListQuery>,
+    ApiQuery(q): ApiQuery<ListQuery>,
 ) -> Result<Json<Vec<CalibrationOut>>, ApiError> {
     let all = state.db(move |c| Ok(c.list_calibrations(q.kind.as_deref())?)).await?;
     Ok(Json(all.into_iter().map(Into::into).collect()))

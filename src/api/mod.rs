@@ -215,6 +215,22 @@ pub fn app(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// Limits on client connections, so that clients which never finish a request cannot
+/// hold connections (and their memory and file descriptors) forever.
+#[derive(Debug, Clone, Copy)]
+pub struct ConnectionLimits {
+    /// How long a client may take to send a request's line and headers, counted from the
+    /// moment the server waits for them: on a new connection and again after each answer on
+    /// a kept-alive one. So this also closes idle keep-alive connections, and a client that
+    /// trickles its headers byte by byte. (The body has its own limit, [`body::BodyPolicy`].)
+    pub header_read_timeout: Duration,
+}
+
+impl ConnectionLimits {
+    /// The server's: 30 s for the head of a request, and of idle keep-alive.
+    pub const SERVER: Self = Self { header_read_timeout: Duration::from_secs(30) };
+}
+
 /// Serves `app(state)` on `listener` until `shutdown` resolves; then stops every recording
 /// session (each ends `complete`), ends live streams and waits (at most 10 s) for open
 /// requests to finish.
@@ -223,8 +239,20 @@ pub async fn launch(
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    launch_with_limits(listener, state, shutdown, ConnectionLimits::SERVER).await
+}
+
+/// [`launch`] with other connection limits (tests use short ones).
+///
+/// Connections are served by hyper's HTTP/1 server directly rather than `axum::serve`,
+/// which sets no timer and so no header read timeout.
+pub async fn launch_with_limits(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    limits: ConnectionLimits,
+) -> std::io::Result<()> {
     let router = app(state.clone());
-    let (drained_tx, mut drained_rx) = watch::channel(false);
     let stopping = state.clone();
     let graceful = async move {
         shutdown.await;
@@ -242,20 +270,37 @@ pub async fn launch(
             Err(e) => tracing::error!("stopping sessions failed: {e}"),
         }
         stopping.inner.closing.send_replace(true);
-        drained_tx.send_replace(true);
     };
-    let server = axum::serve(listener, router).with_graceful_shutdown(graceful);
-    let deadline = async move {
-        let _ = drained_rx.wait_for(|v| *v).await;
-        tokio::time::sleep(DRAIN_TIMEOUT).await;
-    };
-    tokio::select! {
-        r = server => r,
-        () = deadline => {
-            tracing::warn!("open connections did not finish within {DRAIN_TIMEOUT:?}; closing them");
-            Ok(())
+    let mut http = hyper::server::conn::http1::Builder::new();
+    http.timer(hyper_util::rt::TokioTimer::new()).header_read_timeout(limits.header_read_timeout);
+    let connections = hyper_util::server::graceful::GracefulShutdown::new();
+    let mut listener = listener;
+    tokio::pin!(graceful);
+    loop {
+        tokio::select! {
+            // `accept` of axum's `Listener` logs and retries failed accepts (EMFILE, ...).
+            (stream, peer) = axum::serve::Listener::accept(&mut listener) => {
+                let service = hyper_util::service::TowerToHyperService::new(router.clone());
+                let conn = http.serve_connection(hyper_util::rt::TokioIo::new(stream), service);
+                let conn = connections.watch(conn);
+                tokio::spawn(async move {
+                    if let Err(e) = conn.await {
+                        tracing::debug!(%peer, "connection ended: {e}");
+                    }
+                });
+            }
+            () = &mut graceful => break,
         }
     }
+    // No new connections; idle ones close now, the others after their current answer.
+    drop(listener);
+    tokio::select! {
+        () = connections.shutdown() => {}
+        () = tokio::time::sleep(DRAIN_TIMEOUT) => {
+            tracing::warn!("open connections did not finish within {DRAIN_TIMEOUT:?}; closing them");
+        }
+    }
+    Ok(())
 }
 
 async fn healthz() -> &'static str {

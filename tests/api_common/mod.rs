@@ -34,8 +34,21 @@ impl Server {
         s
     }
 
+    /// A server with other connection limits (short timeouts for the tests of them).
+    pub async fn start_with_limits(limits: api::ConnectionLimits) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let data = DataDir::create(dir.path()).unwrap();
+        let mut s = Self::start_in_with_limits(data, limits).await;
+        s._dir = Some(dir);
+        s
+    }
+
     /// A server over an existing data directory (kept by the caller).
     pub async fn start_in(data: DataDir) -> Self {
+        Self::start_in_with_limits(data, api::ConnectionLimits::SERVER).await
+    }
+
+    async fn start_in_with_limits(data: DataDir, limits: api::ConnectionLimits) -> Self {
         let config = Config::embedded().unwrap();
         let supervisor = Supervisor::new(data.clone(), config).unwrap();
         let registry = Arc::new(Registry::builtin());
@@ -44,9 +57,10 @@ impl Server {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let base = format!("http://{}", listener.local_addr().unwrap());
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        let handle = tokio::spawn(api::launch(listener, state.clone(), async move {
+        let shutdown = async move {
             let _ = rx.await;
-        }));
+        };
+        let handle = tokio::spawn(api::launch_with_limits(listener, state.clone(), shutdown, limits));
         let client = reqwest::Client::builder().timeout(Duration::from_secs(60)).build().unwrap();
         Self {
             base,
