@@ -33,6 +33,7 @@ pub mod config;
 pub mod datasets;
 pub mod encoding;
 pub mod jobs;
+pub mod labels;
 pub mod paths;
 pub mod recognition;
 pub mod recognize;

@@ -133,6 +133,7 @@ impl From<CaptureError> for ApiError {
         match e {
             CaptureError::Catalog(c) => c.into(),
             CaptureError::NoDevices => Self::unprocessable("no devices configured"),
+            CaptureError::Labels(l) => Self::unprocessable(l.to_string()),
             // A device that does not open is the box's problem, and may pass (unplugged).
             CaptureError::Device { .. } => {
                 Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", e.to_string())

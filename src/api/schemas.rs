@@ -13,8 +13,9 @@ pub const NAME: &str = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$";
 pub const UUID: &str = "^[0-9a-fA-F]{8}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{12}$";
 /// Label keys.
 pub const LABEL_KEY: &str = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}$";
-/// One-line text without control characters (labels, annotations).
-pub const LINE: &str = "^[^\\x00-\\x1f\\x7f-\\x9f]{1,200}$";
+/// One-line text without control characters, line separators or bidirectional controls
+/// (label values, annotations): `crate::labels::check_value`. `NewAnnotation` repeats it.
+pub const LINE: &str = "^[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$";
 
 fn string(pattern: &str) -> ObjectBuilder {
     ObjectBuilder::new().schema_type(Type::String).pattern(Some(pattern))

@@ -408,7 +408,7 @@ pub struct StartSession {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewAnnotation {
-    #[schema(pattern = "^[^\\x00-\\x1f\\x7f-\\x9f]{1,200}$", example = "grasp onset")]
+    #[schema(pattern = "^[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$", example = "grasp onset")]
     pub label: String,
     /// Session-clock time (ns since the Unix epoch) it refers to; now when absent. Must lie
     /// inside the session so far.
@@ -428,7 +428,7 @@ pub struct ListQuery {
     pub subject: Option<String>,
     pub state: Option<SessionStateOut>,
     /// `key=value`: sessions with this label.
-    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f]{1,200}$")]
+    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$")]
     pub label: Option<String>,
     /// Started at or after (ns since the Unix epoch).
     pub started_after_ns: Option<i64>,
@@ -614,9 +614,7 @@ pub async fn annotate(
 ) -> Result<(StatusCode, Json<AnnotationOut>), ApiError> {
     let id = validate::session_id(&id)?;
     let label = body.label;
-    if label.is_empty() || label.chars().count() > 200 || label.chars().any(char::is_control) {
-        return Err(ApiError::unprocessable("label: 1 to 200 characters without control characters"));
-    }
+    validate::annotation_label(&label)?;
     let Some(live) = state.supervisor().live(&id) else {
         let check = id.clone();
         state.db(move |c| Ok(c.session(&check)?)).await?;
@@ -733,8 +731,8 @@ fn parse_range(header: Option<&str>, len: u64) -> RangeSpec {
 /// The session's MCAP file, streamed from disk, with `ETag` (its SHA-256) and `Range`.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/mcap", tag = "sessions",
     params(SessionPath, ("Range" = Option<String>, Header, description = "bytes=START-END (one range)")),
-    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = Vec<u8>),
-              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = Vec<u8>),
+    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
+              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
               (status = 304, description = "Not modified (If-None-Match)"),
               (status = 409, description = "Still recording", body = ErrorBody),
               (status = 416, description = "Range not satisfiable", body = ErrorBody)))]
@@ -759,8 +757,8 @@ pub async fn download(
 /// A derived file of the session (an MCAP file of its own), streamed like the session's file.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/derived/{file_id}", tag = "sessions",
     params(DerivedPath, ("Range" = Option<String>, Header, description = "bytes=START-END (one range)")),
-    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = Vec<u8>),
-              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = Vec<u8>),
+    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
+              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
               (status = 304, description = "Not modified (If-None-Match)"),
               (status = 404, description = "No such session or derived file", body = ErrorBody),
               (status = 416, description = "Range not satisfiable", body = ErrorBody)))]
@@ -806,7 +804,7 @@ async fn serve_file(
         file.metadata().await.map_err(|e| ApiError::internal(format!("{}: {e}", path.display())))?.len();
     let header_str = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
     if let (Some(tag), Some(inm)) = (&etag, header_str(header::IF_NONE_MATCH)) {
-        if inm.split(',').any(|t| t.trim() == tag || t.trim() == "*") {
+        if if_none_match_matches(inm, tag) {
             let mut r = StatusCode::NOT_MODIFIED.into_response();
             insert(&mut r, header::ETAG, tag);
             return Ok(r);
@@ -851,6 +849,45 @@ async fn serve_file(
         insert(&mut r, header::CONTENT_RANGE, &format!("bytes {start}-{}/{len}", start + count - 1));
     }
     Ok(r)
+}
+
+/// Whether an `If-None-Match` header matches the entity tag `tag` (`"..."`, strong): `*`,
+/// or a list of tags compared weakly, so `W/"x"` matches `"x"` (RFC 9110 sections 8.8.3.2
+/// and 13.1.2). A malformed header matches nothing: the full answer is always safe.
+fn if_none_match_matches(header: &str, tag: &str) -> bool {
+    let header = header.trim();
+    if header == "*" {
+        return true;
+    }
+    let wanted = tag.strip_prefix("W/").unwrap_or(tag);
+    let mut rest = header;
+    loop {
+        rest = rest.trim_start_matches([' ', '\t', ',']);
+        if rest.is_empty() {
+            return false;
+        }
+        let Some(opaque) = leading_entity_tag(rest) else { return false };
+        let bare = opaque.strip_prefix("W/").unwrap_or(opaque);
+        if bare == wanted {
+            return true;
+        }
+        rest = &rest[opaque.len()..];
+        // Tags are separated by commas (with optional whitespace), nothing else.
+        let after = rest.trim_start_matches([' ', '\t']);
+        if !after.is_empty() && !after.starts_with(',') {
+            return false;
+        }
+        rest = after;
+    }
+}
+
+/// The entity tag at the start of `text` (`"..."` or `W/"..."`, the quotes included), if
+/// there is a well-formed one.
+fn leading_entity_tag(text: &str) -> Option<&str> {
+    let start = if text.starts_with("W/") { 2 } else { 0 };
+    let body = text[start..].strip_prefix('"')?;
+    let close = body.find('"')?;
+    Some(&text[..start + 1 + close + 1])
 }
 
 fn insert(r: &mut Response, name: header::HeaderName, value: &str) {
@@ -917,5 +954,16 @@ mod tests {
         assert_eq!(parse_range(Some("bytes=9-1"), 100), RangeSpec::Full);
         assert_eq!(parse_range(Some("items=0-1"), 100), RangeSpec::Full);
         assert_eq!(parse_range(Some("bytes=x-"), 100), RangeSpec::Full);
+    }
+
+    #[test]
+    fn if_none_match_is_a_weak_comparison() {
+        let tag = "\"abc\"";
+        for h in ["\"abc\"", "W/\"abc\"", " W/\"abc\" ", "\"x\", W/\"abc\"", "W/\"x\",\"abc\"", "\"a,b\" ,\"abc\"", "*", ", \"abc\""] {
+            assert!(if_none_match_matches(h, tag), "{h:?}");
+        }
+        for h in ["\"x\"", "W/\"x\"", "abc", "\"abc", "w/\"abc\"", "W/ \"abc\"", "", "\"x\" \"abc\"", "**"] {
+            assert!(!if_none_match_matches(h, tag), "{h:?}");
+        }
     }
 }

@@ -6,8 +6,6 @@ use std::collections::BTreeMap;
 use super::ApiError;
 
 pub const MAX_TEXT: usize = 1000;
-pub const MAX_LABELS: usize = 32;
-pub const MAX_LABEL_VALUE: usize = 200;
 
 /// A scenario name, subject code or device name.
 pub fn name(what: &str, value: &str) -> Result<(), ApiError> {
@@ -43,33 +41,9 @@ pub fn session_id(value: &str) -> Result<String, ApiError> {
         .ok_or_else(|| ApiError::bad_request(format!("{value:?} is not a session id (a UUID)")))
 }
 
-/// A label key.
-pub fn label_key(key: &str) -> Result<(), ApiError> {
-    let mut chars = key.chars();
-    let first_ok = chars.next().is_some_and(|c| c.is_ascii_alphanumeric());
-    let rest_ok = chars.all(|c| c.is_ascii_alphanumeric() || "_.:-".contains(c));
-    if first_ok && rest_ok && key.len() <= 64 {
-        Ok(())
-    } else {
-        Err(ApiError::unprocessable(format!(
-            "label key {key:?}: 1 to 64 letters, digits or _ . : -, starting with a letter or digit"
-        )))
-    }
-}
-
-/// Session labels.
+/// Session labels: the rule of [`crate::labels`], and `grasp` must name an approach.
 pub fn labels(labels: &BTreeMap<String, String>) -> Result<(), ApiError> {
-    if labels.len() > MAX_LABELS {
-        return Err(ApiError::unprocessable(format!("at most {MAX_LABELS} labels")));
-    }
-    for (k, v) in labels {
-        label_key(k)?;
-        if v.is_empty() || v.chars().count() > MAX_LABEL_VALUE || v.chars().any(char::is_control) {
-            return Err(ApiError::unprocessable(format!(
-                "label {k}: the value must be 1 to {MAX_LABEL_VALUE} characters without control characters"
-            )));
-        }
-    }
+    crate::labels::check(labels).map_err(|e| ApiError::unprocessable(e.to_string()))?;
     if let Some(g) = labels.get("grasp") {
         g.parse::<firmware_host::motion::Approach>()
             .map_err(|e| ApiError::unprocessable(format!("label grasp={g}: {e}")))?;
@@ -77,16 +51,19 @@ pub fn labels(labels: &BTreeMap<String, String>) -> Result<(), ApiError> {
     Ok(())
 }
 
-/// A label filter `key=value`.
+/// A label filter `key=value`, under the same rule as the labels themselves.
 pub fn label_filter(text: &str) -> Result<(String, String), ApiError> {
-    let (k, v) = text
-        .split_once('=')
-        .ok_or_else(|| ApiError::bad_request(format!("label filter {text:?} is not key=value")))?;
-    label_key(k).map_err(|e| ApiError::bad_request(e.message))?;
-    if v.is_empty() || v.chars().count() > MAX_LABEL_VALUE || v.chars().any(char::is_control) {
-        return Err(ApiError::bad_request(format!("label filter {text:?}: empty or too long value")));
-    }
-    Ok((k.to_string(), v.to_string()))
+    crate::labels::parse_pair(text).map_err(|e| ApiError::bad_request(format!("label filter: {e}")))
+}
+
+/// An annotation's label: one line, as a label value.
+pub fn annotation_label(label: &str) -> Result<(), ApiError> {
+    crate::labels::check_value("annotation", label).map_err(|_| {
+        ApiError::unprocessable(format!(
+            "label: 1 to {} characters without control characters or line breaks",
+            crate::labels::MAX_VALUE_CHARS
+        ))
+    })
 }
 
 #[cfg(test)]
@@ -105,6 +82,9 @@ mod tests {
         assert!(session_id("01890a5dac96774bbcceb302099a8057").is_err());
         assert!(label_filter("grasp=side").is_ok());
         assert!(label_filter("grasp").is_err());
+        assert!(label_filter("note=a\u{2028}b").is_err());
+        assert!(annotation_label("grasp onset").is_ok());
+        assert!(annotation_label("a\rb").is_err());
         let mut l = BTreeMap::from([("grasp".to_string(), "diagonal".to_string())]);
         assert!(labels(&l).is_err());
         l.insert("grasp".into(), "side".into());

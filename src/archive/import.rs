@@ -207,6 +207,7 @@ pub struct ImportReport {
 
 /// Reads the CSV and writes the session (MCAP + catalog rows, state complete).
 pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<ImportReport, ImportError> {
+    crate::labels::check(&req.labels).map_err(|e| ImportError::Invalid(e.to_string()))?;
     let src = req.file.display().to_string();
     let io = |path: &Path| {
         let p = path.display().to_string();

@@ -52,6 +52,8 @@ pub enum CaptureError {
     #[error("no devices configured")]
     NoDevices,
     #[error(transparent)]
+    Labels(#[from] crate::labels::LabelError),
+    #[error(transparent)]
     Catalog(#[from] CatalogError),
     #[error(transparent)]
     Writer(#[from] writer::WriterError),
@@ -122,6 +124,7 @@ pub fn start(
     config: &Config,
     request: &SessionRequest,
 ) -> Result<ActiveSession, CaptureError> {
+    crate::labels::check(&request.labels)?;
     if config.devices.is_empty() {
         return Err(CaptureError::NoDevices);
     }

@@ -1,11 +1,10 @@
 //! `graspdb record`.
 
-use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::Args;
 
 use super::{streams_table, Cli, Output};
@@ -21,7 +20,8 @@ pub struct RecordArgs {
     /// Subject code (registered if new).
     #[arg(long)]
     pub subject: String,
-    /// A session label, KEY=VALUE; repeatable. `grasp=top|side` steers the emulated reach.
+    /// A session label, KEY=VALUE; repeatable (at most 32). Keys: letters, digits, _ . : -;
+    /// values: one line, at most 200 characters. `grasp=top|side` steers the emulated reach.
     #[arg(long = "label", value_parser = parse_label)]
     pub labels: Vec<(String, String)>,
     /// How long to record, e.g. 10s, 2min; until Ctrl-C when absent.
@@ -30,20 +30,12 @@ pub struct RecordArgs {
 }
 
 fn parse_label(s: &str) -> Result<(String, String), String> {
-    let (k, v) = s.split_once('=').ok_or_else(|| format!("label {s:?} is not KEY=VALUE"))?;
-    let valid = |t: &str| !t.is_empty() && t.chars().all(|c| c.is_ascii_alphanumeric() || "_-.:".contains(c));
-    if !valid(k) || !valid(v) {
-        return Err(format!("label {s:?}: key and value need letters, digits or _-.: only"));
-    }
-    Ok((k.to_string(), v.to_string()))
+    crate::labels::parse_pair(s).map_err(|e| e.to_string())
 }
 
 pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let config = Config::load(cli.config.as_deref())?;
-    let labels: BTreeMap<String, String> = args.labels.iter().cloned().collect();
-    if labels.len() != args.labels.len() {
-        bail!("a label key is given twice");
-    }
+    let labels = crate::labels::collect(&args.labels)?;
     let request = SessionRequest { scenario: args.scenario.clone(), subject: args.subject.clone(), labels };
     let interrupted = Arc::new(AtomicBool::new(false));
     {

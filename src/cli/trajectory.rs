@@ -96,7 +96,7 @@ pub struct ImportArgs {
     pub scenario: String,
     #[arg(long)]
     pub subject: String,
-    /// A session label, KEY=VALUE; repeatable (e.g. grasp=top).
+    /// A session label, KEY=VALUE; repeatable (e.g. grasp=top), as for `record --label`.
     #[arg(long = "label", value_parser = parse_label)]
     pub labels: Vec<(String, String)>,
     /// Fixed object position x,y,z (metres) when the CSV has no object columns.
@@ -105,11 +105,7 @@ pub struct ImportArgs {
 }
 
 fn parse_label(s: &str) -> Result<(String, String), String> {
-    let (k, v) = s.split_once('=').ok_or_else(|| format!("label {s:?} is not KEY=VALUE"))?;
-    if k.is_empty() || v.is_empty() {
-        return Err(format!("label {s:?}: key and value must not be empty"));
-    }
-    Ok((k.to_string(), v.to_string()))
+    crate::labels::parse_pair(s).map_err(|e| e.to_string())
 }
 
 fn parse_point(s: &str) -> Result<[f64; 3], String> {
@@ -355,10 +351,7 @@ pub fn recognize(args: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::
 }
 
 pub fn import(args: &ImportArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    let labels: BTreeMap<String, String> = args.labels.iter().cloned().collect();
-    if labels.len() != args.labels.len() {
-        bail!("a label key is given twice");
-    }
+    let labels = crate::labels::collect(&args.labels)?;
     let report = import_trajectory_csv(
         data,
         &ImportRequest {

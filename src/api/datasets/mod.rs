@@ -63,7 +63,7 @@ pub struct DatasetQuery {
     #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
     pub subject: Option<String>,
     /// `key=value`.
-    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f]{1,200}$")]
+    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$")]
     pub label: Option<String>,
     /// Default: complete and interrupted.
     pub state: Option<FinishedState>,
@@ -99,7 +99,7 @@ struct Item {
 
 /// A dataset of sessions as one tar archive (see the module docs for the layout).
 #[utoipa::path(get, path = "/api/v1/datasets", tag = "datasets", params(DatasetQuery),
-    responses((status = 200, description = "A tar archive", content_type = "application/x-tar", body = Vec<u8>)))]
+    responses((status = 200, description = "A tar archive", content_type = "application/x-tar", body = inline(crate::api::openapi::FileBody))))]
 pub async fn download(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<DatasetQuery>,
