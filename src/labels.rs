@@ -55,7 +55,11 @@ pub fn check_value(key: &str, value: &str) -> Result<(), LabelError> {
         return Err(LabelError::EmptyValue { key: key.to_string() });
     }
     if let Some((at, c)) = value.chars().enumerate().find(|(_, c)| is_refused_char(*c)) {
-        return Err(LabelError::Control { key: key.to_string(), found: format!("U+{:04X}", u32::from(c)), at });
+        return Err(LabelError::Control {
+            key: key.to_string(),
+            found: format!("U+{:04X}", u32::from(c)),
+            at,
+        });
     }
     let chars = value.chars().count();
     if chars > MAX_VALUE_CHARS {
@@ -68,8 +72,7 @@ pub fn check_value(key: &str, value: &str) -> Result<(), LabelError> {
 /// paragraph separators, and the bidirectional embedding, override and isolate controls
 /// (which reorder what a terminal or a page shows after them).
 pub fn is_refused_char(c: char) -> bool {
-    c.is_control()
-        || matches!(c, '\u{2028}' | '\u{2029}' | '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}')
+    c.is_control() || matches!(c, '\u{2028}' | '\u{2029}' | '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}')
 }
 
 /// A whole label set.
@@ -115,8 +118,22 @@ mod tests {
         assert!(parse_pair("lab:site.v-2=Zürich").is_ok());
         assert!(parse_pair(&format!("k={}", "é".repeat(MAX_VALUE_CHARS))).is_ok());
         for bad in [
-            "grasp", "=x", "k=", "a b=x", "-k=x", "k/x=y", "k=a\rb", "k=a\nb", "k=a\tb", "k=\u{1b}[31m",
-            "k=\u{7f}", "k=\u{85}", "k=\u{2028}", "k=\u{2029}", "k=\u{202e}x", "k=\u{2067}x",
+            "grasp",
+            "=x",
+            "k=",
+            "a b=x",
+            "-k=x",
+            "k/x=y",
+            "k=a\rb",
+            "k=a\nb",
+            "k=a\tb",
+            "k=\u{1b}[31m",
+            "k=\u{7f}",
+            "k=\u{85}",
+            "k=\u{2028}",
+            "k=\u{2029}",
+            "k=\u{202e}x",
+            "k=\u{2067}x",
         ] {
             assert!(parse_pair(bad).is_err(), "{bad:?}");
         }

@@ -81,8 +81,8 @@ async fn unfinished_requests_and_idle_connections_are_closed() {
             let mut tcp = TcpStream::connect(&addr).await.unwrap();
             tcp.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").await.unwrap();
             let answer = read_until_closed(&mut tcp).await;
-            let answer = String::from_utf8_lossy(answer.as_deref().expect("idle connection closed"))
-                .into_owned();
+            let answer =
+                String::from_utf8_lossy(answer.as_deref().expect("idle connection closed")).into_owned();
             assert!(answer.starts_with("HTTP/1.1 200") && answer.ends_with("ok\n"), "{answer}");
         })
     };
@@ -213,4 +213,3 @@ async fn if_none_match_uses_weak_comparison() {
 fn sha256_of(data: &[u8]) -> String {
     api_common::sha256_hex(data)
 }
-

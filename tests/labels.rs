@@ -38,7 +38,11 @@ fn sessions(dir: &Path) -> Vec<serde_json::Value> {
 fn write_reach_csv(path: &Path) {
     let mut text = String::from("t_s,thumb_x,thumb_y,thumb_z,object_x,object_y,object_z\n");
     for i in 0..50 {
-        text.push_str(&format!("{:.2},{:.3},0.1,0.2,0.5,0.0,0.0\n", 0.01 * f64::from(i), 0.01 * f64::from(i)));
+        text.push_str(&format!(
+            "{:.2},{:.3},0.1,0.2,0.5,0.0,0.0\n",
+            0.01 * f64::from(i),
+            0.01 * f64::from(i)
+        ));
     }
     std::fs::write(path, text).unwrap();
 }
@@ -49,17 +53,18 @@ fn the_cli_refuses_bad_labels_before_recording_or_importing() {
     let csv = dir.path().join("reach.csv");
     write_reach_csv(&csv);
     let csv = csv.to_str().unwrap();
+    // `--label=VALUE`, so that a value starting with `-` is not taken for an option.
     let record = |label: &str| {
+        let label = format!("--label={label}");
         common::graspdb(
             dir.path(),
-            &["record", "--scenario", "demo", "--subject", "s01", "--label", label, "--duration", "1s"],
+            &["record", "--scenario", "demo", "--subject", "s01", &label, "--duration", "1s"],
         )
     };
     let import = |labels: &[&str]| {
+        let labels: Vec<String> = labels.iter().map(|l| format!("--label={l}")).collect();
         let mut args = vec!["import", "trajectory", csv, "--scenario", "demo", "--subject", "s01"];
-        for l in labels {
-            args.extend(["--label", l]);
-        }
+        args.extend(labels.iter().map(String::as_str));
         common::graspdb(dir.path(), &args)
     };
     for (label, why) in refused() {
@@ -108,7 +113,8 @@ async fn the_api_refuses_bad_labels_with_422() {
         let message = api_common::expect_error(r, 422, "unprocessable").await;
         assert!(message.contains("label"), "{why}: {message}");
     }
-    let many: serde_json::Map<String, serde_json::Value> = (0..33).map(|i| (format!("k{i}"), json!("v"))).collect();
+    let many: serde_json::Map<String, serde_json::Value> =
+        (0..33).map(|i| (format!("k{i}"), json!("v"))).collect();
     let body = json!({"scenario": "mug-top", "subject": "s01", "labels": many, "duration_secs": 1});
     let r = s.post("/api/v1/sessions", body).send().await.unwrap();
     let message = api_common::expect_error(r, 422, "unprocessable").await;

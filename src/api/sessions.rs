@@ -408,7 +408,10 @@ pub struct StartSession {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewAnnotation {
-    #[schema(pattern = "^[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$", example = "grasp onset")]
+    #[schema(
+        pattern = "^[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$",
+        example = "grasp onset"
+    )]
     pub label: String,
     /// Session-clock time (ns since the Unix epoch) it refers to; now when absent. Must lie
     /// inside the session so far.
@@ -428,7 +431,9 @@ pub struct ListQuery {
     pub subject: Option<String>,
     pub state: Option<SessionStateOut>,
     /// `key=value`: sessions with this label.
-    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$")]
+    #[param(
+        pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$"
+    )]
     pub label: Option<String>,
     /// Started at or after (ns since the Unix epoch).
     pub started_after_ns: Option<i64>,
@@ -959,7 +964,16 @@ mod tests {
     #[test]
     fn if_none_match_is_a_weak_comparison() {
         let tag = "\"abc\"";
-        for h in ["\"abc\"", "W/\"abc\"", " W/\"abc\" ", "\"x\", W/\"abc\"", "W/\"x\",\"abc\"", "\"a,b\" ,\"abc\"", "*", ", \"abc\""] {
+        for h in [
+            "\"abc\"",
+            "W/\"abc\"",
+            " W/\"abc\" ",
+            "\"x\", W/\"abc\"",
+            "W/\"x\",\"abc\"",
+            "\"a,b\" ,\"abc\"",
+            "*",
+            ", \"abc\"",
+        ] {
             assert!(if_none_match_matches(h, tag), "{h:?}");
         }
         for h in ["\"x\"", "W/\"x\"", "abc", "\"abc", "w/\"abc\"", "W/ \"abc\"", "", "\"x\" \"abc\"", "**"] {

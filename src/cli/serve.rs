@@ -77,7 +77,9 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
                     token_file.display()
                 )),
                 (Some(_), None) => s.push_str(&format!("access token: in {}\n", token_file.display())),
-                (None, _) => s.push_str("access token: as configured (api.tokens / --token / GRASPDB_TOKEN)\n"),
+                (None, _) => {
+                    s.push_str("access token: as configured (api.tokens / --token / GRASPDB_TOKEN)\n")
+                }
             }
             s
         })?;

@@ -63,7 +63,9 @@ pub struct DatasetQuery {
     #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
     pub subject: Option<String>,
     /// `key=value`.
-    #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$")]
+    #[param(
+        pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$"
+    )]
     pub label: Option<String>,
     /// Default: complete and interrupted.
     pub state: Option<FinishedState>,
