@@ -6,7 +6,6 @@ mod common;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::sync::mpsc;
 use std::time::Duration;
 
 /// Starts `graspdb serve` on a free port, collects what it prints on stdout when it starts,
@@ -25,7 +24,7 @@ fn start_and_stop(dir: &Path, json: bool) -> String {
         .spawn()
         .unwrap();
     let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = mpsc::channel::<String>();
+    let (tx, rx) = crossbeam_channel::bounded::<String>(64);
     std::thread::spawn(move || {
         for line in BufReader::new(stdout).lines() {
             let Ok(line) = line else { break };
