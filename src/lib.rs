@@ -34,6 +34,7 @@ pub mod datasets;
 pub mod encoding;
 pub mod input;
 pub mod jobs;
+pub mod labels;
 pub mod paths;
 pub mod recognition;
 pub mod recognize;
