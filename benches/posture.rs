@@ -11,7 +11,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use graspdb::datasets::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
+use graspdb::public_data::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::rng::SplitMix64;
 use graspdb::recognition::posture::skin::GaussianSkinModel;
 use graspdb::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};

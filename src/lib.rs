@@ -23,18 +23,17 @@
 
 pub mod api;
 pub mod archive;
-pub mod calibrate;
 pub mod calibration;
 pub mod capture;
 pub mod catalog;
 pub mod cli;
 pub mod clock;
 pub mod config;
-pub mod datasets;
 pub mod encoding;
 pub mod input;
 pub mod jobs;
 pub mod labels;
 pub mod paths;
+pub mod public_data;
 pub mod recognition;
-pub mod recognize;
+pub mod workflows;

@@ -9,7 +9,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use common::{graspdb, json_of};
-use graspdb::datasets::{images, silhouettes, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
+use graspdb::public_data::{images, silhouettes, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::{Mask, RgbImage};
 
 fn fails_with(out: &std::process::Output, code: i32, needle: &str) {

@@ -1,5 +1,5 @@
 //! `/api/v1/calibrations`: stored calibrations, and tracker-to-camera calibration runs
-//! (the same workflow as `graspdb calibrate tracker-camera`, see `crate::calibrate`).
+//! (the same workflow as `graspdb calibrate tracker-camera`, see `crate::workflows::tracker_camera`).
 
 use axum::extract::State;
 use axum::http::StatusCode;
@@ -11,8 +11,8 @@ use utoipa::{IntoParams, ToSchema};
 use super::sessions::CalibrationOut;
 use super::{validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::archive::calibration::SessionCalibrationOptions;
-use crate::calibrate::{CalibrateError, Input, Request};
 use crate::calibration::session::SessionCalibrationParams;
+use crate::workflows::tracker_camera::{CalibrateError, Input, Request};
 
 /// Longest correspondence CSV or stereo YAML accepted, bytes.
 const MAX_TEXT_BYTES: usize = 1 << 20;
@@ -179,7 +179,7 @@ pub async fn run(
     let dry = req.dry_run;
     let outcome = state
         .db(move |c| {
-            crate::calibrate::tracker_camera(&data, c, &req).map_err(|e| match e {
+            crate::workflows::tracker_camera::tracker_camera(&data, c, &req).map_err(|e| match e {
                 CalibrateError::Input(m) => ApiError::unprocessable(m),
                 CalibrateError::SessionNotFound(_) => ApiError::not_found(e.to_string()),
                 CalibrateError::Catalog(e) => e.into(),

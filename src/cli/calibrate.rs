@@ -7,9 +7,9 @@ use clap::{Args, Subcommand};
 use serde::Serialize;
 
 use super::Output;
-use crate::calibrate::Outcome;
 use crate::catalog::{Catalog, NewCalibration};
 use crate::paths::{format_utc, DataDir};
+use crate::workflows::tracker_camera::Outcome;
 
 #[derive(Debug, Subcommand)]
 pub enum CalibrateCommand {
@@ -197,8 +197,8 @@ fn glove(args: &GloveArgs, data: &DataDir, config: Option<&Path>, out: &Output) 
 
 fn tracker_camera(args: &TrackerCameraArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     use crate::archive::calibration::SessionCalibrationOptions;
-    use crate::calibrate::{Input, Request};
     use crate::calibration::session::SessionCalibrationParams;
+    use crate::workflows::tracker_camera::{Input, Request};
     let input = match (&args.points, &args.session) {
         (Some(p), _) => Input::Csv {
             text: read(p, crate::calibration::procedure::MAX_CSV_BYTES)?,
@@ -236,7 +236,7 @@ fn tracker_camera(args: &TrackerCameraArgs, data: &DataDir, out: &Output) -> any
         dry_run: args.dry_run,
     };
     let mut catalog = Catalog::open(&data.catalog())?;
-    let outcome = crate::calibrate::tracker_camera(data, &mut catalog, &request)?;
+    let outcome = crate::workflows::tracker_camera::tracker_camera(data, &mut catalog, &request)?;
     out.emit(&outcome, || text(&outcome, args))
 }
 
@@ -544,7 +544,7 @@ fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
             _ => None,
         };
     let png = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-projection.png", session.id)));
-    crate::datasets::images::save_png(&img, &png)?;
+    crate::public_data::images::save_png(&img, &png)?;
     let doc = Projection {
         session: session.id.clone(),
         calibration: calibration.id,

@@ -22,9 +22,9 @@ use serde::Serialize;
 
 use super::Output;
 use crate::catalog::Catalog;
-use crate::datasets::images::{self, Foreground, ImageSet};
-use crate::datasets::{silhouettes, skin_uci};
 use crate::paths::DataDir;
+use crate::public_data::images::{self, Foreground, ImageSet};
+use crate::public_data::{silhouettes, skin_uci};
 use crate::recognition::keypoints::{self, body, Gallery, KeypointParams};
 use crate::recognition::posture::classify::TrainingSummary;
 use crate::recognition::posture::eval::{
@@ -34,10 +34,10 @@ use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
 use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
 use crate::recognition::posture::{PostureModel, PostureParams};
 
-use crate::recognize::posture::{
+use crate::workflows::posture::{
     recognize_session, write_posture_channel, DerivedBy, RecognizeOptions, SessionRecognition,
 };
-use crate::recognize::posture::{POSTURE_KIND, SKIN_KIND};
+use crate::workflows::posture::{POSTURE_KIND, SKIN_KIND};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -244,7 +244,7 @@ fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, Gaussia
     if id.is_none() && catalog.list_models(Some(SKIN_KIND))?.is_empty() {
         bail!("no skin model in the catalog: train one with `graspdb train skin` or pass --silhouette");
     }
-    crate::recognize::posture::load_skin(catalog, id)
+    crate::workflows::posture::load_skin(catalog, id)
 }
 
 fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<StoredPosture> {
@@ -563,7 +563,7 @@ pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
 }
 
 pub fn eval_skin(a: &SkinEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    let set = crate::datasets::SKIN_UCI;
+    let set = crate::public_data::SKIN_UCI;
     let path = match (&a.pixels, set.find()) {
         (Some(p), _) => p.clone(),
         (None, Some(dir)) => dir.join(set.marker),
@@ -771,7 +771,7 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
     let (skin_id, skin) = load_skin(&catalog, a.skin_model.or(stored.input.skin_model))?;
     let session = catalog.session(&a.session)?;
     let topics: Vec<String> = if a.topic.is_empty() {
-        crate::recognize::posture::camera_topics(&catalog, &a.session)?
+        crate::workflows::posture::camera_topics(&catalog, &a.session)?
     } else {
         a.topic.clone()
     };
@@ -790,7 +790,7 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
         "model": a.model,
         "skin_model": skin_id,
         "every": opts.every.max(1),
-        "derived": derived.as_ref().map(|d| crate::recognize::posture::derived_json(d, &r)),
+        "derived": derived.as_ref().map(|d| crate::workflows::posture::derived_json(d, &r)),
         "result": r,
     });
     out.emit(&v, || {

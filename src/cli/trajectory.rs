@@ -21,8 +21,8 @@ use crate::recognition::trajectory::{
     EvalTrial, FeatureParams, LosoReport, Model, SegmentParams, TrainParams, TrajectoryFeatures,
 };
 
-use crate::recognize::trajectory::MODEL_KIND;
-use crate::recognize::trajectory::{load_model, recognize_session, session_reaches};
+use crate::workflows::trajectory::MODEL_KIND;
+use crate::workflows::trajectory::{load_model, recognize_session, session_reaches};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {

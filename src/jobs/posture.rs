@@ -1,5 +1,5 @@
 //! `posture`: classifies every N-th camera frame (`sensor_msgs/msg/CompressedImage`) of each
-//! session with a stored posture model (`recognize::posture::recognize_session`, the same as
+//! session with a stored posture model (`workflows::posture::recognize_session`, the same as
 //! `graspdb recognize posture`) and stores, per session, the class and probability of every
 //! classified frame and a summary per camera topic (class counts, runs of the same class over
 //! time), and writes the per-frame results as a derived channel (`graspdb_msgs/msg/PostureResult`
@@ -14,7 +14,7 @@ use serde_json::{json, Value};
 
 use super::{JobContext, JobKind};
 use crate::catalog::{Session, SessionState};
-use crate::recognize::posture::{
+use crate::workflows::posture::{
     camera_topics, load_posture, load_skin, recognize_session, require_frames, write_posture_channel,
     DerivedBy, RecognizeOptions, IMAGE_TYPE,
 };
@@ -125,7 +125,7 @@ impl JobKind for Posture {
             "frames_failed": failed,
             "topics": r.topics,
             "frames": frames,
-            "derived": crate::recognize::posture::derived_json(&derived, &r),
+            "derived": crate::workflows::posture::derived_json(&derived, &r),
         }))
     }
 }

@@ -1,5 +1,5 @@
 //! `trajectory`: the reach-to-grasp recogniser over each session's `/tf`
-//! (`recognize::trajectory`, the same as `graspdb recognize trajectory`): per reach the
+//! (`workflows::trajectory`, the same as `graspdb recognize trajectory`): per reach the
 //! posterior after each of the 8 parts, the decision (when a class passed the threshold) and
 //! the final class; per session the counts of decisions and final classes.
 //!
@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 use super::{JobContext, JobKind};
 use crate::catalog::{Session, SessionState};
 use crate::recognition::trajectory::ClassifyParams;
-use crate::recognize::trajectory::{classify_reaches, load_model, read_reaches, segment_params};
+use crate::workflows::trajectory::{classify_reaches, load_model, read_reaches, segment_params};
 
 /// The `trajectory` job kind.
 pub struct TrajectoryJob;

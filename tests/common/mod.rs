@@ -89,5 +89,5 @@ pub fn save_mask_png(m: &graspdb::recognition::posture::Mask, path: &Path) {
             }
         }
     }
-    graspdb::datasets::images::save_png(&img, path).unwrap();
+    graspdb::public_data::images::save_png(&img, path).unwrap();
 }

@@ -962,8 +962,8 @@ mod tests {
     #[test]
     #[ignore]
     fn kimia99_search_equals_plain_search() {
-        let Some(dir) = crate::datasets::KIMIA99.or_skip() else { return };
-        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
+        let Some(dir) = crate::public_data::KIMIA99.or_skip() else { return };
+        let (_, masks) = crate::public_data::images::kimia99(&dir).unwrap();
         let p = super::super::IdscParams::default();
         let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
         let mut worst = 0f64;
@@ -1027,8 +1027,8 @@ mod tests {
     #[test]
     #[ignore]
     fn matching_timing() {
-        let Some(dir) = crate::datasets::KIMIA99.or_skip() else { return };
-        let (_, masks) = crate::datasets::images::kimia99(&dir).unwrap();
+        let Some(dir) = crate::public_data::KIMIA99.or_skip() else { return };
+        let (_, masks) = crate::public_data::images::kimia99(&dir).unwrap();
         let p = super::super::IdscParams::default();
         let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
         let pairs: Vec<(usize, usize)> = (0..200).map(|k| (k * 5 % 99, (k * 7 + 3) % 99)).collect();

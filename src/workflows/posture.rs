@@ -14,9 +14,9 @@ use crate::archive::derived::{derived_rel_path, write_derived, DerivedChannel, D
 use crate::archive::read::{try_for_each_message, Message};
 use crate::catalog::Catalog;
 use crate::catalog::NewDerivedFile;
-use crate::datasets::images;
 use crate::encoding::{CdrWriter, CompressedImage, Header, MessageType, PostureResult};
 use crate::paths::DataDir;
+use crate::public_data::images;
 use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
 use crate::recognition::posture::skin::GaussianSkinModel;
 use crate::recognition::posture::{PostureModel, RgbImage};
