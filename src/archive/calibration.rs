@@ -5,14 +5,14 @@
 //! tracker stream (via `archive::trajectory`), each camera's `CompressedImage` frames and
 //! its `CameraInfo`, and decodes only the frames it examines.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::ops::ControlFlow;
 use std::path::Path;
 
 use serde::Serialize;
 
 use super::read::{for_each_message, try_for_each_message, ReadError};
-use super::trajectory::{read_trajectory, TrajectoryReadError};
+use super::trajectory::{read_station, read_trajectory, SessionTrajectory, TrajectoryReadError};
 use crate::calibration::marker::{detect_stereo_marker, GrayImage, MarkerError, MarkerParams};
 use crate::calibration::session::{
     nearest_sample, pair_frames, position_report, spread, still_intervals, Detection, MarkerTrack,
@@ -128,21 +128,39 @@ pub fn read_cameras(path: &Path) -> Result<(Vec<CameraStream>, Option<String>), 
 
 /// The images of the given frames (`(image topic, FrameRef::index)`), in one streaming pass that
 /// ends once all are found. A frame that is not in the file (or does not decode) is missing
-/// from the result.
+/// from the result. Holds every image it returns: for a few frames; a procedure over many uses
+/// [`for_each_frame`].
 pub fn load_frames(
     path: &Path,
     wanted: &[(&str, u32)],
 ) -> Result<BTreeMap<(String, u32), CompressedImage>, ReadError> {
+    let mut out = BTreeMap::new();
+    for_each_frame(path, wanted, |topic, index, img| {
+        if let Some(img) = img {
+            out.insert((topic.to_string(), index), img);
+        }
+        ControlFlow::Continue(())
+    })?;
+    Ok(out)
+}
+
+/// Calls `f` with each wanted frame (`(image topic, FrameRef::index)`) in file order, its image
+/// or `None` when it does not decode, and nothing else held: one streaming pass that ends once
+/// every wanted frame has been seen or `f` breaks.
+pub fn for_each_frame(
+    path: &Path,
+    wanted: &[(&str, u32)],
+    mut f: impl FnMut(&str, u32, Option<CompressedImage>) -> ControlFlow<()>,
+) -> Result<(), ReadError> {
     let mut want: BTreeMap<&str, BTreeSet<u32>> = BTreeMap::new();
     for &(topic, index) in wanted {
         want.entry(topic).or_default().insert(index);
     }
     let mut left = want.values().map(BTreeSet::len).sum::<usize>();
-    let mut seen: BTreeMap<String, u32> = BTreeMap::new();
-    let mut out = BTreeMap::new();
     if left == 0 {
-        return Ok(out);
+        return Ok(());
     }
+    let mut seen: BTreeMap<String, u32> = BTreeMap::new();
     try_for_each_message(
         path,
         |topic, schema| schema == IMAGE_SCHEMA && want.contains_key(topic),
@@ -152,9 +170,7 @@ pub fn load_frames(
             *index += 1;
             if want.get(m.topic).is_some_and(|set| set.contains(&this)) {
                 left -= 1;
-                if let Ok(img) = CompressedImage::decode(m.data) {
-                    out.insert((m.topic.to_string(), this), img);
-                }
+                f(m.topic, this, CompressedImage::decode(m.data).ok())?;
             }
             if left == 0 {
                 ControlFlow::Break(())
@@ -163,7 +179,7 @@ pub fn load_frames(
             }
         },
     )?;
-    Ok(out)
+    Ok(())
 }
 
 /// The camera of device `name` (`camera_left` or `/camera_left`).
@@ -268,21 +284,26 @@ pub fn session_correspondences(
     opts: &SessionCalibrationOptions,
 ) -> Result<SessionCorrespondences, SessionCalibrationError> {
     let shown = path.display().to_string();
-    let traj = read_trajectory(path, None)?;
-    let Some(positions) = traj.trajectory.roles.get(&opts.station) else {
-        return Err(SessionCalibrationError::NoStation {
-            path: shown,
-            station: opts.station.clone(),
-            found: traj.trajectory.roles.keys().cloned().collect(),
-        });
+    // only the marker station's track is held (a session's other stations are not needed)
+    let traj = read_station(path, None, &opts.station)?;
+    let SessionTrajectory { topic: tracker_topic, t0_ns, trajectory, damage: tracker_damage, .. } = traj;
+    let Some(position_m) = trajectory.roles.into_values().next() else {
+        // read again, all stations, only to name them in the error
+        let found =
+            read_trajectory(path, None).map(|t| t.trajectory.roles.into_keys().collect()).unwrap_or_default();
+        return Err(SessionCalibrationError::NoStation { path: shown, station: opts.station.clone(), found });
     };
     let track = MarkerTrack {
-        t_ns: traj.trajectory.t_s.iter().map(|s| traj.t0_ns + (s * 1e9).round() as u64).collect(),
-        position_m: positions.clone(),
+        t_ns: trajectory.t_s.iter().map(|s| t0_ns + (s * 1e9).round() as u64).collect(),
+        position_m,
     };
+    drop(trajectory.t_s);
     let (cams, damage) = read_cameras(path)?;
     let cam_err = |detail: String| SessionCalibrationError::Cameras { path: shown.clone(), detail };
     let (left, right) = stereo_pair(&cams, opts.left.as_deref(), opts.right.as_deref()).map_err(cam_err)?;
+    if left.device == right.device {
+        return Err(cam_err(format!("the left and the right camera are both {}", left.device)));
+    }
     let rig = match (left.model(), right.model()) {
         (Some(l), Some(r)) => stereo_from_rectified(l, r).ok(),
         _ => None,
@@ -300,7 +321,7 @@ pub fn session_correspondences(
     let lt: Vec<u64> = left.frames.iter().map(|f| f.stamp_ns).collect();
     let rt: Vec<u64> = right.frames.iter().map(|f| f.stamp_ns).collect();
     let pairs = pair_frames(&lt, &rt, (p.max_stereo_offset_s.max(0.0) * 1e9) as u64);
-    // which frame pairs each still position examines, then their images in one pass
+    // which frame pairs each still position examines
     let examined: Vec<Vec<(usize, usize)>> = stills
         .iter()
         .map(|iv| {
@@ -312,38 +333,66 @@ pub fn session_correspondences(
             spread(inside.len(), p.frames_per_still).into_iter().map(|k| inside[k]).collect()
         })
         .collect();
-    let wanted: Vec<(&str, u32)> = examined
-        .iter()
-        .flatten()
-        .flat_map(|&(i, j)| {
-            [
-                (left.image_topic.as_str(), left.frames[i].index),
-                (right.image_topic.as_str(), right.frames[j].index),
-            ]
+    drop(pairs);
+    // then their images in one pass, each pair examined as soon as both of its images have
+    // gone by (the two cameras' frames of one instant lie close together in the file), so
+    // only the images of pairs still waiting for their other half are held
+    let mut slots_of: HashMap<(bool, u32), Vec<(usize, usize)>> = HashMap::new();
+    for (k, chosen) in examined.iter().enumerate() {
+        for (s, &(i, j)) in chosen.iter().enumerate() {
+            slots_of.entry((false, left.frames[i].index)).or_default().push((k, s));
+            slots_of.entry((true, right.frames[j].index)).or_default().push((k, s));
+        }
+    }
+    let wanted: Vec<(&str, u32)> = slots_of
+        .keys()
+        .map(|&(is_right, index)| {
+            (if is_right { right.image_topic.as_str() } else { left.image_topic.as_str() }, index)
         })
         .collect();
-    let images = load_frames(path, &wanted)?;
-    let image_of = |cam: &CameraStream, i: usize| {
-        images
-            .get(&(cam.image_topic.clone(), cam.frames[i].index))
-            .ok_or_else(|| format!("{} frame {} does not decode", cam.image_topic, cam.frames[i].index))
+    let mut waiting: HashMap<(usize, usize), [Option<Result<CompressedImage, String>>; 2]> = HashMap::new();
+    let mut outcomes: Vec<Vec<Option<Result<Detection, String>>>> =
+        examined.iter().map(|chosen| vec![None; chosen.len()]).collect();
+    let detect = |l: &CompressedImage, r: &CompressedImage, i: usize| -> Result<Detection, String> {
+        let (lw, lh, ld) = grey(l)?;
+        let (rw, rh, rd) = grey(r)?;
+        let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
+        let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
+        let (l, r) = detect_stereo_marker(&li, &ri, &opts.marker).map_err(|e: MarkerError| e.to_string())?;
+        let s = nearest_sample(&track.t_ns, lt[i]).ok_or_else(|| "no tracker sample".to_string())?;
+        Ok((track.position_m[s], l, r))
     };
+    for_each_frame(path, &wanted, |topic, index, img| {
+        let is_right = topic == right.image_topic;
+        let Some(slots) = slots_of.get(&(is_right, index)) else { return ControlFlow::Continue(()) };
+        for &(k, s) in slots {
+            let half = img.clone().ok_or_else(|| format!("{topic} frame {index} does not decode"));
+            let both = waiting.entry((k, s)).or_insert([None, None]);
+            both[usize::from(is_right)] = Some(half);
+            if let [Some(l), Some(r)] = both {
+                let (i, _) = examined[k][s];
+                outcomes[k][s] = Some(match (l, r) {
+                    (Ok(l), Ok(r)) => detect(l, r, i),
+                    (Err(e), _) | (_, Err(e)) => Err(e.clone()),
+                });
+                waiting.remove(&(k, s));
+            }
+        }
+        ControlFlow::Continue(())
+    })?;
+    drop(waiting);
     let mut reports = Vec::with_capacity(stills.len());
     let mut last_failure = String::from("no frame pair inside any still interval");
-    for (iv, chosen) in stills.iter().zip(&examined) {
+    for ((iv, chosen), outcome) in stills.iter().zip(&examined).zip(outcomes) {
         let mut detections: Vec<Detection> = Vec::new();
         let mut failure = None;
-        for &(i, j) in chosen {
-            let found = (|| -> Result<Detection, String> {
-                let (lw, lh, ld) = grey(image_of(left, i)?)?;
-                let (rw, rh, rd) = grey(image_of(right, j)?)?;
-                let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
-                let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
-                let (l, r) =
-                    detect_stereo_marker(&li, &ri, &opts.marker).map_err(|e: MarkerError| e.to_string())?;
-                let s = nearest_sample(&track.t_ns, lt[i]).ok_or_else(|| "no tracker sample".to_string())?;
-                Ok((track.position_m[s], l, r))
-            })();
+        for (o, &(i, j)) in outcome.into_iter().zip(chosen) {
+            let found = o.unwrap_or_else(|| {
+                Err(format!(
+                    "{} frame {} or {} frame {} is not in the file",
+                    left.image_topic, left.frames[i].index, right.image_topic, right.frames[j].index
+                ))
+            });
             match found {
                 Ok(d) => detections.push(d),
                 Err(e) => failure = Some(e),
@@ -365,7 +414,7 @@ pub fn session_correspondences(
     }
     Ok(SessionCorrespondences {
         file: shown,
-        tracker_topic: traj.topic,
+        tracker_topic,
         station: opts.station.clone(),
         left_topic: left.image_topic.clone(),
         right_topic: right.image_topic.clone(),
@@ -373,6 +422,6 @@ pub fn session_correspondences(
         stills: reports,
         correspondences,
         rig,
-        damage: damage.or(traj.damage),
+        damage: damage.or(tracker_damage),
     })
 }

@@ -57,13 +57,36 @@ pub struct SessionTrajectory {
 /// Reads the tracker stream of a session file. `topic`: which `/<device>/tf` to read (the
 /// first one in the file when `None`).
 pub fn read_trajectory(path: &Path, topic: Option<&str>) -> Result<SessionTrajectory, TrajectoryReadError> {
+    read_roles(path, topic, None)
+}
+
+/// Like [`read_trajectory`], keeping only the station `role` (the others are not held in
+/// memory: a calibration needs one track of a session of any length).
+pub fn read_station(
+    path: &Path,
+    topic: Option<&str>,
+    role: &str,
+) -> Result<SessionTrajectory, TrajectoryReadError> {
+    read_roles(path, topic, Some(role))
+}
+
+/// One sample as read: its stamp and each station's position, stations by their index in
+/// the interned role names (a session has a handful of stations and many samples).
+type RawSample = (u64, Vec<(u16, [f64; 3])>);
+
+fn read_roles(
+    path: &Path,
+    topic: Option<&str>,
+    only: Option<&str>,
+) -> Result<SessionTrajectory, TrajectoryReadError> {
     let shown = path.display().to_string();
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
     // channel id -> topic, for TFMessage channels named /<device>/tf
     let mut tf_channels: BTreeMap<u16, String> = BTreeMap::new();
     let mut all_topics: Vec<String> = Vec::new();
     let mut chosen: Option<String> = topic.map(str::to_string);
-    let mut samples: Vec<(u64, BTreeMap<String, [f64; 3]>)> = Vec::new();
+    let mut samples: Vec<RawSample> = Vec::new();
+    let mut role_names: Vec<String> = Vec::new();
     let mut session_meta: BTreeMap<String, String> = BTreeMap::new();
     let mut decode_errors = 0usize;
     let damage = for_each_record(path, |record| match record {
@@ -96,8 +119,24 @@ pub fn read_trajectory(path: &Path, topic: Option<&str>) -> Result<SessionTrajec
                         .map(|x| x.header.stamp.as_nanos())
                         .filter(|&s| s > 0)
                         .unwrap_or(header.publish_time);
-                    let roles =
-                        msg.transforms.into_iter().map(|x| (x.child_frame_id, x.translation_m)).collect();
+                    let mut roles = Vec::with_capacity(msg.transforms.len());
+                    for x in msg.transforms {
+                        if only.is_some_and(|o| o != x.child_frame_id) {
+                            continue;
+                        }
+                        let id = match role_names.iter().position(|r| *r == x.child_frame_id) {
+                            Some(i) => i,
+                            // a stream that names more stations than an index holds is not a tracker's
+                            None if role_names.len() > usize::from(u16::MAX) => continue,
+                            None => {
+                                role_names.push(x.child_frame_id);
+                                role_names.len() - 1
+                            }
+                        };
+                        if let Ok(id) = u16::try_from(id) {
+                            roles.push((id, x.translation_m));
+                        }
+                    }
                     samples.push((stamp, roles));
                 }
                 Err(_) => decode_errors += 1,
@@ -132,52 +171,59 @@ pub fn read_trajectory(path: &Path, topic: Option<&str>) -> Result<SessionTrajec
         .iter()
         .filter_map(|(k, v)| k.strip_prefix("label.").map(|k| (k.to_string(), v.clone())))
         .collect();
-    let (trajectory, t0_ns, skipped) = assemble(samples, object)
+    let (trajectory, t0_ns, skipped) = assemble(samples, &role_names, object)
         .ok_or_else(|| TrajectoryReadError::NoSamples { path: shown.clone(), topic: topic.clone() })?;
     Ok(SessionTrajectory { topic, t0_ns, trajectory, labels, decode_errors, skipped, damage })
 }
 
 /// Samples to a [`Trajectory`]: common roles, increasing finite stamps.
 fn assemble(
-    samples: Vec<(u64, BTreeMap<String, [f64; 3]>)>,
+    samples: Vec<RawSample>,
+    role_names: &[String],
     object: Option<[f64; 3]>,
 ) -> Option<(Trajectory, u64, usize)> {
-    let mut seen: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut seen = vec![0usize; role_names.len()];
     for (_, roles) in &samples {
-        for r in roles.keys() {
-            *seen.entry(r.as_str()).or_default() += 1;
+        for &(r, _) in roles {
+            seen[usize::from(r)] += 1;
         }
     }
-    let keep: Vec<String> =
-        seen.iter().filter(|(_, &n)| 2 * n >= samples.len()).map(|(r, _)| r.to_string()).collect();
+    let keep: Vec<u16> = (0..role_names.len())
+        .filter(|&r| 2 * seen[r] >= samples.len())
+        .filter_map(|r| u16::try_from(r).ok())
+        .collect();
     if keep.is_empty() {
         return None;
     }
     let total = samples.len();
     let mut t0: Option<u64> = None;
     let mut last: Option<u64> = None;
-    let mut traj = Trajectory { object, ..Trajectory::default() };
-    for r in &keep {
-        traj.roles.insert(r.clone(), Vec::with_capacity(total));
-    }
+    let mut t_s = Vec::with_capacity(total);
+    let mut tracks: Vec<Vec<[f64; 3]>> = keep.iter().map(|_| Vec::with_capacity(total)).collect();
+    let mut row: Vec<[f64; 3]> = Vec::with_capacity(keep.len());
     for (stamp, roles) in samples {
         if last.is_some_and(|l| stamp <= l) {
             continue;
         }
-        let ok = keep.iter().all(|r| roles.get(r).is_some_and(|p| p.iter().all(|v| v.is_finite())));
-        if !ok {
+        row.clear();
+        for &k in &keep {
+            match roles.iter().find(|(r, _)| *r == k) {
+                Some((_, p)) if p.iter().all(|v| v.is_finite()) => row.push(*p),
+                _ => break,
+            }
+        }
+        if row.len() != keep.len() {
             continue;
         }
         let base = *t0.get_or_insert(stamp);
         last = Some(stamp);
-        traj.t_s.push((stamp - base) as f64 / 1e9);
-        for (r, v) in traj.roles.iter_mut() {
-            if let Some(p) = roles.get(r) {
-                v.push(*p);
-            }
+        t_s.push((stamp - base) as f64 / 1e9);
+        for (track, p) in tracks.iter_mut().zip(&row) {
+            track.push(*p);
         }
     }
     let t0 = t0?;
-    let skipped = total - traj.t_s.len();
-    Some((traj, t0, skipped))
+    let skipped = total - t_s.len();
+    let roles = keep.iter().zip(tracks).map(|(&k, v)| (role_names[usize::from(k)].clone(), v)).collect();
+    Some((Trajectory { t_s, roles, object }, t0, skipped))
 }
