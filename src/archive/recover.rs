@@ -199,10 +199,7 @@ fn verify_whole(path: &Path) -> Result<(super::FileSummary, u64), RecoveryError>
     }
     let summary = scan(path)?;
     let found: u64 = summary.channels.iter().map(|c| c.messages).sum();
-    let bytes =
-        std::fs::read(path).map_err(|source| RecoveryError::Io { path: path.to_path_buf(), source })?;
-    let indexed = mcap::Summary::read(&bytes)
-        .map_err(|e| RecoveryError::Verify { path: path.to_path_buf(), detail: e.to_string() })?;
+    let indexed = read_summary(path)?;
     let indexed_count = indexed.and_then(|s| s.stats.map(|st| st.message_count)).ok_or_else(|| {
         RecoveryError::Verify { path: path.to_path_buf(), detail: "no summary statistics".into() }
     })?;
@@ -216,6 +213,31 @@ fn verify_whole(path: &Path) -> Result<(super::FileSummary, u64), RecoveryError>
         });
     }
     Ok((summary, found))
+}
+
+/// The summary section of a finished file, read from its end (footer, then the summary
+/// records): memory in the size of the summary, not of the file.
+fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, RecoveryError> {
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read, Seek};
+    let mut file = File::open(path).map_err(io_error(path))?;
+    let options = SummaryReaderOptions::default().with_record_length_limit(super::read::RECORD_LENGTH_LIMIT);
+    let mut reader = SummaryReader::new_with_options(options);
+    while let Some(event) = reader.next_event() {
+        let event =
+            event.map_err(|e| RecoveryError::Verify { path: path.to_path_buf(), detail: e.to_string() })?;
+        match event {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = file.read(reader.insert(need)).map_err(io_error(path))?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = file.seek(to).map_err(io_error(path))?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    Ok(reader.finish())
 }
 
 fn ends_with_magic(path: &Path) -> std::io::Result<bool> {
