@@ -12,11 +12,13 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::read::{for_each_message, try_for_each_message, ReadError};
-use super::trajectory::{read_station, read_trajectory, SessionTrajectory, TrajectoryReadError};
-use crate::calibration::marker::{detect_stereo_marker, GrayImage, MarkerError, MarkerParams};
+use super::trajectory::{for_each_station_sample, TrajectoryReadError};
+use crate::calibration::marker::{
+    detect_stereo_marker, GrayImage, MarkerDetection, MarkerError, MarkerParams,
+};
 use crate::calibration::session::{
-    nearest_sample, pair_frames, position_report, spread, still_intervals, Detection, MarkerTrack,
-    SessionCalibrationParams, StillReport,
+    pair_frames, position_report, spread, Detection, NearestPositions, SessionCalibrationParams,
+    StillDetector, StillReport,
 };
 use crate::calibration::{stereo_from_rectified, PinholeCamera, StereoCorrespondence, StereoRig};
 use crate::encoding::{CameraInfo, CompressedImage};
@@ -284,20 +286,27 @@ pub fn session_correspondences(
     opts: &SessionCalibrationOptions,
 ) -> Result<SessionCorrespondences, SessionCalibrationError> {
     let shown = path.display().to_string();
-    // only the marker station's track is held (a session's other stations are not needed)
-    let traj = read_station(path, None, &opts.station)?;
-    let SessionTrajectory { topic: tracker_topic, t0_ns, trajectory, damage: tracker_damage, .. } = traj;
-    let Some(position_m) = trajectory.roles.into_values().next() else {
-        // read again, all stations, only to name them in the error
-        let found =
-            read_trajectory(path, None).map(|t| t.trajectory.roles.into_keys().collect()).unwrap_or_default();
-        return Err(SessionCalibrationError::NoStation { path: shown, station: opts.station.clone(), found });
-    };
-    let track = MarkerTrack {
-        t_ns: trajectory.t_s.iter().map(|s| t0_ns + (s * 1e9).round() as u64).collect(),
-        position_m,
-    };
-    drop(trajectory.t_s);
+    let p = &opts.params;
+    // 1. still intervals of the marker station, found as its samples stream by
+    let mut detector = StillDetector::new(p);
+    let tracker = for_each_station_sample(path, None, &opts.station, |t, pos| detector.push(t, pos))?;
+    if tracker.samples == 0 {
+        return Err(SessionCalibrationError::NoStation {
+            path: shown,
+            station: opts.station.clone(),
+            found: tracker.stations.into_iter().collect(),
+        });
+    }
+    let stills = detector.finish();
+    if stills.is_empty() {
+        return Err(SessionCalibrationError::NeverStill {
+            path: shown,
+            station: opts.station.clone(),
+            min_s: p.min_still_s,
+            speed: p.still_speed_m_s,
+        });
+    }
+    // 2. the cameras' frame stamps, and the frame pairs each still position examines
     let (cams, damage) = read_cameras(path)?;
     let cam_err = |detail: String| SessionCalibrationError::Cameras { path: shown.clone(), detail };
     let (left, right) = stereo_pair(&cams, opts.left.as_deref(), opts.right.as_deref()).map_err(cam_err)?;
@@ -308,20 +317,9 @@ pub fn session_correspondences(
         (Some(l), Some(r)) => stereo_from_rectified(l, r).ok(),
         _ => None,
     };
-    let p = &opts.params;
-    let stills = still_intervals(&track, p);
-    if stills.is_empty() {
-        return Err(SessionCalibrationError::NeverStill {
-            path: shown,
-            station: opts.station.clone(),
-            min_s: p.min_still_s,
-            speed: p.still_speed_m_s,
-        });
-    }
     let lt: Vec<u64> = left.frames.iter().map(|f| f.stamp_ns).collect();
     let rt: Vec<u64> = right.frames.iter().map(|f| f.stamp_ns).collect();
     let pairs = pair_frames(&lt, &rt, (p.max_stereo_offset_s.max(0.0) * 1e9) as u64);
-    // which frame pairs each still position examines
     let examined: Vec<Vec<(usize, usize)>> = stills
         .iter()
         .map(|iv| {
@@ -334,9 +332,9 @@ pub fn session_correspondences(
         })
         .collect();
     drop(pairs);
-    // then their images in one pass, each pair examined as soon as both of its images have
-    // gone by (the two cameras' frames of one instant lie close together in the file), so
-    // only the images of pairs still waiting for their other half are held
+    // 3. the marker in the images of those pairs, one pass: each pair is examined as soon as
+    // both of its images have gone by (the two cameras' frames of one instant lie close
+    // together in the file), so only the images of pairs waiting for their other half are held
     let mut slots_of: HashMap<(bool, u32), Vec<(usize, usize)>> = HashMap::new();
     for (k, chosen) in examined.iter().enumerate() {
         for (s, &(i, j)) in chosen.iter().enumerate() {
@@ -350,17 +348,16 @@ pub fn session_correspondences(
             (if is_right { right.image_topic.as_str() } else { left.image_topic.as_str() }, index)
         })
         .collect();
+    type Pixels = (MarkerDetection, MarkerDetection);
     let mut waiting: HashMap<(usize, usize), [Option<Result<CompressedImage, String>>; 2]> = HashMap::new();
-    let mut outcomes: Vec<Vec<Option<Result<Detection, String>>>> =
+    let mut outcomes: Vec<Vec<Option<Result<Pixels, String>>>> =
         examined.iter().map(|chosen| vec![None; chosen.len()]).collect();
-    let detect = |l: &CompressedImage, r: &CompressedImage, i: usize| -> Result<Detection, String> {
+    let detect = |l: &CompressedImage, r: &CompressedImage| -> Result<Pixels, String> {
         let (lw, lh, ld) = grey(l)?;
         let (rw, rh, rd) = grey(r)?;
         let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
         let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
-        let (l, r) = detect_stereo_marker(&li, &ri, &opts.marker).map_err(|e: MarkerError| e.to_string())?;
-        let s = nearest_sample(&track.t_ns, lt[i]).ok_or_else(|| "no tracker sample".to_string())?;
-        Ok((track.position_m[s], l, r))
+        detect_stereo_marker(&li, &ri, &opts.marker).map_err(|e: MarkerError| e.to_string())
     };
     for_each_frame(path, &wanted, |topic, index, img| {
         let is_right = topic == right.image_topic;
@@ -370,9 +367,8 @@ pub fn session_correspondences(
             let both = waiting.entry((k, s)).or_insert([None, None]);
             both[usize::from(is_right)] = Some(half);
             if let [Some(l), Some(r)] = both {
-                let (i, _) = examined[k][s];
                 outcomes[k][s] = Some(match (l, r) {
-                    (Ok(l), Ok(r)) => detect(l, r, i),
+                    (Ok(l), Ok(r)) => detect(l, r),
                     (Err(e), _) | (_, Err(e)) => Err(e.clone()),
                 });
                 waiting.remove(&(k, s));
@@ -381,18 +377,27 @@ pub fn session_correspondences(
         ControlFlow::Continue(())
     })?;
     drop(waiting);
+    // 4. the tracker position nearest to each examined left frame, in a second pass over the
+    // station (its samples are not held between the passes)
+    let left_stamps: Vec<u64> = examined.iter().flatten().map(|&(i, _)| lt[i]).collect();
+    let mut nearest = NearestPositions::new(&left_stamps);
+    for_each_station_sample(path, Some(&tracker.topic), &opts.station, |t, pos| nearest.push(t, pos))?;
+    let mut positions = nearest.finish().into_iter();
     let mut reports = Vec::with_capacity(stills.len());
     let mut last_failure = String::from("no frame pair inside any still interval");
     for ((iv, chosen), outcome) in stills.iter().zip(&examined).zip(outcomes) {
         let mut detections: Vec<Detection> = Vec::new();
         let mut failure = None;
         for (o, &(i, j)) in outcome.into_iter().zip(chosen) {
-            let found = o.unwrap_or_else(|| {
-                Err(format!(
-                    "{} frame {} or {} frame {} is not in the file",
-                    left.image_topic, left.frames[i].index, right.image_topic, right.frames[j].index
-                ))
-            });
+            let position = positions.next().flatten();
+            let found = o
+                .unwrap_or_else(|| {
+                    Err(format!(
+                        "{} frame {} or {} frame {} is not in the file",
+                        left.image_topic, left.frames[i].index, right.image_topic, right.frames[j].index
+                    ))
+                })
+                .and_then(|(l, r)| Ok((position.ok_or("no tracker sample")?, l, r)));
             match found {
                 Ok(d) => detections.push(d),
                 Err(e) => failure = Some(e),
@@ -414,7 +419,7 @@ pub fn session_correspondences(
     }
     Ok(SessionCorrespondences {
         file: shown,
-        tracker_topic,
+        tracker_topic: tracker.topic,
         station: opts.station.clone(),
         left_topic: left.image_topic.clone(),
         right_topic: right.image_topic.clone(),
@@ -422,6 +427,6 @@ pub fn session_correspondences(
         stills: reports,
         correspondences,
         rig,
-        damage: damage.or(tracker_damage),
+        damage: damage.or(tracker.damage),
     })
 }

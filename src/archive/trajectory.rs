@@ -8,14 +8,14 @@
 //! metadata record (`object`, a JSON `[x, y, z]` in metres, written by `import trajectory`) is
 //! used when the stream has no `object` role.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use mcap::records::Record;
 use serde::Serialize;
 
 use super::read::{for_each_record, ReadError};
-use crate::encoding::TfMessage;
+use crate::encoding::{TfMessage, TransformStamped};
 use crate::recognition::trajectory::Trajectory;
 
 /// Schema name of the tracker stream.
@@ -57,36 +57,148 @@ pub struct SessionTrajectory {
 /// Reads the tracker stream of a session file. `topic`: which `/<device>/tf` to read (the
 /// first one in the file when `None`).
 pub fn read_trajectory(path: &Path, topic: Option<&str>) -> Result<SessionTrajectory, TrajectoryReadError> {
-    read_roles(path, topic, None)
+    let shown = path.display().to_string();
+    let mut samples: Vec<RawSample> = Vec::new();
+    let mut role_names: Vec<String> = Vec::new();
+    let scan = scan_tf(path, topic, |stamp, transforms| {
+        let mut roles = Vec::with_capacity(transforms.len());
+        for x in transforms {
+            let id = match role_names.iter().position(|r| *r == x.child_frame_id) {
+                Some(i) => i,
+                // a stream that names more stations than an index holds is not a tracker's
+                None if role_names.len() > usize::from(u16::MAX) => continue,
+                None => {
+                    role_names.push(x.child_frame_id);
+                    role_names.len() - 1
+                }
+            };
+            if let Ok(id) = u16::try_from(id) {
+                roles.push((id, x.translation_m));
+            }
+        }
+        samples.push((stamp, roles));
+    })?;
+    let object = match scan.session_meta.get("object") {
+        None => None,
+        Some(text) => {
+            let o: [f64; 3] = serde_json::from_str(text).map_err(|e| TrajectoryReadError::BadObject {
+                path: shown.clone(),
+                detail: format!("{text:?}: {e}"),
+            })?;
+            if !o.iter().all(|v| v.is_finite()) {
+                return Err(TrajectoryReadError::BadObject {
+                    path: shown,
+                    detail: format!("{text:?} is not finite"),
+                });
+            }
+            Some(o)
+        }
+    };
+    let labels = scan
+        .session_meta
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix("label.").map(|k| (k.to_string(), v.clone())))
+        .collect();
+    let topic = scan.topic;
+    let (trajectory, t0_ns, skipped) = assemble(samples, &role_names, object)
+        .ok_or_else(|| TrajectoryReadError::NoSamples { path: shown.clone(), topic: topic.clone() })?;
+    Ok(SessionTrajectory {
+        topic,
+        t0_ns,
+        trajectory,
+        labels,
+        decode_errors: scan.decode_errors,
+        skipped,
+        damage: scan.damage,
+    })
 }
 
-/// Like [`read_trajectory`], keeping only the station `role` (the others are not held in
-/// memory: a calibration needs one track of a session of any length).
-pub fn read_station(
+/// What a streaming read of one station saw ([`for_each_station_sample`]).
+#[derive(Debug, Clone)]
+pub struct StationRead {
+    /// The topic read.
+    pub topic: String,
+    /// Samples given to the callback.
+    pub samples: usize,
+    /// Samples of the stream left out: the station missing or not finite, a stamp not increasing.
+    pub skipped: usize,
+    /// Messages that failed to decode.
+    pub decode_errors: usize,
+    /// Every station the stream names (for an error that says which there are).
+    pub stations: BTreeSet<String>,
+    /// Set when the file ended early or was damaged (the samples before were given).
+    pub damage: Option<String>,
+}
+
+/// The samples of one station (`role`) of a session's tracker stream, one at a time in
+/// increasing stamp order, as they stream by: nothing of the track is held, so a calibration
+/// over a session of any length needs the same memory. The stamps and rules are those of
+/// [`read_trajectory`], for this station alone.
+pub fn for_each_station_sample(
     path: &Path,
     topic: Option<&str>,
     role: &str,
-) -> Result<SessionTrajectory, TrajectoryReadError> {
-    read_roles(path, topic, Some(role))
+    mut f: impl FnMut(u64, [f64; 3]),
+) -> Result<StationRead, TrajectoryReadError> {
+    let (mut given, mut skipped) = (0usize, 0usize);
+    let mut last: Option<u64> = None;
+    let mut stations = BTreeSet::new();
+    let scan = scan_tf(path, topic, |stamp, transforms| {
+        let mut position = None;
+        for x in transforms {
+            if x.child_frame_id == role {
+                position = Some(x.translation_m);
+            }
+            // bounded: a tracker has a handful of stations; a stream naming thousands is not one
+            if stations.len() < 256 && !stations.contains(&x.child_frame_id) {
+                stations.insert(x.child_frame_id);
+            }
+        }
+        match position {
+            Some(p) if p.iter().all(|v| v.is_finite()) && last.is_none_or(|l| stamp > l) => {
+                last = Some(stamp);
+                given += 1;
+                f(stamp, p);
+            }
+            _ => skipped += 1,
+        }
+    })?;
+    Ok(StationRead {
+        topic: scan.topic,
+        samples: given,
+        skipped,
+        decode_errors: scan.decode_errors,
+        stations,
+        damage: scan.damage,
+    })
 }
 
 /// One sample as read: its stamp and each station's position, stations by their index in
 /// the interned role names (a session has a handful of stations and many samples).
 type RawSample = (u64, Vec<(u16, [f64; 3])>);
 
-fn read_roles(
+/// What [`scan_tf`] found besides the samples.
+struct TfScan {
+    topic: String,
+    session_meta: BTreeMap<String, String>,
+    decode_errors: usize,
+    damage: Option<String>,
+}
+
+/// One streaming pass over a session's tracker stream: `on_sample(stamp, transforms)` for each
+/// message of the chosen `/<device>/tf` (`topic`, or the first one), the stamp being the first
+/// transform's `header.stamp` (the publish time where that is 0).
+fn scan_tf(
     path: &Path,
     topic: Option<&str>,
-    only: Option<&str>,
-) -> Result<SessionTrajectory, TrajectoryReadError> {
+    mut on_sample: impl FnMut(u64, Vec<TransformStamped>),
+) -> Result<TfScan, TrajectoryReadError> {
     let shown = path.display().to_string();
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
     // channel id -> topic, for TFMessage channels named /<device>/tf
     let mut tf_channels: BTreeMap<u16, String> = BTreeMap::new();
     let mut all_topics: Vec<String> = Vec::new();
     let mut chosen: Option<String> = topic.map(str::to_string);
-    let mut samples: Vec<RawSample> = Vec::new();
-    let mut role_names: Vec<String> = Vec::new();
     let mut session_meta: BTreeMap<String, String> = BTreeMap::new();
     let mut decode_errors = 0usize;
     let damage = for_each_record(path, |record| match record {
@@ -119,25 +231,7 @@ fn read_roles(
                         .map(|x| x.header.stamp.as_nanos())
                         .filter(|&s| s > 0)
                         .unwrap_or(header.publish_time);
-                    let mut roles = Vec::with_capacity(msg.transforms.len());
-                    for x in msg.transforms {
-                        if only.is_some_and(|o| o != x.child_frame_id) {
-                            continue;
-                        }
-                        let id = match role_names.iter().position(|r| *r == x.child_frame_id) {
-                            Some(i) => i,
-                            // a stream that names more stations than an index holds is not a tracker's
-                            None if role_names.len() > usize::from(u16::MAX) => continue,
-                            None => {
-                                role_names.push(x.child_frame_id);
-                                role_names.len() - 1
-                            }
-                        };
-                        if let Ok(id) = u16::try_from(id) {
-                            roles.push((id, x.translation_m));
-                        }
-                    }
-                    samples.push((stamp, roles));
+                    on_sample(stamp, msg.transforms);
                 }
                 Err(_) => decode_errors += 1,
             }
@@ -151,29 +245,7 @@ fn read_roles(
     if !tf_topics.contains(&topic) {
         return Err(TrajectoryReadError::TopicNotFound { path: shown, topic, found: tf_topics });
     }
-    let object = match session_meta.get("object") {
-        None => None,
-        Some(text) => {
-            let o: [f64; 3] = serde_json::from_str(text).map_err(|e| TrajectoryReadError::BadObject {
-                path: shown.clone(),
-                detail: format!("{text:?}: {e}"),
-            })?;
-            if !o.iter().all(|v| v.is_finite()) {
-                return Err(TrajectoryReadError::BadObject {
-                    path: shown,
-                    detail: format!("{text:?} is not finite"),
-                });
-            }
-            Some(o)
-        }
-    };
-    let labels = session_meta
-        .iter()
-        .filter_map(|(k, v)| k.strip_prefix("label.").map(|k| (k.to_string(), v.clone())))
-        .collect();
-    let (trajectory, t0_ns, skipped) = assemble(samples, &role_names, object)
-        .ok_or_else(|| TrajectoryReadError::NoSamples { path: shown.clone(), topic: topic.clone() })?;
-    Ok(SessionTrajectory { topic, t0_ns, trajectory, labels, decode_errors, skipped, damage })
+    Ok(TfScan { topic, session_meta, decode_errors, damage })
 }
 
 /// Samples to a [`Trajectory`]: common roles, increasing finite stamps.

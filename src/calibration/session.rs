@@ -125,58 +125,199 @@ pub fn nearest_sample(t_ns: &[u64], t: u64) -> Option<usize> {
 /// The still intervals of a marker track (trimmed; shorter ones dropped). The track must
 /// have increasing stamps; samples with non-finite positions break a still interval.
 pub fn still_intervals(track: &MarkerTrack, p: &SessionCalibrationParams) -> Vec<StillInterval> {
-    let n = track.t_ns.len().min(track.position_m.len());
-    let half = (p.speed_window_s.max(0.0) * 0.5 * 1e9) as u64;
-    let mut still = vec![false; n];
-    for (i, flag) in still.iter_mut().enumerate() {
-        let t = track.t_ns[i];
-        let a = nearest_sample(&track.t_ns[..n], t.saturating_sub(half)).unwrap_or(i);
-        let b = nearest_sample(&track.t_ns[..n], t.saturating_add(half)).unwrap_or(i);
-        if b <= a {
-            continue;
-        }
-        let dt = (track.t_ns[b] - track.t_ns[a]) as f64 * 1e-9;
-        let d = distance(&track.position_m[a], &track.position_m[b]);
-        *flag = dt > 0.0 && d.is_finite() && d / dt < p.still_speed_m_s;
+    let mut detector = StillDetector::new(p);
+    for (&t, pos) in track.t_ns.iter().zip(&track.position_m) {
+        detector.push(t, *pos);
     }
-    // Still runs as index ranges [start, end], then joined over short blips.
-    let mut runs: Vec<(usize, usize)> = Vec::new();
-    let mut i = 0;
-    while i < n {
-        if !still[i] {
-            i += 1;
-            continue;
+    detector.finish()
+}
+
+/// A sample of the marker: stamp (ns) and position (m).
+type Sample = (u64, [f64; 3]);
+
+/// [`still_intervals`] online: samples go in one at a time, in increasing stamp order, and
+/// memory holds only the speed window (a track of any length, as it streams by).
+///
+/// A sample is still when the marker moved slower than the limit between the samples nearest
+/// to half a window before and after it; consecutive still samples form runs, runs split by a
+/// short blip over a small distance are joined, and the joined intervals are trimmed.
+#[derive(Debug, Clone)]
+pub struct StillDetector {
+    speed_m_s: f64,
+    half_ns: u64,
+    blip_ns: u64,
+    blip_m: f64,
+    trim_ns: u64,
+    min_ns: u64,
+    /// Samples from the one before the current speed window onward.
+    window: std::collections::VecDeque<Sample>,
+    /// Position in `window` of the next sample to classify.
+    next: usize,
+    /// The still run being extended: its first and last sample.
+    run: Option<(Sample, Sample)>,
+    /// The joined interval that the next run may still extend.
+    joined: Option<(Sample, Sample)>,
+    out: Vec<StillInterval>,
+}
+
+impl StillDetector {
+    pub fn new(p: &SessionCalibrationParams) -> Self {
+        let ns = |s: f64| (s.max(0.0) * 1e9) as u64;
+        StillDetector {
+            speed_m_s: p.still_speed_m_s,
+            half_ns: (p.speed_window_s.max(0.0) * 0.5 * 1e9) as u64,
+            blip_ns: ns(p.max_blip_s),
+            blip_m: p.blip_distance_m,
+            trim_ns: ns(p.edge_trim_s),
+            min_ns: ns(p.min_still_s),
+            window: std::collections::VecDeque::new(),
+            next: 0,
+            run: None,
+            joined: None,
+            out: Vec::new(),
         }
-        let start = i;
-        while i < n && still[i] {
-            i += 1;
-        }
-        runs.push((start, i - 1));
     }
-    let blip = (p.max_blip_s.max(0.0) * 1e9) as u64;
-    let mut joined: Vec<(usize, usize)> = Vec::with_capacity(runs.len());
-    for run in runs {
-        if let Some(last) = joined.last_mut() {
-            let gap = track.t_ns[run.0] - track.t_ns[last.1];
-            if gap <= blip
-                && distance(&track.position_m[last.1], &track.position_m[run.0]) <= p.blip_distance_m
-            {
+
+    /// The next sample; stamps must increase (a sample that does not is ignored).
+    pub fn push(&mut self, t_ns: u64, position_m: [f64; 3]) {
+        if self.window.back().is_some_and(|&(last, _)| t_ns <= last) {
+            return;
+        }
+        self.window.push_back((t_ns, position_m));
+        // classify every sample whose window now lies inside what has been seen
+        while let Some(&(t, _)) = self.window.get(self.next) {
+            if t_ns < t.saturating_add(self.half_ns) {
+                break;
+            }
+            self.classify_next();
+        }
+    }
+
+    /// The still intervals, after the last sample.
+    pub fn finish(mut self) -> Vec<StillInterval> {
+        while self.next < self.window.len() {
+            self.classify_next();
+        }
+        self.end_run();
+        if let Some(j) = self.joined.take() {
+            self.emit(j);
+        }
+        self.out
+    }
+
+    /// Index in `window` of the sample nearest to `t` (earlier on a tie), as
+    /// [`nearest_sample`] over the whole track.
+    fn nearest(&self, t: u64) -> usize {
+        let i = self.window.partition_point(|&(s, _)| s < t);
+        if i == 0 {
+            return 0;
+        }
+        if i == self.window.len() {
+            return i - 1;
+        }
+        if self.window[i].0 - t < t - self.window[i - 1].0 {
+            i
+        } else {
+            i - 1
+        }
+    }
+
+    fn classify_next(&mut self) {
+        let sample = self.window[self.next];
+        let (t, _) = sample;
+        let a = self.nearest(t.saturating_sub(self.half_ns));
+        let b = self.nearest(t.saturating_add(self.half_ns));
+        let still = b > a && {
+            let ((ta, pa), (tb, pb)) = (self.window[a], self.window[b]);
+            let dt = (tb - ta) as f64 * 1e-9;
+            let d = distance(&pa, &pb);
+            dt > 0.0 && d.is_finite() && d / dt < self.speed_m_s
+        };
+        if still {
+            match &mut self.run {
+                Some((_, end)) => *end = sample,
+                None => self.run = Some((sample, sample)),
+            }
+        } else {
+            self.end_run();
+        }
+        self.next += 1;
+        // drop what no later sample's window reaches back to: later windows start later, and
+        // the nearest sample to a start is at most one before the first at or after it
+        let start = t.saturating_sub(self.half_ns);
+        while self.window.len() > 1 && self.next > 1 && self.window[1].0 < start {
+            self.window.pop_front();
+            self.next -= 1;
+        }
+    }
+
+    fn end_run(&mut self) {
+        let Some(run) = self.run.take() else { return };
+        if let Some(last) = &mut self.joined {
+            let gap = run.0 .0 - last.1 .0;
+            if gap <= self.blip_ns && distance(&last.1 .1, &run.0 .1) <= self.blip_m {
                 last.1 = run.1;
-                continue;
+                return;
             }
         }
-        joined.push(run);
-    }
-    let trim = (p.edge_trim_s.max(0.0) * 1e9) as u64;
-    let min = (p.min_still_s.max(0.0) * 1e9) as u64;
-    let mut out = Vec::new();
-    for (a, b) in joined {
-        let (s, e) = (track.t_ns[a] + trim, track.t_ns[b].saturating_sub(trim));
-        if e > s && e - s >= min {
-            out.push(StillInterval { start_ns: s, end_ns: e });
+        if let Some(done) = self.joined.replace(run) {
+            self.emit(done);
         }
     }
-    out
+
+    fn emit(&mut self, (first, last): (Sample, Sample)) {
+        let (s, e) = (first.0 + self.trim_ns, last.0.saturating_sub(self.trim_ns));
+        if e > s && e - s >= self.min_ns {
+            self.out.push(StillInterval { start_ns: s, end_ns: e });
+        }
+    }
+}
+
+/// [`nearest_sample`] for many stamps over a track that streams by: the marker positions
+/// nearest in time to each of `stamps`, holding only the previous sample.
+#[derive(Debug, Clone)]
+pub struct NearestPositions {
+    /// The stamps asked for, increasing, and where each one's answer goes.
+    queries: Vec<(u64, usize)>,
+    done: usize,
+    previous: Option<Sample>,
+    found: Vec<Option<[f64; 3]>>,
+}
+
+impl NearestPositions {
+    pub fn new(stamps: &[u64]) -> Self {
+        let mut queries: Vec<(u64, usize)> = stamps.iter().copied().zip(0..).collect();
+        queries.sort_unstable();
+        NearestPositions { queries, done: 0, previous: None, found: vec![None; stamps.len()] }
+    }
+
+    /// The next sample of the track; stamps must increase (a sample that does not is ignored).
+    pub fn push(&mut self, t_ns: u64, position_m: [f64; 3]) {
+        if self.previous.is_some_and(|(last, _)| t_ns <= last) {
+            return;
+        }
+        while let Some(&(q, slot)) = self.queries.get(self.done) {
+            if q > t_ns {
+                break;
+            }
+            self.found[slot] = Some(match self.previous {
+                Some((tp, pp)) if t_ns - q >= q - tp => pp,
+                _ => position_m,
+            });
+            self.done += 1;
+        }
+        self.previous = Some((t_ns, position_m));
+    }
+
+    /// Positions in the order of the stamps given; `None` only for an empty track.
+    pub fn finish(mut self) -> Vec<Option<[f64; 3]>> {
+        if let Some((_, last)) = self.previous {
+            for &(_, slot) in &self.queries[self.done..] {
+                self.found[slot] = Some(last);
+            }
+        }
+        self.found
+    }
 }
 
 /// Left/right frame pairs (indices) whose stamps differ by at most `max_offset_ns`, each
@@ -294,6 +435,127 @@ mod tests {
             t.position_m.push(p);
         }
         t
+    }
+
+    /// The still intervals as first written, over the whole track at once: the definition
+    /// [`StillDetector`] must reproduce.
+    fn still_intervals_by_definition(
+        track: &MarkerTrack,
+        p: &SessionCalibrationParams,
+    ) -> Vec<StillInterval> {
+        let n = track.t_ns.len().min(track.position_m.len());
+        let half = (p.speed_window_s.max(0.0) * 0.5 * 1e9) as u64;
+        let mut still = vec![false; n];
+        for (i, flag) in still.iter_mut().enumerate() {
+            let t = track.t_ns[i];
+            let a = nearest_sample(&track.t_ns[..n], t.saturating_sub(half)).unwrap_or(i);
+            let b = nearest_sample(&track.t_ns[..n], t.saturating_add(half)).unwrap_or(i);
+            if b <= a {
+                continue;
+            }
+            let dt = (track.t_ns[b] - track.t_ns[a]) as f64 * 1e-9;
+            let d = distance(&track.position_m[a], &track.position_m[b]);
+            *flag = dt > 0.0 && d.is_finite() && d / dt < p.still_speed_m_s;
+        }
+        // Still runs as index ranges [start, end], then joined over short blips.
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        let mut i = 0;
+        while i < n {
+            if !still[i] {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < n && still[i] {
+                i += 1;
+            }
+            runs.push((start, i - 1));
+        }
+        let blip = (p.max_blip_s.max(0.0) * 1e9) as u64;
+        let mut joined: Vec<(usize, usize)> = Vec::with_capacity(runs.len());
+        for run in runs {
+            if let Some(last) = joined.last_mut() {
+                let gap = track.t_ns[run.0] - track.t_ns[last.1];
+                if gap <= blip
+                    && distance(&track.position_m[last.1], &track.position_m[run.0]) <= p.blip_distance_m
+                {
+                    last.1 = run.1;
+                    continue;
+                }
+            }
+            joined.push(run);
+        }
+        let trim = (p.edge_trim_s.max(0.0) * 1e9) as u64;
+        let min = (p.min_still_s.max(0.0) * 1e9) as u64;
+        let mut out = Vec::new();
+        for (a, b) in joined {
+            let (s, e) = (track.t_ns[a] + trim, track.t_ns[b].saturating_sub(trim));
+            if e > s && e - s >= min {
+                out.push(StillInterval { start_ns: s, end_ns: e });
+            }
+        }
+        out
+    }
+
+    /// Random walks with still stretches, noise and blips, at irregular rates.
+    fn random_track(seed: u64) -> MarkerTrack {
+        let mut rng = crate::recognition::posture::rng::SplitMix64::new(seed);
+        let mut t = MarkerTrack::default();
+        let (mut now, mut pos) = (1_000_000_000u64, [0.1, 0.2, 0.3]);
+        let mut moving = false;
+        for _ in 0..4000 {
+            if rng.next_f64() < 0.01 {
+                moving = !moving;
+            }
+            if moving {
+                for v in &mut pos {
+                    *v += rng.range(-0.002, 0.002);
+                }
+            } else if rng.next_f64() < 0.005 {
+                pos[0] += 0.0004; // a blip below the join distance
+            }
+            let noise = rng.range(-5e-5, 5e-5);
+            t.t_ns.push(now);
+            t.position_m.push([pos[0] + noise, pos[1], pos[2]]);
+            now += 2_000_000 + rng.below(6_000_000) as u64;
+        }
+        t
+    }
+
+    #[test]
+    fn the_online_detector_gives_the_definitions_intervals() {
+        for seed in 0..40 {
+            let track = random_track(seed);
+            let mut p = SessionCalibrationParams::default();
+            if seed % 2 == 1 {
+                p.speed_window_s = 0.25;
+                p.max_blip_s = 0.2;
+            }
+            let by_definition = still_intervals_by_definition(&track, &p);
+            assert!(by_definition.len() >= 2, "seed {seed}: {} intervals", by_definition.len());
+            assert_eq!(still_intervals(&track, &p), by_definition, "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn nearest_positions_agree_with_nearest_sample() {
+        let track = random_track(7);
+        let mut rng = crate::recognition::posture::rng::SplitMix64::new(9);
+        let (first, last) = (track.t_ns[0], track.t_ns[track.t_ns.len() - 1]);
+        let mut stamps: Vec<u64> =
+            (0..500).map(|_| first - 1_000 + rng.below((last - first + 2_000) as usize) as u64).collect();
+        // exact sample stamps and midpoints (the tie rule) too
+        stamps.extend(track.t_ns.iter().step_by(97).copied());
+        stamps.extend(track.t_ns.windows(2).step_by(89).map(|w| (w[0] + w[1]) / 2));
+        let mut nearest = NearestPositions::new(&stamps);
+        for (&t, p) in track.t_ns.iter().zip(&track.position_m) {
+            nearest.push(t, *p);
+        }
+        for (q, got) in stamps.iter().zip(nearest.finish()) {
+            let i = nearest_sample(&track.t_ns, *q).unwrap();
+            assert_eq!(got, Some(track.position_m[i]), "stamp {q}");
+        }
+        assert_eq!(NearestPositions::new(&[5]).finish(), vec![None]);
     }
 
     #[test]

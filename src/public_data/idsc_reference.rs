@@ -286,7 +286,8 @@ pub fn compare(dir: &Path) -> Result<GoldenReport, DatasetError> {
 mod tests {
     use super::*;
 
-    /// Tolerances (justified by measurement, see the report printed by `examples/golden.rs`):
+    /// Tolerances (justified by measurement: the per-shape and per-pair figures of [`compare`],
+    /// which this test checks):
     /// * contour: same marching-squares geometry and resampling, so agreement to the CSV's
     ///   6 decimals (≤ 2e-6 px);
     /// * inner distances: the visibility rule reproduces the reference's graph except for one

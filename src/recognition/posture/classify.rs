@@ -33,8 +33,9 @@ pub struct PostureParams {
     /// A bin with fewer training samples borrows from its neighbours (±1, ±2, …) until it has at
     /// least this many. Default 3000, by measurement on the hand silhouettes (5 131 distinct
     /// training images, 174–964 per own bin): 7-class test accuracy 84.3 % with 150 (bins almost
-    /// never borrow), 91.0 % with 1500, 92.2 % with 3000, and 92.65 % with a single bin — the IDSC
-    /// is rotation-invariant already, so narrow bins mainly starve the SVMs of data.
+    /// never borrow), 91.0 % with 1500, 92.2 % with 3000, and 92.65 % with a single bin (`cargo
+    /// run --release --example posture_variants`) — the IDSC is rotation-invariant already, so
+    /// narrow bins mainly starve the SVMs of data.
     pub min_per_bin: usize,
     pub feature: FeatureKind,
     pub svm: SvmParams,

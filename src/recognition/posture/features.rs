@@ -10,7 +10,8 @@
 //!   each arc's mean histogram concatenated (`arcs · n_d · n_θ` values). Keeps the order along the
 //!   contour, but depends on the start rule.
 //!
-//! Which is better is measured on the hand silhouettes (`examples/silhouettes.rs`).
+//! Which is better is measured on the hand silhouettes (`cargo run --release --example
+//! posture_variants`).
 
 use serde::{Deserialize, Serialize};
 
@@ -29,7 +30,7 @@ pub enum FeatureKind {
 
 impl Default for FeatureKind {
     /// Canonical arcs (10): on the hand silhouettes' test split 92.2 % vs 85.8 % for a 64-word bag
-    /// (same SVM and bins, `examples/silhouettes.rs`).
+    /// (same SVM and bins, `cargo run --release --example posture_variants`).
     fn default() -> Self {
         FeatureKind::CanonicalArcs { arcs: 10 }
     }

@@ -39,7 +39,7 @@ pub struct MatchParams {
     /// Occlusion (skip) penalty τ. Default 0.6 (reference).
     pub occlusion_penalty: f64,
     /// Also match the mirrored second shape and keep the lower cost. Default `false`: measured on
-    /// Kimia-99 (`examples/kimia99.rs`) the top-1…10 sum is 954 without and 951 with mirror
+    /// Kimia-99 (`graspdb eval idsc --retrieval <kimia-99> [--mirror]`) the top-1…10 sum is 954 without and 951 with mirror
     /// handling (bullseye 99.36 % vs 99.08 %), and mirroring doubles the matching time.
     pub mirror: bool,
 }
@@ -300,11 +300,6 @@ struct Workspace {
     /// Lane blocks: two rows of `[f64; B]` cells (`B` lanes), flat.
     b_prev: Vec<f64>,
     b_cur: Vec<f64>,
-    /// Bisection intervals with at most this many inner shifts go to a lane block
-    /// ([`MAX_BLOCK`] when 0).
-    max_block: usize,
-    /// Corner cells visited (single-shift runs, lane blocks × lanes), for the timing split.
-    cells: (u64, u64),
 }
 
 /// Candidate shifts of the exact recheck run side by side, this many at a time.
@@ -370,14 +365,13 @@ impl Workspace {
             let (a, b) = self.paths[i];
             self.paths[n2 * np + i] = (a + n2 as u32, b + n2 as u32);
         }
-        let max_block = if self.max_block == 0 { MAX_BLOCK } else { self.max_block.min(32) };
         self.stack.clear();
         self.stack.push((0, n2));
         while let Some((l, r)) = self.stack.pop() {
             if r - l < 2 {
                 continue;
             }
-            if r - l <= max_block + 1 {
+            if r - l <= MAX_BLOCK + 1 {
                 self.block(n1, n2, tau, l, r);
                 continue;
             }
@@ -444,7 +438,6 @@ impl Workspace {
             }
             let arow = &self.a2[(i - 1) * w..i * w];
             let mut left = [inf; B];
-            self.cells.1 += ((hi + 1 - lo) * B) as u64;
             for k in lo..=hi {
                 let a = arow[k + 1];
                 let pd = b_prev[k - p_lo];
@@ -494,7 +487,6 @@ impl Workspace {
             // storage columns
             let lo = lo.max(s) + 1;
             let hi = hi.min(s + n2) + 1;
-            self.cells.0 += (hi + 1 - lo) as u64;
             let row = i * w;
             if i == 0 {
                 self.d[row + lo] = 0.0;
@@ -998,179 +990,6 @@ mod tests {
         }
         // f32 sums of ~30 terms of size ≤ 1 (each rounded to 6e-8 relative)
         assert!(worst < 2e-6, "largest difference {worst:e}");
-    }
-
-    /// The previous cost matrix (direct formula over all 96 bins in `[f32; 8]` chunks), for the
-    /// timing comparison only.
-    fn cost_matrix_dense(a: &IdscDescriptor, b: &IdscDescriptor) -> Vec<f32> {
-        let (n1, n2, nb) = (a.n_points(), b.n_points(), a.n_bins());
-        let mut c = vec![0f32; n1 * n2];
-        for i in 0..n1 {
-            let hi = &a.hist[i * nb..(i + 1) * nb];
-            for j in 0..n2 {
-                let hj = &b.hist[j * nb..(j + 1) * nb];
-                let mut acc = [0f32; 8];
-                for (x8, y8) in hi.chunks_exact(8).zip(hj.chunks_exact(8)) {
-                    for l in 0..8 {
-                        let s = x8[l] + y8[l];
-                        let d = x8[l] - y8[l];
-                        acc[l] += d * d / s.max(1e-30);
-                    }
-                }
-                c[i * n2 + j] = acc.iter().sum();
-            }
-        }
-        c
-    }
-
-    /// Timing split (release): `cargo test --release --lib matching_timing -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn matching_timing() {
-        let Some(dir) = crate::public_data::KIMIA99.or_skip() else { return };
-        let (_, masks) = crate::public_data::images::kimia99(&dir).unwrap();
-        let p = super::super::IdscParams::default();
-        let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
-        let pairs: Vec<(usize, usize)> = (0..200).map(|k| (k * 5 % 99, (k * 7 + 3) % 99)).collect();
-        let mats: Vec<Vec<f32>> =
-            pairs.iter().map(|&(a, b)| cost_matrix(&descs[a], &descs[b]).unwrap()).collect();
-        let t = std::time::Instant::now();
-        for &(a, b) in &pairs {
-            std::hint::black_box(cost_matrix(&descs[a], &descs[b]).unwrap());
-        }
-        let tc = t.elapsed().as_secs_f64() / pairs.len() as f64;
-        // old and new cost matrix interleaved, 5 rounds, so load on the machine hits both alike
-        let (mut t_old, mut t_new) = (0f64, 0f64);
-        for _ in 0..5 {
-            let t = std::time::Instant::now();
-            for &(a, b) in &pairs {
-                std::hint::black_box(cost_matrix_dense(&descs[a], &descs[b]));
-            }
-            t_old += t.elapsed().as_secs_f64();
-            let t = std::time::Instant::now();
-            for &(a, b) in &pairs {
-                std::hint::black_box(cost_matrix(&descs[a], &descs[b]).unwrap());
-            }
-            t_new += t.elapsed().as_secs_f64();
-        }
-        eprintln!(
-            "cost matrix, same run: dense direct formula {:.1} us, shared-bin form {:.1} us",
-            t_old / (5.0 * pairs.len() as f64) * 1e6,
-            t_new / (5.0 * pairs.len() as f64) * 1e6
-        );
-        // the fastest of 7 rounds: the machine is shared, and load only ever adds time
-        let fastest = |f: &dyn Fn(&[f32])| -> f64 {
-            (0..7)
-                .map(|_| {
-                    let t = std::time::Instant::now();
-                    for c in &mats {
-                        f(c);
-                    }
-                    t.elapsed().as_secs_f64() / mats.len() as f64
-                })
-                .fold(f64::INFINITY, f64::min)
-        };
-        let td = fastest(&|c| {
-            std::hint::black_box(all_shift_costs(c, 100, 100, 0.6));
-        });
-        let tb = fastest(&|c| {
-            std::hint::black_box(best_shift(c, 100, 100, 0.6));
-        });
-        // lane-block sizes, interleaved in one run (fastest of 7 rounds each)
-        let mut by_block = Vec::new();
-        for mb in [16usize, 8, 12, 16] {
-            with_workspace(|ws| ws.max_block = mb);
-            by_block.push((
-                mb,
-                fastest(&|c| {
-                    std::hint::black_box(best_shift(c, 100, 100, 0.6));
-                }),
-            ));
-        }
-        with_workspace(|ws| ws.max_block = 0);
-        let by_block: Vec<String> =
-            by_block.iter().map(|(mb, t)| format!("{mb}: {:.1} us", t * 1e6)).collect();
-        eprintln!("best_shift by largest lane block: {}", by_block.join(", "));
-        with_workspace(|ws| ws.cells = (0, 0));
-        for c in &mats {
-            std::hint::black_box(best_shift(c, 100, 100, 0.6));
-        }
-        let cells = with_workspace(|ws| ws.cells);
-        // the exact recheck alone, and how often best_shift needs it
-        let (mut rechecks, mut flat) = (0usize, 0usize);
-        for c in &mats {
-            let costs = all_shift_costs(c, 100, 100, 0.6);
-            let min = costs.iter().fold(f64::INFINITY, |m, &v| m.min(v));
-            flat += costs.iter().filter(|&&v| v <= 1.05 * min).count();
-            rechecks += costs.iter().filter(|&&v| v <= min + 1e-9 * (1.0 + min.abs())).count();
-        }
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        fn exact_avx2(ws: &mut Workspace, c: &[f32], shift: usize) -> (f64, usize) {
-            ws.exact(c, 100, 100, shift, 0.6)
-        }
-        let te = fastest(&|c| {
-            let k = c.as_ptr() as usize / 4 % 100;
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: AVX2 is present (checked just above).
-                #[allow(unsafe_code)]
-                std::hint::black_box(with_workspace(|ws| unsafe { exact_avx2(ws, c, k) }));
-                return;
-            }
-            std::hint::black_box(with_workspace(|ws| ws.exact(c, 100, 100, k, 0.6)));
-        });
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        fn lanes_avx2(ws: &mut Workspace, c: &[f32], shifts: &[usize]) -> [(f64, usize); EXACT_LANES] {
-            ws.exact_lanes(c, 100, 100, shifts, 0.6)
-        }
-        let tl = fastest(&|c| {
-            let k = c.as_ptr() as usize / 4 % 97;
-            let shifts = [k, k + 1, k + 2, k + 3];
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: AVX2 is present (checked just above).
-                #[allow(unsafe_code)]
-                std::hint::black_box(with_workspace(|ws| unsafe { lanes_avx2(ws, c, &shifts) }));
-                return;
-            }
-            std::hint::black_box(with_workspace(|ws| ws.exact_lanes(c, 100, 100, &shifts, 0.6)));
-        });
-        eprintln!(
-            "exact recheck: {:.1} us for one shift, {:.1} us for {EXACT_LANES} shifts in lanes; {:.2} candidate shifts per match",
-            te * 1e6,
-            tl * 1e6,
-            rechecks as f64 / mats.len() as f64
-        );
-        eprintln!(
-            "shifts within 5 % of the lowest cost: {:.1} of 100 per match (why bounds on intervals of shifts cannot prune)",
-            flat as f64 / mats.len() as f64
-        );
-        let (mut union, mut both) = (0u64, 0u64);
-        for &(a, b) in &pairs {
-            for i in 0..100 {
-                for j in 0..100 {
-                    for (x, y) in descs[a].point_hist(i).iter().zip(descs[b].point_hist(j)) {
-                        union += u64::from(*x > 0.0 || *y > 0.0);
-                        both += u64::from(*x > 0.0 && *y > 0.0);
-                    }
-                }
-            }
-        }
-        eprintln!(
-            "per pair of points: {:.1} of 96 bins non-zero in either histogram, {:.1} in both; corner cells per match: single-shift runs {}, lane blocks {} (cells x lanes)",
-            union as f64 / (pairs.len() * 10_000) as f64,
-            both as f64 / (pairs.len() * 10_000) as f64,
-            cells.0 / pairs.len() as u64,
-            cells.1 / pairs.len() as u64
-        );
-        eprintln!(
-            "cost matrix {:.1} us, divide and conquer {:.1} us, best_shift {:.1} us",
-            tc * 1e6,
-            td * 1e6,
-            tb * 1e6
-        );
     }
 
     /// The AVX2 builds give the same bits as the portable ones (skipped on CPUs without AVX2).

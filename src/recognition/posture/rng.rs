@@ -1,5 +1,13 @@
-//! A tiny deterministic PRNG (SplitMix64) so that seeded splits, k-means and SMO are reproducible
-//! without an extra dependency.
+//! The seeded generator of posture recognition (SplitMix64, Steele, Lea & Flood 2014) and its
+//! sampling (uniform, below-n, Box–Muller normal, Fisher–Yates).
+//!
+//! Why not `rand`, which the crate already depends on: the sequence here is fixed by these
+//! few lines alone. Every seeded split, k-means start and SMO visiting order — and so every
+//! evaluation figure in README.md and the thresholds of the tests built on them — follows from
+//! it. `rand`'s sampling (`gen_range`, `shuffle`, `StandardNormal`) may give other values in
+//! another release, which would move those figures on a dependency update without a change
+//! here. Taking `rand_chacha`'s generator under this module's own sampling would be stable as
+//! well, but it is a different sequence: every figure would have to be measured again.
 
 /// SplitMix64 generator.
 #[derive(Debug, Clone)]

@@ -17,7 +17,7 @@ use super::PostureError;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SvmParams {
     /// Box constraint C. Default 10; on the hand silhouettes C = 30 and 100 gave the same test
-    /// accuracy (`examples/sil_variants.rs`), so the smaller, better-regularised value is kept.
+    /// accuracy (`cargo run --release --example posture_variants`), so the smaller, better-regularised value is kept.
     pub c: f64,
     /// RBF γ; `None` = `1 / (dim · mean per-feature variance)` of the training data ("scale").
     pub gamma: Option<f64>,
