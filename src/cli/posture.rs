@@ -13,8 +13,7 @@
 //!   (default: train for `train`, test for `eval`), optionally `--per-class N` first images of
 //!   each class.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
@@ -23,24 +22,23 @@ use serde::Serialize;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;
-use crate::public_data::images::{self, Foreground, ImageSet};
-use crate::public_data::{silhouettes, skin_uci};
+use crate::public_data::images::{self, Foreground};
+use crate::public_data::skin_uci;
 use crate::recognition::keypoints::{self, body, Gallery, KeypointParams};
 use crate::recognition::posture::classify::TrainingSummary;
-use crate::recognition::posture::eval::{
-    classification_report, evaluate_skin, BinaryMetrics, ClassificationReport,
-};
+use crate::recognition::posture::eval::{evaluate_skin, BinaryMetrics};
 use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
+use crate::recognition::posture::PostureParams;
 use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
-use crate::recognition::posture::{PostureModel, PostureParams};
 
+use crate::workflows::posture::training;
+use crate::workflows::posture::SKIN_KIND;
 use crate::workflows::posture::{
-    recognize_session, write_posture_channel, DerivedBy, RecognizeOptions, SessionRecognition,
+    load_posture, recognize_session, save_posture, write_posture_channel, DerivedBy, RecognizeOptions,
+    SessionRecognition,
 };
-use crate::workflows::posture::{POSTURE_KIND, SKIN_KIND};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FgArg {
     /// Bright shape on a dark background (masks, Kimia, MPEG-7).
     Light,
@@ -224,22 +222,6 @@ pub struct RecognizeArgs {
 // ---------------------------------------------------------------------------------------------
 // models in the catalog
 
-/// How a posture model turns images into masks (stored with the model).
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct InputMode {
-    pub silhouette: bool,
-    pub threshold: u8,
-    pub foreground: FgArg,
-    pub skin_model: Option<i64>,
-}
-
-/// The stored posture model.
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct StoredPosture {
-    pub input: InputMode,
-    pub model: PostureModel,
-}
-
 fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, GaussianSkinModel)> {
     if id.is_none() && catalog.list_models(Some(SKIN_KIND))?.is_empty() {
         bail!("no skin model in the catalog: train one with `graspdb train skin` or pass --silhouette");
@@ -247,91 +229,28 @@ fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, Gaussia
     crate::workflows::posture::load_skin(catalog, id)
 }
 
-fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<StoredPosture> {
-    let row = catalog.model_of_kind(id, POSTURE_KIND)?;
-    serde_json::from_value(row.data).with_context(|| format!("posture model {id} does not parse"))
-}
-
-// ---------------------------------------------------------------------------------------------
-// labelled inputs
-
-/// Labelled masks ready for the classifier (`None` = the image gave no hand).
-struct Inputs {
-    classes: Vec<String>,
-    masks: Vec<Option<Mask>>,
-    labels: Vec<usize>,
-    files: Vec<String>,
-}
-
-fn limit_per_class(labels: &[usize], per_class: Option<usize>) -> Vec<usize> {
-    let mut count: BTreeMap<usize, usize> = BTreeMap::new();
-    (0..labels.len())
-        .filter(|&i| {
-            let c = count.entry(labels[i]).or_default();
-            *c += 1;
-            per_class.is_none_or(|n| *c <= n)
+impl ImageSource {
+    /// The library's description of these images (`default_split` for `--silhouettes-pbm`).
+    fn source(&self, default_split: SplitArg) -> anyhow::Result<training::ImageSource> {
+        let kind = match (&self.silhouettes_pbm, &self.images) {
+            (Some(dir), _) => training::SourceKind::SilhouettesPbm {
+                dir: dir.clone(),
+                split: match self.split.unwrap_or(default_split) {
+                    SplitArg::Train => training::Split::Train,
+                    SplitArg::Test => training::Split::Test,
+                },
+            },
+            (None, Some(dir)) => training::SourceKind::Folder(dir.clone()),
+            (None, None) => bail!("give --images DIR or --silhouettes-pbm DIR"),
+        };
+        Ok(training::ImageSource {
+            kind,
+            per_class: self.per_class,
+            silhouette: self.silhouette,
+            threshold: self.threshold,
+            foreground: self.foreground.into(),
         })
-        .collect()
-}
-
-fn load_inputs(
-    src: &ImageSource,
-    default_split: SplitArg,
-    skin: Option<&GaussianSkinModel>,
-    params: &PostureParams,
-) -> anyhow::Result<Inputs> {
-    if let Some(dir) = &src.silhouettes_pbm {
-        let d = dir.join("derived");
-        let split = match src.split.unwrap_or(default_split) {
-            SplitArg::Train => {
-                silhouettes::load_split(&d.join("train_9724_images_64x64.pbm"), &d.join("train_labels.txt"))?
-            }
-            SplitArg::Test => {
-                silhouettes::load_split(&d.join("test_667_images_64x64.pbm"), &d.join("test_labels.txt"))?
-            }
-        };
-        let keep = limit_per_class(&split.labels, src.per_class);
-        let classes: Vec<String> = silhouettes::CLASS_NAMES.iter().map(|s| s.to_string()).collect();
-        if split.labels.iter().any(|&l| l >= classes.len()) {
-            bail!("{}: labels outside 0..{}", dir.display(), classes.len());
-        }
-        return Ok(Inputs {
-            classes,
-            masks: keep.iter().map(|&i| Some(split.masks[i].clone())).collect(),
-            labels: keep.iter().map(|&i| split.labels[i]).collect(),
-            files: keep.iter().map(|&i| format!("record {i}")).collect(),
-        });
     }
-    let Some(dir) = &src.images else { bail!("give --images DIR or --silhouettes-pbm DIR") };
-    if !dir.is_dir() {
-        bail!("{} is not a folder", dir.display());
-    }
-    let set = images::image_folder(dir)?;
-    if set.files.is_empty() {
-        bail!(
-            "{}: no images (expected one sub-folder per class holding PNG/JPEG/BMP/GIF/PBM/PGM files)",
-            dir.display()
-        );
-    }
-    let keep = limit_per_class(&set.labels, src.per_class);
-    let mut masks = Vec::with_capacity(keep.len());
-    for &i in &keep {
-        let f = &set.files[i];
-        let m = if src.silhouette {
-            Some(images::load_mask(f, src.threshold, src.foreground.into())?)
-        } else {
-            let skin = skin.context("colour images need a skin model")?;
-            let rgb = images::load_rgb(f)?;
-            crate::recognition::posture::skin::segment_hand(&rgb, skin, &params.segment).ok().map(|r| r.mask)
-        };
-        masks.push(m);
-    }
-    Ok(Inputs {
-        classes: set.classes.clone(),
-        masks,
-        labels: keep.iter().map(|&i| set.labels[i]).collect(),
-        files: keep.iter().map(|&i| set.files[i].display().to_string()).collect(),
-    })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -357,57 +276,18 @@ pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> 
     if let Some(m) = a.min_per_bin {
         params.min_per_bin = m;
     }
-    let colour = a.source.images.is_some() && !a.source.silhouette;
-    let skin = if colour { Some(load_skin(&catalog, a.source.skin_model)?) } else { None };
+    let source = a.source.source(SplitArg::Train)?;
+    let skin = if source.is_colour() { Some(load_skin(&catalog, a.source.skin_model)?) } else { None };
     let t = std::time::Instant::now();
-    let inputs = load_inputs(&a.source, SplitArg::Train, skin.as_ref().map(|s| &s.1), &params)?;
-    if inputs.classes.len() < 2 {
-        bail!("need at least 2 classes, found {}", inputs.classes.len());
-    }
-    let mut masks = Vec::new();
-    let mut labels = Vec::new();
-    for (m, &l) in inputs.masks.iter().zip(&inputs.labels) {
-        if let Some(m) = m {
-            masks.push(m.clone());
-            labels.push(l);
-        }
-    }
-    let no_hand = inputs.masks.len() - masks.len();
-    if masks.is_empty() {
-        bail!("no hand found in any of the {} images", inputs.masks.len());
-    }
-    let (model, summary) = PostureModel::train(&masks, &labels, inputs.classes.clone(), params.clone())?;
-    let stored = StoredPosture {
-        input: InputMode {
-            silhouette: !colour,
-            threshold: a.source.threshold,
-            foreground: a.source.foreground,
-            skin_model: skin.as_ref().map(|s| s.0),
-        },
-        model,
-    };
-    let source =
-        a.source.images.as_ref().or(a.source.silhouettes_pbm.as_ref()).map(|p| p.display().to_string());
-    let training = serde_json::json!({
-        "source": source,
-        "images": inputs.masks.len(),
-        "no_hand": no_hand,
-        "summary": summary,
-    });
-    let id = catalog.add_model(
-        POSTURE_KIND,
-        &a.name,
-        &serde_json::to_value(&params)?,
-        &serde_json::to_value(&stored)?,
-        &training,
-    )?;
+    let trained = training::train_posture(&source, skin.as_ref().map(|(id, m)| (*id, m)), &params)?;
+    let id = save_posture(&catalog, &a.name, &params, &trained.stored, &trained.training_json(&source))?;
     let report = TrainReport {
         model: id,
         name: a.name.clone(),
-        classes: inputs.classes,
-        images: inputs.masks.len(),
-        no_hand,
-        summary,
+        classes: trained.stored.model.class_names.clone(),
+        images: trained.images,
+        no_hand: trained.no_hand,
+        summary: trained.summary,
         seconds: t.elapsed().as_secs_f64(),
     };
     out.emit(&report, || {
@@ -424,44 +304,12 @@ pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> 
     })
 }
 
-/// Image + mask pairs of a folder: `<name>.<ext>` with `<name>_mask.<ext>` (any image extension).
-pub fn mask_pairs(dir: &Path) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file())
-        .collect();
-    files.sort();
-    let stem = |p: &Path| p.file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string();
-    let mut pairs = Vec::new();
-    for m in files.iter().filter(|p| stem(p).ends_with("_mask")) {
-        let base = stem(m).trim_end_matches("_mask").to_string();
-        if let Some(img) = files.iter().find(|p| stem(p) == base) {
-            pairs.push((img.clone(), m.clone()));
-        }
-    }
-    Ok(pairs)
-}
-
 pub fn train_skin(a: &SkinTrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
     let (pixels, source): (Vec<LabelledPixel>, String) = if let Some(p) = &a.pixels {
         (skin_uci::load(p)?, p.display().to_string())
     } else if let Some(dir) = &a.masks {
-        let pairs = mask_pairs(dir)?;
-        if pairs.is_empty() {
-            bail!("{}: no <name>.<ext> + <name>_mask.<ext> pairs", dir.display());
-        }
-        let mut loaded = Vec::with_capacity(pairs.len());
-        for (img, mask) in &pairs {
-            let rgb = images::load_rgb(img)?;
-            let m = images::load_mask(mask, 127, Foreground::Light)?;
-            if (m.width, m.height) != (rgb.width, rgb.height) {
-                bail!("{}: mask size differs from {}", mask.display(), img.display());
-            }
-            loaded.push((rgb, m));
-        }
-        (crate::recognition::posture::skin::pixels_from_images(&loaded)?, dir.display().to_string())
+        (training::skin_pixels_from_masks(dir)?, dir.display().to_string())
     } else {
         bail!("give --pixels FILE or --masks DIR");
     };
@@ -510,33 +358,13 @@ struct PostureEval {
 pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
     let stored = load_posture(&catalog, a.model)?;
-    let model = &stored.model;
-    let colour = a.source.images.is_some() && !a.source.silhouette;
-    let skin = if colour {
+    let source = a.source.source(SplitArg::Test)?;
+    let skin = if source.is_colour() {
         Some(load_skin(&catalog, a.source.skin_model.or(stored.input.skin_model))?.1)
     } else {
         None
     };
-    let inputs = load_inputs(&a.source, SplitArg::Test, skin.as_ref(), &model.params)?;
-    // map the folder's classes onto the model's by name
-    let mut to_model = Vec::with_capacity(inputs.classes.len());
-    for c in &inputs.classes {
-        let Some(k) = model.class_names.iter().position(|n| n == c) else {
-            bail!("class {c:?} of the images is not a class of model {} ({:?})", a.model, model.class_names);
-        };
-        to_model.push(k);
-    }
-    let pairs: Vec<(usize, Option<usize>)> = inputs
-        .masks
-        .iter()
-        .zip(&inputs.labels)
-        .map(|(m, &l)| (to_model[l], m.as_ref().and_then(|m| model.predict_mask(m).ok()).map(|p| p.class)))
-        .collect();
-    if pairs.is_empty() {
-        bail!("no images to evaluate");
-    }
-    let r: ClassificationReport = classification_report(&model.class_names, &pairs);
-    let _ = &inputs.files;
+    let r = training::evaluate_posture(&stored, a.model, &source, skin.as_ref())?;
     let e = PostureEval {
         model: a.model,
         accuracy: r.accuracy,
@@ -597,31 +425,8 @@ pub fn eval_skin(a: &SkinEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Res
     })
 }
 
-/// A shape folder in any of the supported layouts.
-pub fn shape_folder(dir: &Path) -> anyhow::Result<ImageSet> {
-    if !dir.is_dir() {
-        bail!("{} is not a folder", dir.display());
-    }
-    let set = images::image_folder(dir)?;
-    if !set.files.is_empty() {
-        return Ok(set);
-    }
-    let set = images::flat_folder(dir, &['-'])?;
-    if !set.files.is_empty() {
-        return Ok(set);
-    }
-    let set = images::flat_folder(dir, &['_'])?;
-    if set.files.is_empty() {
-        bail!(
-            "{}: no shapes (one sub-folder per class, or <class>-<n>.<ext> / <class>_<n>.<ext> files)",
-            dir.display()
-        );
-    }
-    Ok(set)
-}
-
 pub fn eval_idsc(a: &IdscEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    let set = shape_folder(&a.retrieval)?;
+    let set = images::shape_folder(&a.retrieval)?;
     if set.classes.len() < 2 {
         bail!("{}: need at least 2 classes, found {}", a.retrieval.display(), set.classes.len());
     }

@@ -74,9 +74,10 @@ impl JobKind for Posture {
             return Err("the session is still recording".into());
         }
         let p = parse(ctx.params)?;
-        let (model, trained_skin) = load_posture(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
+        let stored = load_posture(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
         let (skin_id, skin) =
-            load_skin(ctx.catalog, p.skin_model.or(trained_skin)).map_err(|e| format!("{e:#}"))?;
+            load_skin(ctx.catalog, p.skin_model.or(stored.input.skin_model)).map_err(|e| format!("{e:#}"))?;
+        let model = stored.model;
         let topics = match &p.topics {
             Some(t) if !t.is_empty() => t.clone(),
             _ => camera_topics(ctx.catalog, &session.id).map_err(|e| format!("{e:#}"))?,

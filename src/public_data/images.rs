@@ -9,6 +9,7 @@ use super::{io_err, DatasetError};
 
 /// Which side of the threshold is the shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Foreground {
     /// Bright shape on a dark background (Kimia, MPEG-7, the hand silhouettes).
     Light,
@@ -133,6 +134,50 @@ pub fn flat_folder(dir: &Path, seps: &[char]) -> Result<ImageSet, DatasetError> 
     classes.dedup();
     let labels = items.iter().map(|i| classes.iter().position(|c| *c == i.0).unwrap_or(0)).collect();
     Ok(ImageSet { classes, files: items.into_iter().map(|i| i.2).collect(), labels })
+}
+
+/// A shape folder in any of the supported layouts: one sub-folder per class, else flat
+/// `<class>-<n>.<ext>`, else flat `<class>_<n>.<ext>` files.
+pub fn shape_folder(dir: &Path) -> Result<ImageSet, DatasetError> {
+    if !dir.is_dir() {
+        return Err(DatasetError::NotAFolder { path: dir.to_path_buf() });
+    }
+    let set = image_folder(dir)?;
+    if !set.files.is_empty() {
+        return Ok(set);
+    }
+    let set = flat_folder(dir, &['-'])?;
+    if !set.files.is_empty() {
+        return Ok(set);
+    }
+    let set = flat_folder(dir, &['_'])?;
+    if set.files.is_empty() {
+        return Err(DatasetError::Format {
+            path: dir.to_path_buf(),
+            message: "no shapes (one sub-folder per class, or <class>-<n>.<ext> / <class>_<n>.<ext> files)"
+                .into(),
+        });
+    }
+    Ok(set)
+}
+
+/// Image + mask pairs of a folder: `<name>.<ext>` with `<name>_mask.<ext>` (any extension), by name.
+pub fn mask_pairs(dir: &Path) -> Result<Vec<(PathBuf, PathBuf)>, DatasetError> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|source| DatasetError::ReadDir { path: dir.to_path_buf(), source })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    let stem = |p: &Path| p.file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string();
+    let mut pairs = Vec::new();
+    for m in files.iter().filter(|p| stem(p).ends_with("_mask")) {
+        let base = stem(m).trim_end_matches("_mask").to_string();
+        if let Some(img) = files.iter().find(|p| stem(p) == base) {
+            pairs.push((img.clone(), m.clone()));
+        }
+    }
+    Ok(pairs)
 }
 
 /// MPEG-7 CE-Shape-1 style folder (`<class>-<n>.<ext>`).

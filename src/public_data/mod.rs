@@ -30,6 +30,14 @@ pub enum DatasetError {
     Parse { path: PathBuf, line: usize, message: String },
     #[error("{path}: {message}")]
     Format { path: PathBuf, message: String },
+    #[error("{path} is not a folder")]
+    NotAFolder { path: PathBuf },
+    #[error("cannot read {path}")]
+    ReadDir {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error(transparent)]
     Posture(#[from] crate::recognition::posture::PostureError),
 }

@@ -3,12 +3,17 @@
 //! and runs of the same class over time). Used by `graspdb recognize posture` and the `posture`
 //! job kind; the models come from the catalog.
 
+pub mod model;
+pub mod training;
+
+pub use model::{InputMode, StoredPostureModel};
+
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::archive::derived::{derived_rel_path, write_derived, DerivedChannel, DerivedMessage, WrittenFile};
 use crate::archive::read::{try_for_each_message, Message};
@@ -43,25 +48,21 @@ pub fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, Gau
     Ok((id, m))
 }
 
-/// The parts of a stored posture model recognition needs (the catalog row holds more: how the
-/// training images were turned into masks).
-#[derive(Debug, Clone, Deserialize)]
-struct StoredView {
-    input: InputView,
-    model: PostureModel,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-struct InputView {
-    skin_model: Option<i64>,
-}
-
-/// A posture model from the catalog and the skin model it was trained with (if any).
-pub fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<(PostureModel, Option<i64>)> {
+/// A posture model from the catalog (kind `posture`), in the one stored format.
+pub fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<StoredPostureModel> {
     let row = catalog.model_of_kind(id, POSTURE_KIND)?;
-    let v: StoredView =
-        serde_json::from_value(row.data).with_context(|| format!("posture model {id} does not parse"))?;
-    Ok((v.model, v.input.skin_model))
+    StoredPostureModel::load(row.data).with_context(|| format!("posture model {id}"))
+}
+
+/// Stores a posture model in the catalog (kind `posture`); returns its id.
+pub fn save_posture(
+    catalog: &Catalog,
+    name: &str,
+    params: &crate::recognition::posture::PostureParams,
+    stored: &StoredPostureModel,
+    training: &serde_json::Value,
+) -> anyhow::Result<i64> {
+    Ok(catalog.add_model(POSTURE_KIND, name, &serde_json::to_value(params)?, &stored.save()?, training)?)
 }
 
 /// The camera topics (`sensor_msgs/msg/CompressedImage` streams) of a session in the catalog.
