@@ -1,10 +1,11 @@
-//! `/api/v1/calibrations`: a run from correspondences is stored and listed; bad input is a
-//! clear 4xx and stores nothing.
+//! `/api/v1/calibrations`: a run from correspondences is stored and listed; a glove range
+//! run on the emulated glove is stored for its subject; bad input is a clear 4xx and stores
+//! nothing.
 #![allow(clippy::unwrap_used)]
 
 mod api_common;
 
-use api_common::{expect_error, Server};
+use api_common::{expect_error, scenario_and_subject, Server};
 use graspdb::calibration::{generate_scenario, ScenarioParams};
 use serde_json::json;
 
@@ -86,5 +87,87 @@ async fn a_run_is_stored_listed_and_bad_input_is_refused() {
     assert_eq!(server.json("/api/v1/calibrations").await.as_array().unwrap().len(), 1);
     let r = server.get("/api/v1/calibrations/999999").send().await.unwrap();
     expect_error(r, 404, "not_found").await;
+    server.stop().await;
+}
+
+/// `kind: glove_range` on the embedded config's emulated glove, as `graspdb calibrate glove`:
+/// 201 with the stored row, in force for the subject; refused while a session holds the glove,
+/// for a glove the config lacks, and with fields of the other kind.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_glove_range_run_is_stored_for_its_subject() {
+    let server = Server::start().await;
+    let body = json!({"kind": "glove_range", "subject": "s07", "duration_secs": 2});
+    let r = server.post("/api/v1/calibrations", body.clone()).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let run: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(run["kind"], "glove_range");
+    assert_eq!(run["device"], "glove");
+    assert_eq!(run["subject"], "s07");
+    assert_eq!(run["version"], 1);
+    assert!(run["inputs"]["samples"].as_u64().unwrap() > 75, "{run}");
+    assert_eq!(run["inputs"]["duration_secs"], 2.0);
+    let (min, max) = (run["params"]["min"].as_array().unwrap(), run["params"]["max"].as_array().unwrap());
+    assert_eq!((min.len(), max.len()), (5, 5));
+    for (lo, hi) in min.iter().zip(max) {
+        assert!(hi.as_u64().unwrap() > lo.as_u64().unwrap(), "{run}");
+    }
+    let id = run["id"].as_i64().unwrap();
+    let shown = server.json(&format!("/api/v1/calibrations/{id}")).await;
+    assert_eq!((shown["kind"].clone(), shown["subject"].clone()), (json!("glove_range"), json!("s07")));
+    assert_eq!(shown["params"], run["params"]);
+    assert!(server.json("/api/v1/subjects").await.to_string().contains("s07"), "the subject is registered");
+
+    // Refusals: nothing more is stored.
+    let cases = [
+        (json!({"kind": "glove_range"}), 422, "unprocessable", "subject"),
+        (
+            json!({"kind": "glove_range", "subject": "s07", "device": "liberty"}),
+            422,
+            "unprocessable",
+            "glove5dt",
+        ),
+        (json!({"kind": "glove_range", "subject": "s07", "device": "nope"}), 422, "unprocessable", "nope"),
+        (json!({"kind": "glove_range", "subject": "../x"}), 422, "unprocessable", "subject"),
+        (
+            json!({"kind": "glove_range", "subject": "s07", "duration_secs": 0}),
+            422,
+            "unprocessable",
+            "duration_secs",
+        ),
+        (
+            json!({"kind": "glove_range", "subject": "s07", "duration_secs": 1e9}),
+            422,
+            "unprocessable",
+            "duration_secs",
+        ),
+        (json!({"kind": "glove_range", "subject": "s07", "session": "abc"}), 422, "unprocessable", "session"),
+        (json!({"subject": "s07", "points_csv": "x"}), 422, "unprocessable", "glove_range"),
+    ];
+    for (body, status, code, needle) in cases {
+        let r = server.post("/api/v1/calibrations", body.clone()).send().await.unwrap();
+        let message = expect_error(r, status, code).await;
+        assert!(message.to_lowercase().contains(needle), "{body}: {message}");
+    }
+
+    let r = server
+        .post("/api/v1/calibrations", json!({"kind": "gloves", "subject": "s07"}))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_client_error(), "{}", r.status());
+
+    // While a session records the glove, a calibration of it is refused.
+    scenario_and_subject(&server, "demo", "s01").await;
+    let r =
+        server.post("/api/v1/sessions", json!({"scenario": "demo", "subject": "s01"})).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let session = r.json::<serde_json::Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    let r = server.post("/api/v1/calibrations", body.clone()).send().await.unwrap();
+    let message = expect_error(r, 409, "device_busy").await;
+    assert!(message.contains("glove") && message.contains(&session), "{message}");
+    let r = server.post(&format!("/api/v1/sessions/{session}/stop"), json!({})).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let listed = server.json("/api/v1/calibrations?kind=glove_range").await;
+    assert_eq!(listed.as_array().unwrap().len(), 1);
     server.stop().await;
 }

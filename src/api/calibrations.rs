@@ -1,5 +1,7 @@
-//! `/api/v1/calibrations`: stored calibrations, and tracker-to-camera calibration runs
-//! (the same workflow as `graspdb calibrate tracker-camera`, see `crate::workflows::tracker_camera`).
+//! `/api/v1/calibrations`: stored calibrations, and calibration runs: tracker-to-camera (the
+//! same workflow as `graspdb calibrate tracker-camera`, see `crate::workflows::tracker_camera`)
+//! and a subject's glove ranges (`kind: glove_range`, as `graspdb calibrate glove`, see
+//! `crate::workflows::glove`).
 
 use axum::extract::State;
 use axum::http::StatusCode;
@@ -12,15 +14,42 @@ use super::sessions::CalibrationOut;
 use super::{validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::archive::calibration::SessionCalibrationOptions;
 use crate::calibration::session::SessionCalibrationParams;
+use crate::workflows::glove::{glove_device, record_glove_range, store_glove_range, GloveError};
 use crate::workflows::tracker_camera::{CalibrateError, Input, Request};
 
 /// Longest correspondence CSV or stereo YAML accepted, bytes.
 const MAX_TEXT_BYTES: usize = 1 << 20;
 
-/// A tracker-to-camera calibration run. Give exactly one of `points_csv` and `session`.
+/// Glove streaming time: default, and the accepted range, seconds.
+const GLOVE_DEFAULT_SECS: f64 = 6.0;
+const GLOVE_MIN_SECS: f64 = 0.5;
+const GLOVE_MAX_SECS: f64 = 120.0;
+
+/// What a run calibrates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RunKind {
+    /// Tracker -> stereo camera extrinsics (the default).
+    TrackerCamera,
+    /// A subject's glove ranges: the glove streams while the hand opens fully and makes a fist.
+    GloveRange,
+}
+
+/// A calibration run. `kind` `tracker_camera` (default): give exactly one of `points_csv` and
+/// `session`. `kind` `glove_range`: give `subject`, and optionally `device` (the glove of the
+/// config, default the first `glove5dt`) and `duration_secs`; no other field.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewCalibrationRun {
+    /// `tracker_camera` (default) or `glove_range`.
+    pub kind: Option<RunKind>,
+    /// With `glove_range`: the subject code the range is stored for (registered if new).
+    #[schema(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
+    pub subject: Option<String>,
+    /// With `glove_range`: how long the glove streams, seconds (default 6); open the hand
+    /// fully and make a fist, several times.
+    #[schema(minimum = 0.5, maximum = 120.0)]
+    pub duration_secs: Option<f64>,
     /// Correspondences as CSV text: `tracker_x,tracker_y,tracker_z,left_u,left_v,right_u,right_v`
     /// (metres, pixels) or `tracker_x,tracker_y,tracker_z,camera_x,camera_y,camera_z`.
     #[schema(max_length = 1048576)]
@@ -33,7 +62,8 @@ pub struct NewCalibrationRun {
     /// with `points_csv`; with `session` the session's recorded CameraInfo is used when absent.
     #[schema(max_length = 1048576)]
     pub stereo_yaml: Option<String>,
-    /// Rig name (the cameras' `rig`); default `stereo`.
+    /// Rig name (the cameras' `rig`); default `stereo`. With `glove_range`: the glove device
+    /// of the config (default: the first `glove5dt`).
     #[schema(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
     pub device: Option<String>,
     /// Marker station role, with `session`; default `object`.
@@ -96,6 +126,9 @@ pub async fn show(
 }
 
 fn request_of(body: NewCalibrationRun) -> Result<Request, ApiError> {
+    if body.subject.is_some() || body.duration_secs.is_some() {
+        return Err(ApiError::unprocessable("subject and duration_secs go with kind glove_range"));
+    }
     let input = match (body.points_csv, body.session) {
         (Some(_), Some(_)) => {
             return Err(ApiError::unprocessable("give one of points_csv and session, not both"))
@@ -161,19 +194,131 @@ fn request_of(body: NewCalibrationRun) -> Result<Request, ApiError> {
     })
 }
 
-/// Runs a tracker-to-camera calibration and stores it (in force for new sessions of the
-/// rig). The answer is what `graspdb calibrate tracker-camera --json` prints: `calibration`
-/// (the stored row), `rotation`, `translation`, `quaternion`, `mean_error_px`, `sd_error_px`,
-/// `n_points`, `error_vs_n`, and for a session its still positions.
+/// A glove run: which device, whose range, how long.
+struct GloveRun {
+    subject: String,
+    device: Option<String>,
+    duration: std::time::Duration,
+}
+
+fn glove_run_of(body: NewCalibrationRun) -> Result<GloveRun, ApiError> {
+    let others = [
+        ("points_csv", body.points_csv.is_some()),
+        ("session", body.session.is_some()),
+        ("stereo_yaml", body.stereo_yaml.is_some()),
+        ("station", body.station.is_some()),
+        ("left", body.left.is_some()),
+        ("right", body.right.is_some()),
+        ("ransac_threshold_m", body.ransac_threshold_m.is_some()),
+        ("refine_pose", body.refine_pose.is_some()),
+        ("error_vs_n", body.error_vs_n.is_some()),
+        ("draws", body.draws.is_some()),
+        ("seed", body.seed.is_some()),
+        ("dry_run", body.dry_run.is_some()),
+    ];
+    if let Some((field, _)) = others.iter().find(|(_, given)| *given) {
+        return Err(ApiError::unprocessable(format!("{field} does not go with kind glove_range")));
+    }
+    let subject =
+        body.subject.ok_or_else(|| ApiError::unprocessable("subject: required with kind glove_range"))?;
+    validate::name("subject", &subject)?;
+    if let Some(d) = &body.device {
+        validate::name("device", d)?;
+    }
+    let secs = body.duration_secs.unwrap_or(GLOVE_DEFAULT_SECS);
+    if !(secs.is_finite() && (GLOVE_MIN_SECS..=GLOVE_MAX_SECS).contains(&secs)) {
+        return Err(ApiError::unprocessable(format!(
+            "duration_secs: {GLOVE_MIN_SECS} to {GLOVE_MAX_SECS} seconds"
+        )));
+    }
+    Ok(GloveRun { subject, device: body.device, duration: std::time::Duration::from_secs_f64(secs) })
+}
+
+/// Gloves being calibrated over the API now: one calibration per device at a time.
+static CALIBRATING: std::sync::Mutex<std::collections::BTreeSet<String>> =
+    std::sync::Mutex::new(std::collections::BTreeSet::new());
+
+/// A glove taken for a calibration; given back on drop.
+struct Calibrating(String);
+
+impl Calibrating {
+    fn take(device: &str) -> Option<Self> {
+        let mut set = CALIBRATING.lock().unwrap_or_else(|p| p.into_inner());
+        set.insert(device.to_string()).then(|| Self(device.to_string()))
+    }
+}
+
+impl Drop for Calibrating {
+    fn drop(&mut self) {
+        CALIBRATING.lock().unwrap_or_else(|p| p.into_inner()).remove(&self.0);
+    }
+}
+
+fn glove_error(e: GloveError) -> ApiError {
+    match e {
+        GloveError::NotConfigured(_) | GloveError::NoRange(_) => ApiError::unprocessable(e.to_string()),
+        // A glove that does not open or stream is the box's problem, and may pass (unplugged).
+        GloveError::Device { .. } => {
+            ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", e.to_string())
+        }
+        GloveError::Catalog(e) => e.into(),
+    }
+}
+
+/// Streams the glove on the blocking pool (no catalog connection held meanwhile), then
+/// stores the range.
+async fn run_glove(state: AppState, run: GloveRun) -> Result<serde_json::Value, ApiError> {
+    let supervisor = state.supervisor().clone();
+    let name = glove_device(supervisor.config(), run.device.as_deref()).map_err(glove_error)?.0.to_string();
+    if let Some(live) = supervisor.device_live(&name) {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "device_busy",
+            format!("device {name} is recording session {}; stop it first", live.session),
+        ));
+    }
+    let Some(taken) = Calibrating::take(&name) else {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "device_busy",
+            format!("device {name} is being calibrated by another request"),
+        ));
+    };
+    let duration = run.duration;
+    let recording = tokio::task::spawn_blocking(move || {
+        let _taken = taken;
+        record_glove_range(supervisor.config(), Some(&name), duration, |_| {})
+    })
+    .await
+    .map_err(|e| ApiError::internal(format!("the glove calibration task failed: {e}")))?
+    .map_err(glove_error)?;
+    let subject = run.subject;
+    let stored = state.db(move |c| Ok(store_glove_range(c, &subject, &recording)?)).await?;
+    serde_json::to_value(&stored).map_err(|e| ApiError::internal(format!("encoding the result: {e}")))
+}
+
+/// Runs a calibration and stores it. `tracker_camera` (in force for new sessions of the rig):
+/// the answer is what `graspdb calibrate tracker-camera --json` prints: `calibration` (the
+/// stored row), `rotation`, `translation`, `quaternion`, `mean_error_px`, `sd_error_px`,
+/// `n_points`, `error_vs_n`, and for a session its still positions. `glove_range` (applied to
+/// the subject's next sessions; the request lasts `duration_secs`): the answer is the stored
+/// calibration, as `graspdb calibrate glove --json` prints it (`params.min`, `params.max` per
+/// finger, `inputs.samples`).
 #[utoipa::path(post, path = "/api/v1/calibrations", tag = "calibrations", request_body = NewCalibrationRun,
     responses((status = 201, description = "Calibrated and stored", body = Object),
               (status = 200, description = "Calibrated (dry run, nothing stored)", body = Object),
               (status = 404, description = "No such session", body = super::error::ErrorBody),
-              (status = 422, description = "Unusable input (nothing stored)", body = super::error::ErrorBody)))]
+              (status = 409, description = "The glove is recording a session, or being calibrated (`device_busy`)", body = super::error::ErrorBody),
+              (status = 422, description = "Unusable input, or no such glove in the config (nothing stored)", body = super::error::ErrorBody),
+              (status = 503, description = "The glove does not open or stream", body = super::error::ErrorBody)))]
 pub async fn run(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewCalibrationRun>,
 ) -> Result<(StatusCode, Json<serde_json::Value>), ApiError> {
+    if body.kind == Some(RunKind::GloveRange) {
+        let run = glove_run_of(body)?;
+        return Ok((StatusCode::CREATED, Json(run_glove(state, run).await?)));
+    }
     let req = request_of(body)?;
     let data = state.data().clone();
     let dry = req.dry_run;

@@ -2,12 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use clap::{Args, Subcommand};
-use serde::Serialize;
 
 use super::Output;
-use crate::catalog::{Catalog, NewCalibration};
+use crate::catalog::Catalog;
 use crate::paths::{format_utc, DataDir};
 use crate::workflows::tracker_camera::Outcome;
 
@@ -121,71 +119,32 @@ pub fn run(
 }
 
 fn glove(args: &GloveArgs, data: &DataDir, config: Option<&Path>, out: &Output) -> anyhow::Result<()> {
-    use crate::capture::glove::{emulator_and_port, FINGERS, GLOVE_RANGE};
-    use crate::config::{Config, DeviceKind};
-    use firmware_host::glove5dt::calibration::GloveRange;
-    use firmware_host::glove5dt::codec::Event;
-    use firmware_host::glove5dt::driver::GloveDriver;
+    use crate::capture::glove::FINGERS;
+    use crate::workflows::glove::{calibrate_glove, GloveError, GloveRequest};
 
-    let config = Config::load(config)?;
-    let (name, cfg) = config
-        .devices
-        .iter()
-        .find_map(|d| match &d.kind {
-            DeviceKind::Glove5dt(g) if args.device.as_deref().is_none_or(|n| n == d.name) => {
-                Some((d.name.clone(), g))
-            }
-            _ => None,
-        })
-        .ok_or_else(|| {
-            anyhow::anyhow!("no glove5dt device {} in the config", args.device.as_deref().unwrap_or(""))
-        })?;
-    let motion = firmware_host::motion::MotionConfig::default();
-    let (_emulator, port) = emulator_and_port(&name, cfg, &motion)?;
-    let mut driver = GloveDriver::open(&port, cfg.baud).with_context(|| port.clone())?;
-    driver.configure().with_context(|| format!("{port}: info block"))?;
-    driver.start().with_context(|| format!("{port}: start streaming"))?;
-    if !out.json {
-        eprintln!(
-            "calibrating {name} for {}: open the hand fully, then make a fist; repeat for {} s",
-            args.subject,
-            args.duration.as_secs()
-        );
-    }
-    let deadline = std::time::Instant::now() + args.duration;
-    let mut samples = Vec::new();
-    let mut events = Vec::new();
-    while std::time::Instant::now() < deadline {
-        events.clear();
-        driver.read_events(&mut events).with_context(|| format!("{port}: read"))?;
-        samples.extend(events.iter().filter_map(|e| match e {
-            Event::Sample(s) => Some(s.fingers),
-            _ => None,
-        }));
-    }
-    if let Err(e) = driver.stop() {
-        tracing::warn!("stopping the glove stream: {e}");
-    }
-    let n = samples.len();
-    let range = GloveRange::learn(samples).context("glove calibration failed, nothing stored")?;
+    let config = crate::config::Config::load(config)?;
     let mut catalog = Catalog::open(&data.catalog())?;
-    let subject = catalog.ensure_subject(&args.subject)?;
-    let params = serde_json::json!({ "min": range.min, "max": range.max, "fingers": FINGERS });
-    let inputs =
-        serde_json::json!({ "samples": n, "duration_secs": args.duration.as_secs_f64(), "port": port });
-    let quality = serde_json::json!({ "span": range.max.iter().zip(range.min).map(|(a, b)| a.saturating_sub(b)).collect::<Vec<_>>() });
-    let stored = catalog.add_calibration(&NewCalibration {
-        kind: GLOVE_RANGE,
-        device: &name,
-        subject_id: Some(subject.id),
-        params: &params,
-        inputs: &inputs,
-        quality: &quality,
+    let req =
+        GloveRequest { subject: args.subject.clone(), device: args.device.clone(), duration: args.duration };
+    let c = calibrate_glove(&config, &mut catalog, &req, |name| {
+        if !out.json {
+            eprintln!(
+                "calibrating {name} for {}: open the hand fully, then make a fist; repeat for {} s",
+                args.subject,
+                args.duration.as_secs()
+            );
+        }
+    })
+    .map_err(|e| match e {
+        // the catalog's own error, so the exit code tells what it was
+        GloveError::Catalog(e) => anyhow::Error::from(e),
+        e => e.into(),
     })?;
-    out.emit(&stored, || {
-        let mut s = format!("{name} for {}: {n} samples\n  finger  min  max\n", args.subject);
+    let (r, stored) = (&c.recording, &c.stored);
+    out.emit(stored, || {
+        let mut s = format!("{} for {}: {} samples\n  finger  min  max\n", r.device, args.subject, r.samples);
         for (i, f) in FINGERS.iter().enumerate() {
-            s.push_str(&format!("  {f:<6} {:>4} {:>4}\n", range.min[i], range.max[i]));
+            s.push_str(&format!("  {f:<6} {:>4} {:>4}\n", r.min[i], r.max[i]));
         }
         s.push_str(&format!(
             "stored as calibration {} (v{}), applied to this subject's next sessions\n",
@@ -364,198 +323,25 @@ pub struct ProjectArgs {
     pub out: Option<PathBuf>,
 }
 
-/// One station drawn.
-#[derive(Debug, Serialize)]
-struct ProjectedStation {
-    role: String,
-    tracker_m: [f64; 3],
-    /// None when it falls behind the camera.
-    pixel: Option<[f64; 2]>,
-}
-
-#[derive(Debug, Serialize)]
-struct Projection {
-    session: String,
-    calibration: i64,
-    camera: String,
-    frame_time_s: f64,
-    /// Time from the frame to the tracker sample drawn, ms.
-    tracker_offset_ms: f64,
-    png: String,
-    stations: Vec<ProjectedStation>,
-    /// The bright marker found in the frame, if any, and its distance from the marker
-    /// station's projection: a direct check of the calibration.
-    marker_detected_px: Option<[f64; 2]>,
-    marker_error_px: Option<f64>,
-}
-
-/// Distinct colours per station, in `ROLES` order (thumb … object).
-const STATION_COLOURS: [[u8; 3]; 7] = [
-    [255, 80, 80],
-    [255, 170, 0],
-    [240, 240, 0],
-    [80, 220, 80],
-    [0, 200, 255],
-    [255, 0, 255],
-    [255, 255, 255],
-];
-
 fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    use crate::archive::calibration::{camera_by_name, load_frames, read_cameras, stereo_pair};
-    use crate::archive::trajectory::read_trajectory;
-    use crate::calibration::serde_mat::mat3_from_rows;
-    use crate::calibration::session::nearest_sample;
-    use crate::calibration::{detect_marker, GrayImage, MarkerParams, RigidTransform, StereoRig};
-    use crate::capture::TRACKER_CAMERA;
-    use crate::recognition::posture::draw::{draw_polygon, draw_text};
-    use crate::recognition::posture::RgbImage;
-    use nalgebra::Vector3;
-
+    use crate::workflows::projection::{project, ProjectionError, ProjectionRequest};
+    if let Some(s) = args.time.filter(|s| !(s.is_finite() && *s >= 0.0)) {
+        anyhow::bail!("--time {s}: expected seconds ≥ 0");
+    }
     let catalog = Catalog::open(&data.catalog())?;
-    let session = catalog.session(&args.session)?;
-    let calibration = match args.calibration {
-        Some(id) => catalog.calibration(id)?,
-        None => catalog
-            .session_calibrations(&session.id)?
-            .into_iter()
-            .filter(|c| c.kind == TRACKER_CAMERA)
-            .max_by_key(|c| c.id)
-            .ok_or_else(|| {
-                anyhow::anyhow!(
-                    "session {} was recorded with no tracker_camera calibration in force; pass --calibration ID",
-                    session.id
-                )
-            })?,
+    let req = ProjectionRequest {
+        session: args.session.clone(),
+        calibration: args.calibration,
+        camera: args.camera.clone(),
+        time_s: args.time,
+        station: args.station.clone(),
+        out: args.out.clone(),
     };
-    anyhow::ensure!(
-        calibration.kind == TRACKER_CAMERA,
-        "calibration {} is a {}, not a {TRACKER_CAMERA}",
-        calibration.id,
-        calibration.kind
-    );
-    let bad = |what: &str| anyhow::anyhow!("calibration {}: {what} missing or malformed", calibration.id);
-    let x = calibration.params.get("camera_from_tracker").ok_or_else(|| bad("camera_from_tracker"))?;
-    let rows: [[f64; 3]; 3] = serde_json::from_value(x.get("rotation").cloned().unwrap_or_default())
-        .map_err(|_| bad("rotation"))?;
-    let t: [f64; 3] = serde_json::from_value(x.get("translation").cloned().unwrap_or_default())
-        .map_err(|_| bad("translation"))?;
-    let rig: StereoRig =
-        serde_json::from_value(calibration.params.get("stereo").cloned().unwrap_or_default())
-            .map_err(|_| bad("stereo"))?;
-    let left_from_tracker = RigidTransform::new(mat3_from_rows(&rows), Vector3::from(t));
-
-    let path = data.resolve(&session.mcap_path);
-    let (cams, _) = read_cameras(&path)?;
-    let cam = match &args.camera {
-        Some(name) => camera_by_name(&cams, name).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
-        None => match stereo_pair(&cams, None, None) {
-            Ok((l, _)) => l,
-            Err(e) => {
-                cams.first().ok_or_else(|| anyhow::anyhow!("{}: no camera frames ({e})", path.display()))?
-            }
-        },
-    };
-    let (pinhole, cam_from_tracker) = if cam.is_right_of_pair() {
-        (rig.right.clone(), rig.right_from_left.compose(&left_from_tracker))
-    } else {
-        (rig.left.clone(), left_from_tracker)
-    };
-    let t0 = cam.frames.first().map(|f| f.stamp_ns).unwrap_or(0);
-    let stamps: Vec<u64> = cam.frames.iter().map(|f| f.stamp_ns).collect();
-    let k = match args.time {
-        Some(s) if s.is_finite() && s >= 0.0 => nearest_sample(&stamps, t0 + (s * 1e9) as u64).unwrap_or(0),
-        Some(s) => anyhow::bail!("--time {s}: expected seconds ≥ 0"),
-        None => stamps.len() / 2,
-    };
-    let at = *cam.frames.get(k).ok_or_else(|| anyhow::anyhow!("{}: no frame {k}", cam.image_topic))?;
-    let stamp = &at.stamp_ns;
-    let frame = load_frames(&path, &[(cam.image_topic.as_str(), at.index)])?
-        .remove(&(cam.image_topic.clone(), at.index))
-        .ok_or_else(|| anyhow::anyhow!("{} frame {k} is not in the file", cam.image_topic))?;
-    let decoded = image::load_from_memory(&frame.data)
-        .with_context(|| format!("{} frame {k} does not decode", cam.image_topic))?
-        .to_rgb8();
-    let mut img = RgbImage {
-        width: decoded.width() as usize,
-        height: decoded.height() as usize,
-        data: decoded.into_raw(),
-    };
-
-    let traj = read_trajectory(&path, None)?;
-    let ts: Vec<u64> = traj.trajectory.t_s.iter().map(|s| traj.t0_ns + (s * 1e9).round() as u64).collect();
-    let i = nearest_sample(&ts, *stamp)
-        .ok_or_else(|| anyhow::anyhow!("{}: no tracker samples", path.display()))?;
-    let mut stations = Vec::new();
-    for (role, positions) in &traj.trajectory.roles {
-        let p = positions[i];
-        let in_cam = cam_from_tracker.apply(&Vector3::from(p));
-        let pixel = pinhole.project(&in_cam).ok().map(|uv| [uv.x, uv.y]);
-        stations.push(ProjectedStation { role: role.clone(), tracker_m: p, pixel });
-    }
-    // The detected marker first (white cross), then each station as a coloured ring + label.
-    let grey: Vec<u8> = img
-        .data
-        .chunks_exact(3)
-        .map(|c| ((u16::from(c[0]) * 77 + u16::from(c[1]) * 150 + u16::from(c[2]) * 29) >> 8) as u8)
-        .collect();
-    let detected = GrayImage::new(img.width, img.height, &grey)
-        .ok()
-        .and_then(|g| detect_marker(&g, &MarkerParams::default()).ok())
-        .map(|d| [d.u, d.v]);
-    if let Some([u, v]) = detected {
-        draw_polygon(&mut img, &[[u - 12.0, v], [u + 12.0, v]], [0, 0, 0]);
-        draw_polygon(&mut img, &[[u, v - 12.0], [u, v + 12.0]], [0, 0, 0]);
-    }
-    let roles = firmware_host::motion::ROLES;
-    for s in &stations {
-        let Some([u, v]) = s.pixel else { continue };
-        let colour =
-            roles.iter().position(|r| *r == s.role).map_or(STATION_COLOURS[6], |k| STATION_COLOURS[k]);
-        for radius in [7.0, 8.0] {
-            let ring: Vec<[f64; 2]> = (0..32)
-                .map(|k| {
-                    let a = k as f64 * std::f64::consts::TAU / 32.0;
-                    [u + radius * a.cos(), v + radius * a.sin()]
-                })
-                .collect();
-            draw_polygon(&mut img, &ring, colour);
-        }
-        if u >= 0.0 && v >= 0.0 {
-            draw_text(
-                &mut img,
-                u as usize + 10,
-                (v as usize).saturating_sub(3),
-                &s.role.to_uppercase(),
-                colour,
-                1,
-            );
-        }
-    }
-    let legend = format!(
-        "CALIBRATION {}  {}  T {:.2} S",
-        calibration.id,
-        cam.device.trim_start_matches('/').to_uppercase(),
-        (*stamp - t0) as f64 * 1e-9
-    );
-    draw_text(&mut img, 6, 6, &legend, [255, 255, 255], 2);
-    let marker_error_px =
-        match (detected, stations.iter().find(|s| s.role == args.station).and_then(|s| s.pixel)) {
-            (Some(d), Some(p)) => Some(((d[0] - p[0]).powi(2) + (d[1] - p[1]).powi(2)).sqrt()),
-            _ => None,
-        };
-    let png = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-projection.png", session.id)));
-    crate::public_data::images::save_png(&img, &png)?;
-    let doc = Projection {
-        session: session.id.clone(),
-        calibration: calibration.id,
-        camera: cam.device.clone(),
-        frame_time_s: (*stamp - t0) as f64 * 1e-9,
-        tracker_offset_ms: (ts[i] as f64 - *stamp as f64) * 1e-6,
-        png: png.display().to_string(),
-        stations,
-        marker_detected_px: detected,
-        marker_error_px,
-    };
+    let doc = project(data, &catalog, &req).map_err(|e| match e {
+        // the catalog's own error, so the exit code tells what it was
+        ProjectionError::Catalog(e) => anyhow::Error::from(e),
+        e => e.into(),
+    })?;
     out.emit(&doc, || {
         let mut s = format!(
             "{}: {} at {:.2} s through calibration {} (tracker sample {:+.1} ms away)\n",

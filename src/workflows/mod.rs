@@ -3,10 +3,15 @@
 //! `calibration` / `recognition`, and stores or returns the result. The CLI keeps only
 //! argument parsing and output.
 //!
+//! - `glove`: a subject's glove range calibration on a configured glove
+//! - `projection`: a session's tracker stations drawn into a camera frame through a calibration
 //! - `tracker_camera`: tracker-to-camera calibration from a CSV or a recorded session
-//! - `posture`: hand postures over the camera frames of an archived session
+//! - `posture`: hand postures over the camera frames of an archived session; the stored model
+//!   format (`posture::model`), training and evaluation on labelled images (`posture::training`)
 //! - `trajectory`: reaches of an archived session through a stored trajectory model
 
+pub mod glove;
 pub mod posture;
+pub mod projection;
 pub mod tracker_camera;
 pub mod trajectory;
