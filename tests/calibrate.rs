@@ -1,11 +1,46 @@
-//! `graspdb calibrate tracker-camera` end to end: CSV + stereo YAML in, a stored versioned
-//! calibration out, put in force for the next session (/tf_static + metadata).
+//! Tracker-camera calibration end to end: CSV + stereo YAML in, or a recorded wand session, a
+//! stored versioned calibration out (`workflows::tracker_camera`), put in force for the next
+//! session the binary records (/tf_static + metadata), and drawn by `workflows::projection`.
+//! Through the binary: recording, and the exit codes and messages of `calibrate`.
+
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
 use graspdb::archive;
+use graspdb::archive::calibration::SessionCalibrationOptions;
+use graspdb::calibration::session::SessionCalibrationParams;
 use graspdb::calibration::{generate_scenario, ScenarioParams};
+use graspdb::catalog::Catalog;
 use graspdb::encoding::TfMessage;
+use graspdb::paths::DataDir;
+use graspdb::workflows::projection::{project, ProjectionRequest};
+use graspdb::workflows::tracker_camera::{tracker_camera, Input, Outcome, Request};
+
+/// `calibrate tracker-camera`'s defaults for `input`.
+fn request(input: Input, stereo: Option<&str>, draws: usize) -> Request {
+    Request {
+        input,
+        stereo: stereo.map(|y| (y.to_string(), "stereo.yaml".to_string())),
+        device: "stereo".into(),
+        ransac_threshold_m: None,
+        refine_pose: true,
+        error_vs_n: vec![7, 10, 13, 15],
+        draws,
+        seed: 1,
+        dry_run: false,
+    }
+}
+
+fn calibrate(dir: &std::path::Path, req: &Request) -> Outcome {
+    let data = DataDir::create(dir).unwrap();
+    let mut catalog = Catalog::open(&data.catalog()).unwrap();
+    tracker_camera(&data, &mut catalog, req).unwrap()
+}
+
+fn calibrations(dir: &std::path::Path) -> Vec<graspdb::catalog::Calibration> {
+    Catalog::open(&DataDir::create(dir).unwrap().catalog()).unwrap().list_calibrations(None).unwrap()
+}
 
 /// The emulator's rig: f = 700 px, 640×480, rectified, 9 cm baseline (OpenCV FileStorage).
 const IDEAL_STEREO: &str = include_str!("fixtures/calibration/ideal_stereo.yaml");
@@ -25,35 +60,22 @@ fn csv_calibration_is_stored_and_put_in_force() {
         let (p, l, r) = (scenario.tracker[i], scenario.left[i], scenario.right[i]);
         csv.push_str(&format!("{},{},{},{},{},{},{}\n", p.x, p.y, p.z, l.x, l.y, r.x, r.y));
     }
-    let points = dir.path().join("points.csv");
-    let stereo = dir.path().join("stereo.yaml");
-    std::fs::write(&points, &csv).unwrap();
-    std::fs::write(&stereo, IDEAL_STEREO).unwrap();
-    let (p, s) = (points.to_str().unwrap(), stereo.to_str().unwrap());
-
-    let out = common::json_of(&common::graspdb(
-        dir.path(),
-        &["--json", "calibrate", "tracker-camera", "--points", p, "--stereo", s],
-    ));
-    let rotation: [[f64; 3]; 3] = serde_json::from_value(out["rotation"].clone()).unwrap();
-    let translation: [f64; 3] = serde_json::from_value(out["translation"].clone()).unwrap();
+    let req = request(Input::Csv { text: csv, source: "points.csv".into() }, Some(IDEAL_STEREO), 50);
+    let out = calibrate(dir.path(), &req);
+    let (rotation, translation) = (out.result.rotation, out.result.translation);
     assert!(rotation_error_deg(&rotation, &scenario.truth.rotation) < 0.6);
     let dt = nalgebra::Vector3::from(translation) - scenario.truth.translation;
     assert!(dt.norm() < 0.010, "translation off by {} m", dt.norm());
-    assert_eq!(out["n_points"], 15);
-    assert!(out["mean_error_px"].as_f64().unwrap() < 2.0);
-    let table = out["error_vs_n"].as_array().unwrap();
-    assert_eq!(table.len(), 4);
-    assert_eq!(out["calibration"]["version"], 1);
+    assert_eq!(out.result.n_points, 15);
+    assert!(out.result.mean_error_px < 2.0);
+    assert_eq!(out.result.error_vs_n.len(), 4);
+    assert_eq!(out.calibration.as_ref().map(|c| c.version), Some(1));
 
     // A second run is version 2; the list shows both.
-    common::json_of(&common::graspdb(
-        dir.path(),
-        &["--json", "calibrate", "tracker-camera", "--points", p, "--stereo", s],
-    ));
-    let list = common::json_of(&common::graspdb(dir.path(), &["--json", "calibrations", "list"]));
-    assert_eq!(list.as_array().unwrap().len(), 2);
-    assert_eq!(list[0]["version"], 2);
+    assert_eq!(calibrate(dir.path(), &req).calibration.map(|c| c.version), Some(2));
+    let list = calibrations(dir.path());
+    assert_eq!(list.len(), 2);
+    assert_eq!(list[0].version, 2);
 
     // The next session records the calibration in force.
     let rec = common::json_of(&common::graspdb(
@@ -69,7 +91,11 @@ fn csv_calibration_is_stored_and_put_in_force() {
         .expect("calibration metadata record");
     assert_eq!(meta.1["version"], "2");
     let params: serde_json::Value = serde_json::from_str(&meta.1["params"]).unwrap();
-    assert_eq!(params["camera_from_tracker"]["translation"], out["translation"]);
+    let stored: [f64; 3] =
+        serde_json::from_value(params["camera_from_tracker"]["translation"].clone()).unwrap();
+    for (a, b) in stored.iter().zip(translation) {
+        assert!((a - b).abs() < 1e-12, "stored {stored:?}, computed {translation:?}");
+    }
     let (msgs, _) = archive::read_messages(&file, Some(&["/tf_static"])).unwrap();
     assert_eq!(msgs.len(), 1);
     let tf = TfMessage::decode(&msgs[0].data).unwrap();
@@ -144,15 +170,23 @@ fn a_recorded_wand_session_recovers_the_emulators_transform() {
         ],
     ));
     let session = rec["session"].as_str().unwrap().to_string();
-    let out = common::json_of(&common::graspdb(
-        dir.path(),
-        // 200 subsets per N (default 50) so the AE-vs-N means are steady enough to compare.
-        &["--json", "calibrate", "tracker-camera", "--session", &session, "--draws", "200"],
-    ));
+    let input = Input::Session {
+        id: session,
+        options: SessionCalibrationOptions {
+            station: "object".into(),
+            params: SessionCalibrationParams {
+                still_speed_m_s: 0.01,
+                min_still_s: 0.3,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    };
+    // 200 subsets per N (default 50) so the AE-vs-N means are steady enough to compare.
+    let out = calibrate(dir.path(), &request(input, None, 200));
     let truth = default_camera_from_tracker();
     let true_rotation = nalgebra::Matrix3::from_fn(|i, j| truth.rotation[i][j]);
-    let rotation: [[f64; 3]; 3] = serde_json::from_value(out["rotation"].clone()).unwrap();
-    let translation: [f64; 3] = serde_json::from_value(out["translation"].clone()).unwrap();
+    let (rotation, translation) = (out.result.rotation, out.result.translation);
     let rot_err = rotation_error_deg(&rotation, &true_rotation);
     let t_err = (nalgebra::Vector3::from(translation) - nalgebra::Vector3::from(truth.translation)).norm();
     eprintln!(
@@ -161,18 +195,17 @@ fn a_recorded_wand_session_recovers_the_emulators_transform() {
     );
     assert!(rot_err < 0.6, "rotation off by {rot_err} deg");
     assert!(t_err < 0.010, "translation off by {t_err} m");
-    let stills = out["session"]["stills"].as_array().unwrap();
-    let used = out["n_points"].as_u64().unwrap();
-    assert!(stills.len() >= 16 && used >= 16, "{} stills, {used} used", stills.len());
-    assert!(out["mean_error_px"].as_f64().unwrap() < 1.0, "{}", out["mean_error_px"]);
-    assert!(out["stereo_source"].as_str().unwrap().contains("CameraInfo"));
+    let sc = out.session.as_ref().expect("the session's still positions");
+    let used = out.result.n_points;
+    assert!(sc.stills.len() >= 16 && used >= 16, "{} stills, {used} used", sc.stills.len());
+    assert!(out.result.mean_error_px < 1.0, "{}", out.result.mean_error_px);
+    assert!(out.stereo_source.contains("CameraInfo"), "{}", out.stereo_source);
     // AE against N falls with N, as in the reference work.
-    let table = out["error_vs_n"].as_array().unwrap();
-    let ae: Vec<f64> = table.iter().map(|r| r["mean_px"].as_f64().unwrap()).collect();
-    eprintln!("AE vs N: {table:?}");
-    assert_eq!(table.len(), 4);
+    let ae: Vec<f64> = out.result.error_vs_n.iter().map(|r| r.mean_px).collect();
+    eprintln!("AE vs N: {ae:?}");
+    assert_eq!(ae.len(), 4);
     assert!(ae.windows(2).all(|w| w[1] < w[0]), "AE does not fall with N: {ae:?}");
-    let cal_id = out["calibration"]["id"].as_i64().unwrap();
+    let cal_id = out.calibration.as_ref().unwrap().id;
 
     // The next session records it: CameraInfo from the calibration, /tf_static.
     let next = common::json_of(&common::graspdb(
@@ -193,23 +226,49 @@ fn a_recorded_wand_session_recovers_the_emulators_transform() {
     // The overlay: the detected marker sits where the calibration projects the object station.
     let png = dir.path().join("overlay.png");
     let next_id = next["session"].as_str().unwrap();
-    let proj = common::json_of(&common::graspdb(
+    let data = DataDir::create(dir.path()).unwrap();
+    let req = ProjectionRequest {
+        session: next_id.to_string(),
+        calibration: None,
+        camera: None,
+        time_s: None,
+        station: "object".into(),
+        out: Some(png.clone()),
+    };
+    let proj = project(&data, &Catalog::open(&data.catalog()).unwrap(), &req).unwrap();
+    assert_eq!(proj.calibration, cal_id);
+    let err = proj.marker_error_px.expect("marker detected and projected");
+    assert!(err < 2.0, "marker {err} px from its projection");
+    assert_eq!(proj.stations.len(), 6);
+    assert_eq!(proj.png, png.display().to_string());
+    // the binary prints the same document on stdout
+    let printed = common::json_of(&common::graspdb(
         dir.path(),
         &["--json", "calibrate", "project", next_id, "--out", png.to_str().unwrap()],
     ));
-    assert_eq!(proj["calibration"], cal_id);
-    let err = proj["marker_error_px"].as_f64().expect("marker detected and projected");
-    assert!(err < 2.0, "marker {err} px from its projection");
-    assert_eq!(proj["stations"].as_array().unwrap().len(), 6);
+    assert_eq!(printed["calibration"], cal_id);
+    assert_eq!(printed["marker_error_px"], serde_json::json!(proj.marker_error_px));
     let img = image::open(&png).unwrap();
     assert_eq!((img.width(), img.height()), (640, 480));
 
     // A reach session is no calibration session: one still position, a clear error.
-    let before = common::json_of(&common::graspdb(dir.path(), &["--json", "calibrations", "list"]));
+    let before = serde_json::to_value(calibrations(dir.path())).unwrap();
     let bad = common::graspdb(dir.path(), &["calibrate", "tracker-camera", "--session", next_id]);
     assert_eq!(bad.status.code(), Some(1));
     let err = String::from_utf8_lossy(&bad.stderr).to_lowercase();
     assert!(err.contains("3") && err.contains("point"), "{err}");
-    let after = common::json_of(&common::graspdb(dir.path(), &["--json", "calibrations", "list"]));
+    let after = serde_json::to_value(calibrations(dir.path())).unwrap();
     assert_eq!(before, after, "nothing stored");
+}
+
+/// `calibrate glove` with a glove the config lacks: exit code 1, the device named, nothing stored.
+#[test]
+fn a_glove_the_config_lacks_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::graspdb(dir.path(), &["calibrate", "glove", "--subject", "s01", "--device", "nope"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no glove5dt device nope in the config"), "{err}");
+    assert!(out.stdout.is_empty());
+    assert!(calibrations(dir.path()).is_empty());
 }

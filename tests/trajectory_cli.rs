@@ -1,5 +1,6 @@
-//! The reach-to-grasp recogniser through the binary: CSV import, training, recognition,
-//! emulated recordings and the live posterior channel.
+//! The reach-to-grasp recogniser: CSV import and recognition through the library
+//! (`archive::import`, `workflows::trajectory`), training and its heatmaps, a bad CSV,
+//! emulated recordings and the live posterior channel through the binary.
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -8,9 +9,14 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use common::{graspdb, json_of};
+use graspdb::archive::import::{import_trajectory_csv, ImportRequest};
+use graspdb::catalog::Catalog;
 use graspdb::encoding::GraspPosterior;
+use graspdb::paths::DataDir;
 use graspdb::recognition::trajectory::cohort::{generate_cohort, CohortParams};
+use graspdb::recognition::trajectory::ClassifyParams;
 use graspdb::recognition::trajectory::Trajectory;
+use graspdb::workflows::trajectory::{load_model, recognize_session};
 
 fn write_csv(path: &Path, t: &Trajectory, with_object: bool) {
     let roles: Vec<&String> = t.roles.keys().filter(|r| with_object || r.as_str() != "object").collect();
@@ -30,14 +36,11 @@ fn write_csv(path: &Path, t: &Trajectory, with_object: bool) {
     std::fs::write(path, s).unwrap();
 }
 
-fn s(v: &str) -> String {
-    v.to_string()
-}
-
 #[test]
 fn csv_round_trip_import_train_recognise() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
+    let data = DataDir::create(d).unwrap();
     let cohort =
         generate_cohort(&CohortParams { subjects: 3, trials_per_class: 3, ..CohortParams::default() });
     let mut sessions: Vec<(String, String)> = Vec::new();
@@ -47,28 +50,17 @@ fn csv_round_trip_import_train_recognise() {
         let fixed = i % 4 == 3;
         write_csv(&csv, &tr.recording, !fixed);
         let subject = format!("s{:02}", tr.subject);
-        let label = format!("grasp={}", tr.label);
-        let mut args = vec![
-            s("--json"),
-            s("import"),
-            s("trajectory"),
-            csv.display().to_string(),
-            s("--scenario"),
-            s("csv"),
-            s("--subject"),
-            subject,
-            s("--label"),
-            label,
-        ];
-        if fixed {
-            let o = tr.recording.roles["object"][0];
-            args.push(s("--object"));
-            args.push(format!("{},{},{}", o[0], o[1], o[2]));
-        }
-        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let v = json_of(&graspdb(d, &refs));
-        let id = v["session"].as_str().unwrap().to_string();
-        sessions.push((id, tr.label.clone()));
+        let object = if fixed { Some(tr.recording.roles["object"][0]) } else { None };
+        let req = ImportRequest {
+            file: &csv,
+            scenario: "csv",
+            subject: &subject,
+            labels: [("grasp".to_string(), tr.label.clone())].into(),
+            object,
+        };
+        let report = import_trajectory_csv(&data, &req).unwrap();
+        assert!(report.samples > 0 && !report.roles.is_empty(), "{report:?}");
+        sessions.push((report.session, tr.label.clone()));
     }
     // A bad CSV names its line.
     let bad = d.join("bad.csv");
@@ -112,26 +104,27 @@ fn csv_round_trip_import_train_recognise() {
     let model = v["model"].as_i64().unwrap().to_string();
     assert!(svg.join("top_curvature.svg").exists() && svg.join("side_orientation.svg").exists());
 
-    let mut args = vec!["--json", "recognize", "trajectory", "--model", &model];
-    args.extend(sessions.iter().map(|(id, _)| id.as_str()));
-    let v = json_of(&graspdb(d, &args));
-    let list = v.as_array().unwrap();
+    let catalog = Catalog::open(&data.catalog()).unwrap();
+    let model = load_model(&catalog, model.parse().unwrap()).unwrap();
+    let mut list = Vec::new();
+    for (id, _) in &sessions {
+        list.extend(recognize_session(&data, &catalog, id, &model, &ClassifyParams::default()).unwrap());
+    }
     assert_eq!(list.len(), sessions.len(), "one reach per imported trial");
     let mut right = 0;
-    for r in list {
-        let id = r["session"].as_str().unwrap();
-        let label = &sessions.iter().find(|(s, _)| s == id).unwrap().1;
-        assert_eq!(r["trial"], 0);
-        let parts = r["parts"].as_array().unwrap();
-        assert_eq!(parts.len(), 8);
-        for p in parts {
-            let sum: f64 = p["posterior"].as_object().unwrap().values().map(|x| x.as_f64().unwrap()).sum();
+    for r in &list {
+        let label = &sessions.iter().find(|(s, _)| *s == r.session).unwrap().1;
+        assert_eq!(r.trial, 0);
+        assert_eq!(r.parts.len(), 8);
+        for p in &r.parts {
+            let sum: f64 = p.posterior.values().sum();
             assert!((sum - 1.0).abs() < 1e-6);
         }
-        assert!(r["final_posterior"].is_object());
-        assert!(r["decision"].is_null() || r["decision"].is_string());
-        assert!(r["decision_part"].is_null() || r["decision_part"].is_u64());
-        if r["final_class"].as_str() == Some(label.as_str()) {
+        let sum: f64 = r.final_posterior.values().sum();
+        assert!((sum - 1.0).abs() < 1e-6, "{:?}", r.final_posterior);
+        assert!(r.decision_part.is_none_or(|k| k <= 8), "{:?}", r.decision_part);
+        assert_eq!(r.decision.is_some(), r.decision_part.is_some());
+        if r.final_class == *label {
             right += 1;
         }
     }

@@ -1,7 +1,6 @@
 //! `graspdb train|eval|recognize|import trajectory`: the reach-to-grasp recogniser on archived
 //! sessions (the algorithms live in `recognition::trajectory`, the reading in `archive`).
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -11,18 +10,15 @@ use serde_json::json;
 
 use super::Output;
 use crate::archive::import::{import_trajectory_csv, ImportRequest};
-use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
+use crate::catalog::{Catalog, Session};
 use crate::paths::DataDir;
-use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
+use crate::recognition::trajectory::cohort::CohortParams;
 use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation};
 use crate::recognition::trajectory::svg::colour;
-use crate::recognition::trajectory::{
-    evaluate_dtw_loso, evaluate_loso, extract_features, train as train_model, ClassifyParams, DtwParams,
-    EvalTrial, FeatureParams, LosoReport, Model, SegmentParams, TrainParams, TrajectoryFeatures,
-};
+use crate::recognition::trajectory::{ClassifyParams, LosoReport, Model};
 
-use crate::workflows::trajectory::MODEL_KIND;
-use crate::workflows::trajectory::{load_model, recognize_session, session_reaches};
+use crate::workflows::trajectory::training;
+use crate::workflows::trajectory::{load_model, recognize_session};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -126,13 +122,7 @@ fn training_sessions(catalog: &Catalog, args: &TrainArgs) -> anyhow::Result<Vec<
     let Some(scenario) = &args.scenario else {
         bail!("give --scenario S (its labelled sessions are used) or --session ID...");
     };
-    catalog.scenario_by_name(scenario)?;
-    Ok(catalog
-        .list_sessions(&SessionFilter { scenario: Some(scenario.clone()), ..SessionFilter::default() })?
-        .into_iter()
-        .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
-        .filter(|s| s.labels.contains_key(&args.label_key))
-        .collect())
+    training::labelled_sessions(catalog, scenario, &args.label_key)
 }
 
 pub fn train(args: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
@@ -148,68 +138,19 @@ pub fn train(args: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
             args.label_key
         );
     }
-    let features = FeatureParams::default();
-    let segment = SegmentParams { hand: features.hand.clone(), ..SegmentParams::default() };
-    let mut examples: Vec<(String, TrajectoryFeatures)> = Vec::new();
-    let mut used = Vec::new();
-    let mut skipped: Vec<serde_json::Value> = Vec::new();
-    for s in &sessions {
-        let Some(label) = s.labels.get(&args.label_key) else {
-            bail!("session {} has no label {}", s.id, args.label_key);
-        };
-        let reaches = session_reaches(data, s, &segment)?;
-        let mut n = 0;
-        for r in &reaches {
-            match extract_features(&r.trajectory, &features) {
-                Ok(f) => {
-                    examples.push((label.clone(), f));
-                    n += 1;
-                }
-                Err(e) => skipped.push(json!({"session": s.id, "trial": r.trial, "error": e.to_string()})),
-            }
-        }
-        if n == 0 {
-            skipped.push(json!({"session": s.id, "error": "no reach detected"}));
-        }
-        used.push(json!({"session": s.id, "label": label, "reaches": n}));
-    }
-    let refs: Vec<(&str, &TrajectoryFeatures)> = examples.iter().map(|(l, f)| (l.as_str(), f)).collect();
-    let train_params = TrainParams::default();
-    let model = train_model(&refs, &features, &train_params).context("training")?;
-    if model.classes.len() < 2 {
-        bail!(
-            "only one class ({:?}) in the training reaches: label the sessions with at least two values",
-            model.classes
-        );
-    }
-    let mut per_class = BTreeMap::new();
-    for (c, n) in model.classes.iter().zip(&model.trials_per_class) {
-        per_class.insert(c.clone(), *n);
-    }
+    let trained = training::train_on_sessions(data, &sessions, &args.label_key, args.scenario.as_deref())?;
     let name = args
         .name
         .clone()
         .unwrap_or_else(|| format!("trajectory-{}", args.scenario.as_deref().unwrap_or("sessions")));
-    let params =
-        json!({"features": features, "train": train_params, "segment": segment, "label_key": args.label_key});
-    let training = json!({
-        "scenario": args.scenario,
-        "label_key": args.label_key,
-        "sessions": used,
-        "reaches_per_class": per_class,
-        "skipped": skipped,
-    });
-    let id = catalog.add_model(MODEL_KIND, &name, &params, &serde_json::to_value(&model)?, &training)?;
-    if args.attach {
-        if let Some(sc) = &args.scenario {
-            catalog.attach_scenario_model(sc, MODEL_KIND, id)?;
-        }
-    }
+    let attach_to = if args.attach { args.scenario.as_deref() } else { None };
+    let id = training::save_trajectory_model(&catalog, &name, &trained, attach_to)?;
+    let (model, per_class, skipped) = (&trained.model, &trained.reaches_per_class, &trained.skipped);
     let dir = args.svg_dir.clone().unwrap_or_else(|| data.root().join("models").join(id.to_string()));
-    let files = write_model_svgs(&model, &dir)?;
+    let files = write_model_svgs(model, &dir)?;
     out.emit(&json!({"model": id, "name": name, "reaches_per_class": per_class, "attached": args.attach, "svg": files}), || {
-        let mut t = format!("model {id} ({name}): {} sessions, reaches per class:", used.len());
-        for (c, n) in &per_class {
+        let mut t = format!("model {id} ({name}): {} sessions, reaches per class:", trained.sessions_used);
+        for (c, n) in per_class {
             let _ = write!(t, " {c}={n}");
         }
         t.push('\n');
@@ -217,7 +158,7 @@ pub fn train(args: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
             let _ = writeln!(t, "attached to scenario {}", args.scenario.as_deref().unwrap_or(""));
         }
         let _ = writeln!(t, "heatmaps in {}", dir.display());
-        for s in &skipped {
+        for s in skipped {
             let _ = writeln!(t, "skipped: {s}");
         }
         t
@@ -384,98 +325,40 @@ fn report_summary(r: &LosoReport) -> serde_json::Value {
 
 pub fn eval(args: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let command: String = std::env::args().collect::<Vec<_>>().join(" ");
-    let features = FeatureParams::default();
-    let segment = SegmentParams { hand: features.hand.clone(), ..SegmentParams::default() };
-    let (trials, source, detection) = match &args.scenario {
-        None => {
-            if args.subjects < 2 || args.trials == 0 {
-                bail!("leave-one-subject-out needs --subjects >= 2 and --trials >= 1");
-            }
-            let p = CohortParams {
-                subjects: args.subjects,
-                trials_per_class: args.trials,
-                spread: args.spread,
-                seed: args.seed,
-                ..CohortParams::default()
-            };
-            let cohort = generate_cohort(&p);
-            let (trials, rep) = cut_reaches(&cohort, &segment).context("cutting the cohort's reaches")?;
-            let src =
-                json!({"cohort": p, "generator": "firmware_host::motion (the emulator's motion model)"});
-            (trials, src, serde_json::to_value(rep)?)
-        }
+    let inputs = match &args.scenario {
+        None => training::cohort_trials(&CohortParams {
+            subjects: args.subjects,
+            trials_per_class: args.trials,
+            spread: args.spread,
+            seed: args.seed,
+            ..CohortParams::default()
+        })?,
         Some(sc) => {
             let catalog = Catalog::open(&data.catalog())?;
-            catalog.scenario_by_name(sc)?;
-            let sessions: Vec<Session> = catalog
-                .list_sessions(&SessionFilter { scenario: Some(sc.clone()), ..SessionFilter::default() })?
-                .into_iter()
-                .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
-                .filter(|s| s.labels.contains_key(&args.label_key))
-                .collect();
-            let mut trials = Vec::new();
-            for s in &sessions {
-                let label = s.labels.get(&args.label_key).cloned().unwrap_or_default();
-                for r in session_reaches(data, s, &segment)? {
-                    trials.push(EvalTrial {
-                        id: format!("{}#{}", s.id, r.trial),
-                        subject: s.subject.clone(),
-                        label: label.clone(),
-                        trajectory: r.trajectory,
-                    });
-                }
-            }
-            let src = json!({"scenario": sc, "label_key": args.label_key, "sessions": sessions.len()});
-            let n = trials.len();
-            (trials, src, json!({"reaches": n}))
+            training::scenario_trials(data, &catalog, sc, &args.label_key)?
         }
     };
-    let subjects: std::collections::BTreeSet<&str> = trials.iter().map(|t| t.subject.as_str()).collect();
-    if subjects.len() < 2 {
-        bail!("leave-one-subject-out needs reaches of at least two subjects (found {})", subjects.len());
-    }
-    let classify_params = ClassifyParams { decision_threshold: args.threshold, ..ClassifyParams::default() };
-    let bayes =
-        evaluate_loso(&trials, &features, &TrainParams::default(), &classify_params).context("LOSO")?;
-    let dtw = evaluate_dtw_loso(&trials, &features, &DtwParams::default()).context("DTW LOSO")?;
+    let training::EvalTrials { trials, source, detection } = inputs;
+    let e = training::evaluate(&trials, args.threshold)?;
+    let (bayes, dtw, table) = (&e.bayes, &e.dtw, &e.posterior_table);
     let classes = bayes.confusion.classes.clone();
-    let table =
-        bayes.outcomes.iter().find(|o| o.label == "side").or_else(|| bayes.outcomes.first()).map(|o| {
-            json!({
-                "trial": o.id,
-                "label": o.label,
-                "classes": classes,
-                "rows": o.posteriors.iter().enumerate().map(|(k, p)| {
-                    let mut row = json!({"part": k + 1});
-                    for (c, v) in classes.iter().zip(p) { row[c] = json!(100.0 * v); }
-                    row
-                }).collect::<Vec<_>>(),
-                "decision": o.decision,
-            })
-        });
     if let Some(dir) = &args.svg_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let prepared: Vec<(String, TrajectoryFeatures)> = trials
-            .iter()
-            .filter_map(|t| extract_features(&t.trajectory, &features).ok().map(|f| (t.label.clone(), f)))
-            .collect();
-        let refs: Vec<(&str, &TrajectoryFeatures)> = prepared.iter().map(|(l, f)| (l.as_str(), f)).collect();
-        let model = train_model(&refs, &features, &TrainParams::default())?;
-        write_model_svgs(&model, dir)?;
+        write_model_svgs(&training::train_on_trials(&trials)?, dir)?;
     }
     let value = json!({
         "command": command,
         "source": source,
         "detection": detection,
-        "bayes": report_summary(&bayes),
-        "dtw": report_summary(&dtw),
+        "bayes": report_summary(bayes),
+        "dtw": report_summary(dtw),
         "posterior_table": table,
     });
     out.emit(&value, || {
         let mut t = format!("$ {command}\n");
         let _ =
             writeln!(t, "trials {} from {} subjects; detection: {detection}", bayes.trials, bayes.subjects);
-        for r in [&bayes, &dtw] {
+        for r in [bayes, dtw] {
             let _ = writeln!(t, "{:<18} LOSO accuracy {:.1} %", r.method, 100.0 * r.accuracy);
         }
         let _ = writeln!(t, "confusion (rows true, columns predicted; {}):", classes.join(", "));
@@ -503,7 +386,7 @@ pub fn eval(args: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()>
                 e.accuracy_decided.map_or("-".to_string(), |a| format!("{:.1} %", 100.0 * a))
             );
         }
-        if let Some(tb) = &table {
+        if let Some(tb) = table {
             let _ = writeln!(t, "posterior table of trial {} (label {}):", tb["trial"], tb["label"]);
             let _ = writeln!(t, "  part {}", classes.iter().map(|c| format!("{c:>8}")).collect::<String>());
             if let Some(rows) = tb["rows"].as_array() {
