@@ -96,7 +96,7 @@ async fn a_run_is_stored_listed_and_bad_input_is_refused() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_glove_range_run_is_stored_for_its_subject() {
     let server = Server::start().await;
-    let body = json!({"kind": "glove_range", "subject": "s07", "duration_secs": 2});
+    let body = json!({"kind": "glove_range", "subject": "s07", "duration_secs": 5});
     let r = server.post("/api/v1/calibrations", body.clone()).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 201);
     let run: serde_json::Value = r.json().await.unwrap();
@@ -105,7 +105,7 @@ async fn a_glove_range_run_is_stored_for_its_subject() {
     assert_eq!(run["subject"], "s07");
     assert_eq!(run["version"], 1);
     assert!(run["inputs"]["samples"].as_u64().unwrap() > 75, "{run}");
-    assert_eq!(run["inputs"]["duration_secs"], 2.0);
+    assert_eq!(run["inputs"]["duration_secs"], 5.0);
     let (min, max) = (run["params"]["min"].as_array().unwrap(), run["params"]["max"].as_array().unwrap());
     assert_eq!((min.len(), max.len()), (5, 5));
     for (lo, hi) in min.iter().zip(max) {

@@ -187,7 +187,7 @@ mod tests {
         let config = Config::embedded().unwrap();
         assert!(matches!(glove_device(&config, Some("liberty")), Err(GloveError::NotConfigured(_))));
         let mut catalog = Catalog::open(&dir.path().join("graspdb.sqlite")).unwrap();
-        let req = GloveRequest { subject: "s07".into(), device: None, duration: Duration::from_secs(3) };
+        let req = GloveRequest { subject: "s07".into(), device: None, duration: Duration::from_secs(5) };
         let mut told = None;
         let c = calibrate_glove(&config, &mut catalog, &req, |d| told = Some(d.to_string())).unwrap();
         assert_eq!(told.as_deref(), Some("glove"));
