@@ -32,13 +32,13 @@ fn setup(data: &DataDir, file_mib: u64) -> (String, std::path::PathBuf, String) 
     let scenarios: Vec<_> = (0..5).map(|i| cat.ensure_scenario(&format!("scenario{i}")).unwrap()).collect();
     let subjects: Vec<_> = (0..20).map(|i| cat.ensure_subject(&format!("s{i:02}")).unwrap()).collect();
     let t = Instant::now();
-    let base_ns: i64 = 1_797_120_000_000_000_000;
+    let base_ns: u64 = 1_797_120_000_000_000_000;
     let mut ids = Vec::with_capacity(SESSIONS);
     for i in 0..SESSIONS {
         let id = uuid::Uuid::now_v7().to_string();
         let labels =
             BTreeMap::from([("grasp".to_string(), if i % 2 == 0 { "top" } else { "side" }.to_string())]);
-        let started = base_ns + i as i64 * 60_000_000_000;
+        let started = base_ns + i as u64 * 60_000_000_000;
         cat.create_session(&NewSession {
             id: &id,
             scenario_id: scenarios[i % 5].id,
@@ -56,8 +56,8 @@ fn setup(data: &DataDir, file_mib: u64) -> (String, std::path::PathBuf, String) 
                 message_type: "x".into(),
                 messages: 2400,
                 bytes: 1_000_000,
-                first_log_ns: Some(started as u64),
-                last_log_ns: Some(started as u64 + 10_000_000_000),
+                first_log_ns: Some(started),
+                last_log_ns: Some(started + 10_000_000_000),
                 ..Default::default()
             })
             .collect();

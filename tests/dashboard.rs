@@ -48,7 +48,7 @@ async fn the_session_list_renders_in_a_browser() {
     let sc = cat.ensure_scenario("browser-demo").unwrap();
     let su = cat.ensure_subject("s07").unwrap();
     let mut ids = Vec::new();
-    for i in 0..3i64 {
+    for i in 0..3u64 {
         let id = uuid::Uuid::now_v7().to_string();
         cat.create_session(&NewSession {
             id: &id,

@@ -6,7 +6,8 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::sessions::{SessionStateOut, StreamLiveOut};
+use super::common::SessionStateOut;
+use super::sessions::StreamLiveOut;
 use super::{ApiError, AppState};
 
 /// Recording, or idle.
@@ -41,7 +42,8 @@ pub struct DeviceStatus {
     /// As the catalog last saw it.
     pub model: Option<String>,
     pub serial: Option<String>,
-    pub last_seen_ns: Option<i64>,
+    #[schema(value_type = Option<i64>)]
+    pub last_seen_ns: Option<u64>,
     pub last_session: Option<String>,
     pub last_session_state: Option<SessionStateOut>,
 }

@@ -7,8 +7,8 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
+use super::common::{session_query, SessionStateOut};
 use super::error::ErrorBody;
-use super::sessions::{session_query, SessionStateOut};
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::catalog::{Job, JobResult, JobState};
 
@@ -61,9 +61,12 @@ pub struct JobOut {
     pub items_done: i64,
     pub items_total: i64,
     pub error: Option<String>,
-    pub created_ns: i64,
-    pub started_ns: Option<i64>,
-    pub finished_ns: Option<i64>,
+    #[schema(value_type = i64)]
+    pub created_ns: u64,
+    #[schema(value_type = Option<i64>)]
+    pub started_ns: Option<u64>,
+    #[schema(value_type = Option<i64>)]
+    pub finished_ns: Option<u64>,
 }
 
 impl From<Job> for JobOut {
@@ -90,7 +93,8 @@ pub struct JobResultOut {
     pub session_id: Option<String>,
     #[schema(value_type = Object)]
     pub result: serde_json::Value,
-    pub created_ns: i64,
+    #[schema(value_type = i64)]
+    pub created_ns: u64,
 }
 
 impl From<JobResult> for JobResultOut {

@@ -24,10 +24,11 @@
 pub mod auth;
 mod body;
 mod calibrations;
+mod common;
 mod dashboard;
-mod datasets;
 mod devices;
 pub mod error;
+mod exports;
 pub(crate) mod jobs;
 mod metrics;
 pub mod openapi;
@@ -51,8 +52,8 @@ use axum::Router;
 use serde::de::DeserializeOwned;
 use tokio::sync::watch;
 
-pub use datasets::spool::clean_stale as clean_stale_spools;
 pub use error::ApiError;
+pub use exports::spool::clean_stale as clean_stale_spools;
 
 use crate::capture::supervisor::Supervisor;
 use crate::catalog::Catalog;
@@ -198,7 +199,7 @@ pub fn app(state: AppState) -> Router {
         .merge(subjects::routes())
         .merge(devices::routes())
         .merge(sessions::routes())
-        .merge(datasets::routes())
+        .merge(exports::routes())
         .merge(jobs::routes())
         .route("/openapi.json", get(openapi::serve));
     let protected = Router::new()

@@ -8,7 +8,7 @@ use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
 use utoipa::{Modify, OpenApi, ToSchema};
 
-use super::{calibrations, datasets, devices, jobs, metrics, scenarios, sessions, subjects, trajectory};
+use super::{calibrations, devices, exports, jobs, metrics, scenarios, sessions, subjects, trajectory};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -28,11 +28,11 @@ use super::{calibrations, datasets, devices, jobs, metrics, scenarios, sessions,
         devices::list,
         sessions::list, sessions::start, sessions::show, sessions::stop, sessions::annotate,
         sessions::live, sessions::download, sessions::download_derived, sessions::remove, trajectory::svg,
-        datasets::download,
+        exports::download,
         calibrations::list, calibrations::show, calibrations::run,
         jobs::submit, jobs::list, jobs::kinds, jobs::show, jobs::cancel,
     ),
-    components(schemas(super::error::ErrorBody, datasets::DatasetFormat, datasets::FinishedState)),
+    components(schemas(super::error::ErrorBody, exports::DatasetFormat, exports::FinishedState)),
     modifiers(&Security, &StandardErrors),
     security(("bearer" = [])),
     tags(

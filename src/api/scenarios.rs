@@ -19,7 +19,8 @@ pub struct ScenarioOut {
     pub object: String,
     /// Devices its sessions record; empty: every configured device.
     pub device_set: Vec<String>,
-    pub created_ns: i64,
+    #[schema(value_type = i64)]
+    pub created_ns: u64,
 }
 
 impl From<Scenario> for ScenarioOut {

@@ -16,51 +16,21 @@ use serde::{Deserialize, Serialize};
 use tokio::io::{AsyncReadExt, AsyncSeekExt};
 use utoipa::{IntoParams, ToSchema};
 
+use super::common::{
+    integral, session_file, session_query, DerivedPath, EntityRef, SessionPath, SessionStateOut,
+};
 use super::error::ErrorBody;
 use super::jobs::JobOut;
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::capture::supervisor::{LiveStatus, StreamLive};
 use crate::capture::SessionRequest;
 use crate::catalog::{
-    AnnotationRow, Calibration, Catalog, SessionEvent, SessionQuery, SessionState, SessionSummary,
-    StreamStats,
+    AnnotationRow, Calibration, Catalog, SessionEvent, SessionState, SessionSummary, StreamStats,
 };
 
 pub const DEFAULT_PAGE: u32 = 50;
 pub const MAX_PAGE: u32 = 500;
 const MAX_DURATION_SECS: f64 = 86_400.0;
-
-/// Where a session is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum SessionStateOut {
-    Recording,
-    Complete,
-    Interrupted,
-    Failed,
-}
-
-impl From<SessionState> for SessionStateOut {
-    fn from(s: SessionState) -> Self {
-        match s {
-            SessionState::Recording => Self::Recording,
-            SessionState::Complete => Self::Complete,
-            SessionState::Interrupted => Self::Interrupted,
-            SessionState::Failed => Self::Failed,
-        }
-    }
-}
-
-impl From<SessionStateOut> for SessionState {
-    fn from(s: SessionStateOut) -> Self {
-        match s {
-            SessionStateOut::Recording => Self::Recording,
-            SessionStateOut::Complete => Self::Complete,
-            SessionStateOut::Interrupted => Self::Interrupted,
-            SessionStateOut::Failed => Self::Failed,
-        }
-    }
-}
 
 /// A session as listed.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -70,11 +40,14 @@ pub struct SessionOut {
     pub subject: String,
     pub state: SessionStateOut,
     pub labels: BTreeMap<String, String>,
-    pub started_ns: i64,
-    pub stopped_ns: Option<i64>,
+    #[schema(value_type = i64)]
+    pub started_ns: u64,
+    #[schema(value_type = Option<i64>)]
+    pub stopped_ns: Option<u64>,
     pub duration_secs: Option<f64>,
     /// File size (the last checkpoint while recording).
-    pub bytes: i64,
+    #[schema(value_type = i64)]
+    pub bytes: u64,
     /// SHA-256 of the finished file (the download's ETag).
     pub sha256: Option<String>,
     /// Messages over all streams.
@@ -165,7 +138,8 @@ pub struct CalibrationOut {
     pub params: serde_json::Value,
     #[schema(value_type = Object)]
     pub quality: serde_json::Value,
-    pub created_ns: i64,
+    #[schema(value_type = i64)]
+    pub created_ns: u64,
 }
 
 impl From<Calibration> for CalibrationOut {
@@ -189,8 +163,10 @@ impl From<Calibration> for CalibrationOut {
 pub struct EventOut {
     pub kind: String,
     pub device: String,
-    pub start_ns: i64,
-    pub end_ns: i64,
+    #[schema(value_type = i64)]
+    pub start_ns: u64,
+    #[schema(value_type = i64)]
+    pub end_ns: u64,
     #[schema(value_type = Object)]
     pub detail: serde_json::Value,
 }
@@ -205,10 +181,12 @@ impl From<SessionEvent> for EventOut {
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct AnnotationOut {
     pub id: i64,
-    pub time_ns: i64,
+    #[schema(value_type = i64)]
+    pub time_ns: u64,
     pub label: String,
     pub source: String,
-    pub created_ns: i64,
+    #[schema(value_type = i64)]
+    pub created_ns: u64,
 }
 
 impl From<AnnotationRow> for AnnotationOut {
@@ -332,53 +310,6 @@ impl From<crate::catalog::DerivedFile> for DerivedFileOut {
     }
 }
 
-/// A derived file of a session.
-#[derive(Debug, Deserialize, IntoParams)]
-#[into_params(parameter_in = Path)]
-pub struct DerivedPath {
-    /// Session id (a UUID).
-    #[param(pattern = "^[0-9a-fA-F]{8}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{12}$")]
-    pub id: String,
-    /// The derived file's id (`derived[].id` of the session).
-    #[param(minimum = 1)]
-    pub file_id: i64,
-}
-
-/// The session of a path.
-#[derive(Debug, Deserialize, IntoParams)]
-#[into_params(parameter_in = Path)]
-pub struct SessionPath {
-    /// Session id (a UUID).
-    #[param(pattern = "^[0-9a-fA-F]{8}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{12}$")]
-    pub id: String,
-}
-
-/// A scenario or subject, by id (a number) or by name / code (a string).
-#[derive(Debug, Clone)]
-pub enum EntityRef {
-    Id(i64),
-    Name(String),
-}
-
-impl<'de> Deserialize<'de> for EntityRef {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        match serde_json::Value::deserialize(d)? {
-            serde_json::Value::String(s) => Ok(Self::Name(s)),
-            serde_json::Value::Number(n) => integral(&n)
-                .map(Self::Id)
-                .ok_or_else(|| serde::de::Error::custom(format!("{n} is not an integer id"))),
-            other => Err(serde::de::Error::custom(format!(
-                "expected an id (integer) or a name (string), got {other}"
-            ))),
-        }
-    }
-}
-
-/// A JSON number that is an integer (JSON Schema counts 5.0 as one).
-fn integral(n: &serde_json::Number) -> Option<i64> {
-    n.as_i64().or_else(|| n.as_f64().filter(|f| f.fract() == 0.0 && f.abs() < 9.2e18).map(|f| f as i64))
-}
-
 fn optional_u64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u64>, D::Error> {
     match Option::<serde_json::Number>::deserialize(d)? {
         None => Ok(None),
@@ -463,24 +394,6 @@ pub fn routes() -> Router<AppState> {
         .route("/sessions/{id}/trajectory.svg", get(super::trajectory::svg))
 }
 
-/// Builds the catalog query of the common session filters (list, datasets, jobs).
-pub fn session_query(
-    scenario: Option<&String>,
-    subject: Option<&String>,
-    label: Option<&String>,
-) -> Result<SessionQuery, ApiError> {
-    let check = |what: &str, v: Option<&String>| -> Result<Option<String>, ApiError> {
-        v.map(|v| validate::name(what, v).map(|()| v.clone()).map_err(|e| ApiError::bad_request(e.message)))
-            .transpose()
-    };
-    Ok(SessionQuery {
-        scenario: check("scenario", scenario)?,
-        subject: check("subject", subject)?,
-        label: label.map(|l| validate::label_filter(l)).transpose()?,
-        ..Default::default()
-    })
-}
-
 /// Sessions, newest first, with filters and a cursor.
 #[utoipa::path(get, path = "/api/v1/sessions", tag = "sessions", params(ListQuery),
     responses((status = 200, description = "A page of sessions", body = SessionPage)))]
@@ -494,8 +407,11 @@ pub async fn list(
     }
     let mut query = session_query(q.scenario.as_ref(), q.subject.as_ref(), q.label.as_ref())?;
     query.state = q.state.map(Into::into);
-    query.started_after_ns = q.started_after_ns;
-    query.started_before_ns = q.started_before_ns;
+    // The query takes times since the epoch; a bound before it holds for every session
+    // (after) or for none (before), as 0 does.
+    let since_epoch = |t: Option<i64>| t.map(|t| u64::try_from(t).unwrap_or(0));
+    query.started_after_ns = since_epoch(q.started_after_ns);
+    query.started_before_ns = since_epoch(q.started_before_ns);
     query.before_id = q.cursor.as_deref().map(validate::session_id).transpose()?;
     query.limit = Some(limit + 1);
     let mut rows = state.db(move |c| Ok(c.query_sessions(&query)?)).await?;
@@ -645,7 +561,7 @@ pub async fn annotate(
         StatusCode::CREATED,
         Json(AnnotationOut {
             id: a.id,
-            time_ns: i64::try_from(a.time_ns).unwrap_or(i64::MAX),
+            time_ns: a.time_ns,
             label: a.label,
             source: "api".into(),
             created_ns: created,
@@ -765,7 +681,7 @@ pub async fn download(
             "session {id} is still recording; download it when it has stopped"
         )));
     }
-    let path = super::datasets::session_file(state.data(), &session.mcap_path)?;
+    let path = session_file(state.data(), &session.mcap_path)?;
     let etag = session.sha256.as_ref().map(|s| format!("\"{s}\""));
     serve_file(&path, etag, &format!("{id}.mcap"), &headers, &format!("the file of session {id}")).await
 }
@@ -790,7 +706,7 @@ pub async fn download_derived(
         .into_iter()
         .find(|f| f.id == file_id)
         .ok_or_else(|| ApiError::not_found(format!("session {id} has no derived file {file_id}")))?;
-    let path = super::datasets::session_file(state.data(), &f.path)?;
+    let path = session_file(state.data(), &f.path)?;
     let name =
         path.file_name().map_or_else(|| format!("{file_id}.mcap"), |n| n.to_string_lossy().into_owned());
     let etag = Some(format!("\"{}\"", f.sha256));
@@ -929,7 +845,7 @@ pub async fn remove(
     state
         .db(move |c| {
             let session = c.session(&id)?;
-            let path = super::datasets::session_file(&data, &session.mcap_path)?;
+            let path = session_file(&data, &session.mcap_path)?;
             c.delete_session(&id)?;
             match std::fs::remove_file(&path) {
                 Ok(()) => {}

@@ -16,7 +16,8 @@ pub struct SubjectOut {
     pub id: i64,
     pub code: String,
     pub notes: String,
-    pub created_ns: i64,
+    #[schema(value_type = i64)]
+    pub created_ns: u64,
 }
 
 impl From<Subject> for SubjectOut {

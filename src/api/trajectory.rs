@@ -8,6 +8,7 @@ use axum::extract::State;
 use axum::http::header;
 use axum::response::IntoResponse;
 
+use super::common::{session_file, SessionPath};
 use super::{validate, ApiError, ApiPath, AppState};
 use crate::archive::read::{for_each_message, is_device_tf};
 use crate::encoding::TfMessage;
@@ -49,17 +50,17 @@ impl Path3 {
 
 /// Session trajectory plot (SVG).
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/trajectory.svg", tag = "sessions",
-    params(super::sessions::SessionPath),
+    params(SessionPath),
     responses((status = 200, description = "x-y and x-z paths of each /tf child frame", content_type = "image/svg+xml", body = String)))]
 pub async fn svg(
     State(state): State<AppState>,
-    ApiPath(super::sessions::SessionPath { id }): ApiPath<super::sessions::SessionPath>,
+    ApiPath(SessionPath { id }): ApiPath<SessionPath>,
 ) -> Result<impl IntoResponse, ApiError> {
     let id = validate::session_id(&id)?;
     let data = state.data().clone();
     let lookup = id.clone();
     let session = state.db(move |c| Ok(c.session(&lookup)?)).await?;
-    let path = super::datasets::session_file(&data, &session.mcap_path)?;
+    let path = session_file(&data, &session.mcap_path)?;
     let svg = state
         .blocking(move || {
             let mut frames: BTreeMap<String, Path3> = BTreeMap::new();

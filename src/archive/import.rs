@@ -312,7 +312,7 @@ pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<
     let catalog = Catalog::open(&data.catalog())?;
     let scenario = catalog.ensure_scenario(req.scenario)?;
     let subject = catalog.ensure_subject(req.subject)?;
-    let started_ns = u64::try_from(crate::catalog::now_ns()).unwrap_or(0);
+    let started_ns = crate::catalog::now_ns();
     let id = uuid::Uuid::now_v7().to_string();
     let rel = DataDir::session_rel_path(&id, started_ns);
     let path = data.root().join(&rel);
@@ -357,7 +357,7 @@ pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<
         scenario_id: scenario.id,
         subject_id: subject.id,
         labels: &req.labels,
-        started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
+        started_ns,
         mcap_path: &rel.to_string_lossy(),
     })?;
     let stats = match write_mcap(&path, &csv, started_ns, &session_meta, &device_meta) {
@@ -369,7 +369,7 @@ pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<
     };
     let bytes = std::fs::metadata(&path).map(|m| m.len()).map_err(io(&path))?;
     let sha256 = super::sha256_file(&path).map_err(io(&path))?;
-    let stopped_ns = i64::try_from(stats.last_log_ns.unwrap_or(started_ns)).unwrap_or(i64::MAX);
+    let stopped_ns = stats.last_log_ns.unwrap_or(started_ns);
     let mut catalog = catalog;
     catalog.finish_session(&id, SessionState::Complete, stopped_ns, bytes, &sha256, &[stats], None)?;
     Ok(ImportReport { session: id, file: path, samples: csv.t_s.len(), roles, sha256, source_sha256 })

@@ -19,7 +19,7 @@ use mcap::records::{MessageHeader, Record};
 use serde::Serialize;
 
 use super::read::{for_each_record, scan, ReadError};
-use crate::catalog::{Catalog, CatalogError, SessionFilter, SessionState, StreamStats};
+use crate::catalog::{Catalog, CatalogError, SessionQuery, SessionState, StreamStats};
 use crate::paths::DataDir;
 
 /// The lock file, in the data directory, held while a session is recovered.
@@ -491,7 +491,7 @@ pub fn recover_session(
         })
         .collect();
     let last_ns = streams.iter().filter_map(|s| s.last_log_ns).max();
-    let stopped_ns = last_ns.map_or(session.started_ns, |t| i64::try_from(t).unwrap_or(i64::MAX));
+    let stopped_ns = last_ns.unwrap_or(session.started_ns);
     let sha = super::sha256_file(&path).map_err(io_error(&path))?;
     let recovered_bytes = file_len(&path);
     let error = note
@@ -521,9 +521,9 @@ fn device_of(topic: &str) -> String {
 
 /// Recovers every session left in `recording` whose file no live recorder holds.
 pub fn recover_all(data_dir: &DataDir, catalog: &mut Catalog) -> Result<Vec<RecoveryReport>, RecoveryError> {
-    let filter = SessionFilter { state: Some(SessionState::Recording), ..Default::default() };
+    let recording = SessionQuery { state: Some(SessionState::Recording), ..Default::default() };
     let mut reports = Vec::new();
-    for session in catalog.list_sessions(&filter)? {
+    for session in catalog.query_sessions(&recording)?.into_iter().map(|s| s.session) {
         let path = data_dir.resolve(&session.mcap_path);
         if held_by_recorder(&path) {
             continue;

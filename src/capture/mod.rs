@@ -216,7 +216,7 @@ pub fn start(
             scenario_id: scenario.id,
             subject_id: subject.id,
             labels: &request.labels,
-            started_ns: i64::try_from(started_ns).unwrap_or(i64::MAX),
+            started_ns,
             mcap_path: &rel_path.to_string_lossy(),
         })?;
         for dev in &opened {
@@ -577,8 +577,7 @@ impl ActiveSession {
             message: "queue full or writer gone; annotation not recorded".into(),
         })?;
         let catalog = Catalog::open(&self.data_dir.catalog())?;
-        let id =
-            catalog.add_annotation(&self.id, i64::try_from(time_ns).unwrap_or(i64::MAX), label, source)?;
+        let id = catalog.add_annotation(&self.id, time_ns, label, source)?.id;
         Ok(Annotation { id, session: self.id.clone(), label: label.to_string(), time_ns })
     }
 
@@ -628,8 +627,8 @@ impl ActiveSession {
             events.extend(report.gaps.iter().map(|g| SessionEvent {
                 kind: "gap".into(),
                 device: dev.name.clone(),
-                start_ns: i64::try_from(g.start_ns).unwrap_or(i64::MAX),
-                end_ns: i64::try_from(g.end_ns).unwrap_or(i64::MAX),
+                start_ns: g.start_ns,
+                end_ns: g.end_ns,
                 detail: serde_json::json!({"cause": g.cause.as_str(), "detail": g.detail}),
             }));
         }
@@ -655,7 +654,7 @@ impl ActiveSession {
         catalog.finish_session(
             &self.id,
             SessionState::Complete,
-            i64::try_from(stopped_ns).unwrap_or(i64::MAX),
+            stopped_ns,
             report.bytes,
             &sha256,
             &report.streams,
@@ -746,7 +745,7 @@ impl ActiveSession {
         catalog.finish_session(
             &self.id,
             SessionState::Failed,
-            i64::try_from(stopped_ns).unwrap_or(i64::MAX),
+            stopped_ns,
             len,
             &sha256,
             &streams,

@@ -344,7 +344,7 @@ impl Checkpointer {
                     continue;
                 }
                 let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-                let now = i64::try_from(clock.now_ns()).unwrap_or(i64::MAX);
+                let now = clock.now_ns();
                 // A failed checkpoint loses no data (the MCAP has it); the final row is written at stop.
                 if let Err(e) = catalog.checkpoint_session(&session_id, now, bytes, &streams) {
                     tracing::warn!(session = %session_id, "catalog checkpoint failed: {e}");

@@ -4,6 +4,7 @@
 use rusqlite::{params, OptionalExtension, Row};
 use serde::Serialize;
 
+use super::time::{get_u64, u};
 use super::{json_column, now_ns, Catalog, CatalogError, Result};
 
 /// A stored calibration.
@@ -19,7 +20,7 @@ pub struct Calibration {
     pub params: serde_json::Value,
     pub inputs: serde_json::Value,
     pub quality: serde_json::Value,
-    pub created_ns: i64,
+    pub created_ns: u64,
 }
 
 /// What is needed to store one.
@@ -51,7 +52,7 @@ fn row(r: &Row<'_>) -> rusqlite::Result<RawRow> {
             params: serde_json::Value::Null,
             inputs: serde_json::Value::Null,
             quality: serde_json::Value::Null,
-            created_ns: r.get(9)?,
+            created_ns: get_u64(r, 9)?,
         },
         r.get(6)?,
         r.get(7)?,
@@ -87,7 +88,7 @@ impl Catalog {
                 c.params.to_string(),
                 c.inputs.to_string(),
                 c.quality.to_string(),
-                now_ns()
+                u(now_ns())
             ],
             |r| r.get(0),
         )?;

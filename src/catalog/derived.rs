@@ -3,6 +3,7 @@
 use rusqlite::params;
 use serde::Serialize;
 
+use super::time::{get_u64, u};
 use super::{json_column, now_ns, Catalog, Result};
 
 /// A derived file to register.
@@ -57,10 +58,10 @@ impl Catalog {
                 f.model_id,
                 f.path,
                 topics,
-                f.messages as i64,
-                f.bytes as i64,
+                u(f.messages),
+                u(f.bytes),
                 f.sha256,
-                now_ns()
+                u(now_ns())
             ],
             |r| r.get(0),
         )?)
@@ -82,10 +83,10 @@ impl Catalog {
                     model_id: r.get(4)?,
                     path: r.get(5)?,
                     topics: Vec::new(),
-                    messages: r.get::<_, i64>(7)?.max(0) as u64,
-                    bytes: r.get::<_, i64>(8)?.max(0) as u64,
+                    messages: get_u64(r, 7)?,
+                    bytes: get_u64(r, 8)?,
                     sha256: r.get(9)?,
-                    created_ns: r.get::<_, i64>(10)?.max(0) as u64,
+                    created_ns: get_u64(r, 10)?,
                 },
                 r.get::<_, String>(6)?,
             ))

@@ -4,6 +4,7 @@
 use rusqlite::{params, OptionalExtension, Row};
 use serde::Serialize;
 
+use super::time::{get_u64, get_u64_opt, u};
 use super::{json_column, now_ns, Catalog, CatalogError, Result};
 
 /// Where a job is in its life.
@@ -58,9 +59,9 @@ pub struct Job {
     pub items_done: i64,
     pub items_total: i64,
     pub error: Option<String>,
-    pub created_ns: i64,
-    pub started_ns: Option<i64>,
-    pub finished_ns: Option<i64>,
+    pub created_ns: u64,
+    pub started_ns: Option<u64>,
+    pub finished_ns: Option<u64>,
 }
 
 /// One outcome of a job, usually per session.
@@ -70,7 +71,7 @@ pub struct JobResult {
     pub job_id: i64,
     pub session_id: Option<String>,
     pub result: serde_json::Value,
-    pub created_ns: i64,
+    pub created_ns: u64,
 }
 
 const JOB_COLUMNS: &str = "id, kind, state, params, progress, items_done, items_total, error, created_ns,
@@ -89,9 +90,9 @@ fn job_row(r: &Row<'_>) -> rusqlite::Result<RawJob> {
             items_done: r.get(5)?,
             items_total: r.get(6)?,
             error: r.get(7)?,
-            created_ns: r.get(8)?,
-            started_ns: r.get(9)?,
-            finished_ns: r.get(10)?,
+            created_ns: get_u64(r, 8)?,
+            started_ns: get_u64_opt(r, 9)?,
+            finished_ns: get_u64_opt(r, 10)?,
         },
         r.get(2)?,
         r.get(3)?,
@@ -109,7 +110,7 @@ impl Catalog {
     pub fn create_job(&self, kind: &str, params: &serde_json::Value) -> Result<Job> {
         let id: i64 = self.conn.query_row(
             "INSERT INTO jobs (kind, state, params, created_ns) VALUES (?1, 'queued', ?2, ?3) RETURNING id",
-            params![kind, params.to_string(), now_ns()],
+            params![kind, params.to_string(), u(now_ns())],
             |r| r.get(0),
         )?;
         self.job(id)
@@ -141,7 +142,7 @@ impl Catalog {
                 "UPDATE jobs SET state = 'running', started_ns = ?1, progress = 0, items_done = 0, error = NULL
                  WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY id LIMIT 1)
                  RETURNING id",
-                [now_ns()],
+                [u(now_ns())],
                 |r| r.get(0),
             )
             .optional()?;
@@ -178,7 +179,7 @@ impl Catalog {
     pub fn finish_job(&self, id: i64, state: JobState, error: Option<&str>) -> Result<Job> {
         self.conn.execute(
             "UPDATE jobs SET state = ?2, error = ?3, finished_ns = ?4 WHERE id = ?1 AND state = 'running'",
-            params![id, state.as_str(), error, now_ns()],
+            params![id, state.as_str(), error, u(now_ns())],
         )?;
         self.job(id)
     }
@@ -187,7 +188,7 @@ impl Catalog {
     pub fn cancel_job(&self, id: i64) -> Result<Job> {
         let n = self.conn.execute(
             "UPDATE jobs SET state = 'cancelled', finished_ns = ?2 WHERE id = ?1 AND state IN ('queued', 'running')",
-            params![id, now_ns()],
+            params![id, u(now_ns())],
         )?;
         let job = self.job(id)?;
         if n == 0 {
@@ -205,7 +206,7 @@ impl Catalog {
         Ok(self.conn.query_row(
             "INSERT INTO job_results (job_id, session_id, result, created_ns) VALUES (?1, ?2, ?3, ?4)
              RETURNING id",
-            params![job_id, session_id, result.to_string(), now_ns()],
+            params![job_id, session_id, result.to_string(), u(now_ns())],
             |r| r.get(0),
         )?)
     }
@@ -221,7 +222,7 @@ impl Catalog {
                     job_id: r.get(1)?,
                     session_id: r.get(2)?,
                     result: serde_json::Value::Null,
-                    created_ns: r.get(4)?,
+                    created_ns: get_u64(r, 4)?,
                 },
                 r.get::<_, String>(3)?,
             ))

@@ -1,10 +1,13 @@
-//! The SQLite catalog: every table behind typed functions, in this one module.
+//! The SQLite catalog: every table behind typed functions, one module per table group
+//! (`entities`: scenarios, subjects, devices; `sessions`: sessions and their streams,
+//! devices, events, annotations; `calibrations`; `models`; `scenario_models`; `jobs`;
+//! `derived`), each with one column list and one row mapper per table. Times and counts
+//! are `u64` on both sides of the boundary (`time`).
 //!
 //! Bundled SQLite in WAL mode with `synchronous=NORMAL`, foreign keys on and a busy
 //! timeout, so the recorder's checkpoints, the CLI and the API can share the file.
 //! Migrations in `migrations/` are embedded at compile time and applied in order.
 
-mod api;
 mod calibrations;
 mod derived;
 mod entities;
@@ -12,21 +15,23 @@ mod jobs;
 mod models;
 mod scenario_models;
 mod sessions;
+mod time;
 
 use std::path::Path;
 use std::time::Duration;
 
 use rusqlite::{Connection, OptionalExtension};
 
-pub use api::{DeviceHistory, DeviceTotals, ScenarioPatch, SessionDevice, SessionQuery, SessionSummary};
 pub use calibrations::{Calibration, NewCalibration};
 pub use derived::{DerivedFile, NewDerivedFile};
-pub use entities::{Device, Scenario, Subject};
+pub use entities::{Device, DeviceHistory, Scenario, ScenarioPatch, Subject};
 pub use jobs::{Job, JobResult, JobState};
 pub use models::{ModelRow, ModelSummary};
 pub use sessions::{
-    AnnotationRow, NewSession, Session, SessionEvent, SessionFilter, SessionState, StreamStats,
+    AnnotationRow, DeviceTotals, NewSession, Session, SessionDevice, SessionEvent, SessionQuery,
+    SessionState, SessionSummary, StreamStats,
 };
+pub use time::now_ns;
 
 /// Embedded migrations, in order. Append only.
 const MIGRATIONS: &[(&str, &str)] = &[
@@ -127,7 +132,7 @@ impl Catalog {
             tx.execute_batch(sql)?;
             tx.execute(
                 "INSERT INTO schema_migrations (version, name, applied_ns) VALUES (?1, ?2, ?3)",
-                rusqlite::params![index as i64 + 1, name, now_ns()],
+                rusqlite::params![index as i64 + 1, name, time::Unsigned(now_ns())],
             )?;
             tx.commit()?;
         }
@@ -142,14 +147,6 @@ impl Catalog {
             .optional()?
             .unwrap_or(0))
     }
-}
-
-/// Wall-clock nanoseconds for bookkeeping columns (created_ns etc.).
-pub fn now_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
-        .unwrap_or(0)
 }
 
 fn json_column<T: serde::de::DeserializeOwned>(column: &'static str, text: &str) -> Result<T> {

@@ -4,6 +4,7 @@
 use rusqlite::{params, OptionalExtension, Row};
 use serde::Serialize;
 
+use super::time::{get_u64, u};
 use super::{json_column, now_ns, Catalog, CatalogError, Result};
 
 /// A stored model.
@@ -17,7 +18,7 @@ pub struct ModelRow {
     pub data: serde_json::Value,
     /// Sessions / files it was trained on, and training figures.
     pub training: serde_json::Value,
-    pub created_ns: i64,
+    pub created_ns: u64,
 }
 
 /// A model without its (possibly large) data, for listings.
@@ -26,7 +27,7 @@ pub struct ModelSummary {
     pub id: i64,
     pub kind: String,
     pub name: String,
-    pub created_ns: i64,
+    pub created_ns: u64,
     pub bytes: i64,
 }
 
@@ -35,7 +36,7 @@ fn summary(r: &Row<'_>) -> rusqlite::Result<ModelSummary> {
         id: r.get(0)?,
         kind: r.get(1)?,
         name: r.get(2)?,
-        created_ns: r.get(3)?,
+        created_ns: get_u64(r, 3)?,
         bytes: r.get(4)?,
     })
 }
@@ -53,7 +54,7 @@ impl Catalog {
         Ok(self.conn.query_row(
             "INSERT INTO models (kind, name, params, data, training, created_ns)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6) RETURNING id",
-            params![kind, name, params.to_string(), data.to_string(), training.to_string(), now_ns()],
+            params![kind, name, params.to_string(), data.to_string(), training.to_string(), u(now_ns())],
             |r| r.get(0),
         )?)
     }
@@ -72,7 +73,7 @@ impl Catalog {
                         r.get::<_, String>(3)?,
                         r.get::<_, String>(4)?,
                         r.get::<_, String>(5)?,
-                        r.get::<_, i64>(6)?,
+                        get_u64(r, 6)?,
                     ))
                 },
             )

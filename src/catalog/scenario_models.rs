@@ -2,6 +2,7 @@
 
 use rusqlite::{params, OptionalExtension};
 
+use super::time::u;
 use super::{now_ns, Catalog, CatalogError, ModelRow, Result};
 
 impl Catalog {
@@ -13,7 +14,7 @@ impl Catalog {
         self.conn.execute(
             "INSERT INTO scenario_models (scenario_id, kind, model_id, attached_ns) VALUES (?1, ?2, ?3, ?4)
              ON CONFLICT(scenario_id, kind) DO UPDATE SET model_id = ?3, attached_ns = ?4",
-            params![sc.id, kind, model_id, now_ns()],
+            params![sc.id, kind, model_id, u(now_ns())],
         )?;
         Ok(())
     }

@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use super::{format_bytes, streams_table, Output};
 use crate::archive;
-use crate::catalog::{Catalog, Session, SessionFilter, SessionState, StreamStats};
+use crate::catalog::{Catalog, Session, SessionQuery, SessionState, StreamStats};
 use crate::paths::{format_utc, DataDir};
 
 #[derive(Debug, Subcommand)]
@@ -19,8 +19,15 @@ pub enum SessionsCommand {
         /// recording, complete, interrupted or failed.
         #[arg(long)]
         state: Option<SessionState>,
-        #[arg(long, default_value_t = 50)]
+        /// Only sessions with this label (`key=value`).
+        #[arg(long, value_name = "KEY=VALUE", value_parser = parse_label)]
+        label: Option<(String, String)>,
+        /// At most this many sessions (the newest).
+        #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..))]
         limit: u32,
+        /// Cursor: only sessions older than this one (the last id of the previous page).
+        #[arg(long, value_name = "ID")]
+        after: Option<String>,
     },
     /// One session with its streams.
     Show { id: String },
@@ -47,15 +54,22 @@ pub fn run(
 ) -> anyhow::Result<()> {
     let mut catalog = Catalog::open(&data.catalog())?;
     match cmd {
-        SessionsCommand::List { scenario, subject, state, limit } => {
-            let filter = SessionFilter {
+        SessionsCommand::List { scenario, subject, state, label, limit, after } => {
+            let query = SessionQuery {
                 scenario: scenario.clone(),
                 subject: subject.clone(),
                 state: *state,
-                limit: Some(*limit),
+                label: label.clone(),
+                before_id: after.clone(),
+                limit: Some(limit.saturating_add(1)),
+                ..SessionQuery::default()
             };
-            let sessions = catalog.list_sessions(&filter)?;
-            out.emit(&sessions, || list_text(&sessions))
+            let mut sessions: Vec<Session> =
+                catalog.query_sessions(&query)?.into_iter().map(|s| s.session).collect();
+            let more = sessions.len() > *limit as usize;
+            sessions.truncate(*limit as usize);
+            let next = if more { sessions.last().map(|s| s.id.clone()) } else { None };
+            out.emit(&sessions, || list_text(&sessions, next.as_deref()))
         }
         SessionsCommand::Show { id } => {
             let session = catalog.session(id)?;
@@ -99,14 +113,19 @@ pub fn run(
     }
 }
 
+fn parse_label(s: &str) -> Result<(String, String), String> {
+    crate::labels::parse_pair(s).map_err(|e| e.to_string())
+}
+
 fn duration_text(s: &Session) -> String {
     match s.stopped_ns {
-        Some(stop) => format!("{:.1} s", (stop - s.started_ns) as f64 / 1e9),
+        Some(stop) => format!("{:.1} s", stop.saturating_sub(s.started_ns) as f64 / 1e9),
         None => "-".into(),
     }
 }
 
-fn list_text(sessions: &[Session]) -> String {
+/// `next`: the cursor of the next page, when there is one.
+fn list_text(sessions: &[Session], next: Option<&str>) -> String {
     if sessions.is_empty() {
         return "no sessions\n".into();
     }
@@ -121,10 +140,13 @@ fn list_text(sessions: &[Session]) -> String {
             x.state.as_str(),
             x.scenario,
             x.subject,
-            format_utc(u64::try_from(x.started_ns).unwrap_or(0)),
+            format_utc(x.started_ns),
             duration_text(x),
-            format_bytes(u64::try_from(x.bytes).unwrap_or(0))
+            format_bytes(x.bytes)
         ));
+    }
+    if let Some(id) = next {
+        s.push_str(&format!("more: --after {id}\n"));
     }
     s
 }
@@ -139,10 +161,10 @@ fn show_text(d: &SessionDetail) -> String {
         s.scenario,
         s.subject,
         if labels.is_empty() { "-".into() } else { labels.join(" ") },
-        format_utc(u64::try_from(s.started_ns).unwrap_or(0)),
+        format_utc(s.started_ns),
         duration_text(s),
         d.file,
-        format_bytes(u64::try_from(s.bytes).unwrap_or(0)),
+        format_bytes(s.bytes),
         s.sha256.as_deref().unwrap_or("-"),
     );
     if let Some(e) = &s.error {

@@ -11,7 +11,7 @@ use serde_json::json;
 
 use super::Output;
 use crate::archive::import::{import_trajectory_csv, ImportRequest};
-use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
+use crate::catalog::{Catalog, Session, SessionQuery, SessionState};
 use crate::paths::DataDir;
 use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation};
@@ -128,8 +128,9 @@ fn training_sessions(catalog: &Catalog, args: &TrainArgs) -> anyhow::Result<Vec<
     };
     catalog.scenario_by_name(scenario)?;
     Ok(catalog
-        .list_sessions(&SessionFilter { scenario: Some(scenario.clone()), ..SessionFilter::default() })?
+        .query_sessions(&SessionQuery { scenario: Some(scenario.clone()), ..SessionQuery::default() })?
         .into_iter()
+        .map(|s| s.session)
         .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
         .filter(|s| s.labels.contains_key(&args.label_key))
         .collect())
@@ -408,8 +409,9 @@ pub fn eval(args: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()>
             let catalog = Catalog::open(&data.catalog())?;
             catalog.scenario_by_name(sc)?;
             let sessions: Vec<Session> = catalog
-                .list_sessions(&SessionFilter { scenario: Some(sc.clone()), ..SessionFilter::default() })?
+                .query_sessions(&SessionQuery { scenario: Some(sc.clone()), ..SessionQuery::default() })?
                 .into_iter()
+                .map(|s| s.session)
                 .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
                 .filter(|s| s.labels.contains_key(&args.label_key))
                 .collect();

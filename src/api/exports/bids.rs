@@ -34,7 +34,7 @@ pub struct SessionInfo<'a> {
     pub task_description: &'a str,
     pub devices: &'a [SessionDevice],
     /// (time_ns, label)
-    pub annotations: &'a [(i64, String)],
+    pub annotations: &'a [(u64, String)],
 }
 
 /// A BIDS label: letters and digits only.

@@ -1,4 +1,5 @@
-//! `GET /api/v1/datasets`: one tar archive of the sessions a query matches, streamed.
+//! Dataset exports, `GET /api/v1/datasets`: one tar archive of the sessions a query
+//! matches, streamed.
 //!
 //! The archive holds `manifest.json` (sessions, subjects, scenarios, labels, devices,
 //! calibrations and the SHA-256 of every file), `sessions.csv`, and either each session's
@@ -15,7 +16,7 @@ pub mod spool;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 
 use axum::body::{Body, Bytes};
 use axum::extract::State;
@@ -28,10 +29,9 @@ use serde_json::{json, Value};
 use tokio::sync::mpsc;
 use utoipa::{IntoParams, ToSchema};
 
-use super::sessions::session_query;
-use super::{ApiError, ApiQuery, AppState};
+use crate::api::common::{session_file, session_query};
+use crate::api::{ApiError, ApiQuery, AppState};
 use crate::catalog::{Calibration, SessionDevice, SessionState, SessionSummary, StreamStats};
-use crate::paths::DataDir;
 
 const MAX_SESSIONS: u32 = 10_000;
 const CHUNK: usize = 64 * 1024;
@@ -79,24 +79,13 @@ pub fn routes() -> Router<AppState> {
     Router::new().route("/datasets", get(download))
 }
 
-/// A catalog-relative session path resolved under the data directory; refuses anything
-/// that could leave it (absolute paths, `..`).
-pub fn session_file(data: &DataDir, rel: &str) -> Result<PathBuf, ApiError> {
-    let p = Path::new(rel);
-    let plain = p.components().all(|c| matches!(c, Component::Normal(_)));
-    if !plain || rel.is_empty() {
-        return Err(ApiError::internal(format!("catalog path {rel:?} is not inside the data directory")));
-    }
-    Ok(data.resolve(rel))
-}
-
 /// Everything exported about one session.
 struct Item {
     summary: SessionSummary,
     streams: Vec<StreamStats>,
     devices: Vec<SessionDevice>,
     calibrations: Vec<Calibration>,
-    annotations: Vec<(i64, String)>,
+    annotations: Vec<(u64, String)>,
     path: PathBuf,
     bytes: u64,
 }
@@ -436,12 +425,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn paths_stay_inside_and_csv_quotes() {
-        let d = DataDir::create(std::env::temp_dir().join("graspdb-ds-test")).unwrap();
-        assert!(session_file(&d, "sessions/2026/01/x.mcap").is_ok());
-        for bad in ["/etc/passwd", "../x.mcap", "sessions/../../x", ""] {
-            assert!(session_file(&d, bad).is_err(), "{bad}");
-        }
+    fn csv_quotes() {
         assert_eq!(csv("a,b"), "\"a,b\"");
         assert_eq!(csv("say \"hi\""), "\"say \"\"hi\"\"\"");
         assert_eq!(csv("plain"), "plain");
