@@ -1,47 +1,14 @@
 //! What several resources share: path parameters, scenario/subject references, the session
-//! filters of list / export / job queries, the session state as the API shows it, and the
-//! one check that a path from the catalog stays inside the data directory.
+//! filters of list / export / job queries, and the one check that a path from the catalog stays inside the data directory.
 
 use std::path::{Component, Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
-use utoipa::{IntoParams, ToSchema};
+use serde::Deserialize;
+use utoipa::IntoParams;
 
 use super::{validate, ApiError};
-use crate::catalog::{SessionQuery, SessionState};
+use crate::catalog::SessionQuery;
 use crate::paths::DataDir;
-
-/// Where a session is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum SessionStateOut {
-    Recording,
-    Complete,
-    Interrupted,
-    Failed,
-}
-
-impl From<SessionState> for SessionStateOut {
-    fn from(s: SessionState) -> Self {
-        match s {
-            SessionState::Recording => Self::Recording,
-            SessionState::Complete => Self::Complete,
-            SessionState::Interrupted => Self::Interrupted,
-            SessionState::Failed => Self::Failed,
-        }
-    }
-}
-
-impl From<SessionStateOut> for SessionState {
-    fn from(s: SessionStateOut) -> Self {
-        match s {
-            SessionStateOut::Recording => Self::Recording,
-            SessionStateOut::Complete => Self::Complete,
-            SessionStateOut::Interrupted => Self::Interrupted,
-            SessionStateOut::Failed => Self::Failed,
-        }
-    }
-}
 
 /// The session of a path.
 #[derive(Debug, Deserialize, IntoParams)]

@@ -7,85 +7,10 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use super::common::{session_query, SessionStateOut};
+use super::common::session_query;
 use super::error::ErrorBody;
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
-use crate::catalog::{Job, JobResult, JobState};
-
-/// Where a job is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum JobStateOut {
-    Queued,
-    Running,
-    Succeeded,
-    Failed,
-    Cancelled,
-}
-
-impl From<JobState> for JobStateOut {
-    fn from(s: JobState) -> Self {
-        match s {
-            JobState::Queued => Self::Queued,
-            JobState::Running => Self::Running,
-            JobState::Succeeded => Self::Succeeded,
-            JobState::Failed => Self::Failed,
-            JobState::Cancelled => Self::Cancelled,
-        }
-    }
-}
-
-impl From<JobStateOut> for JobState {
-    fn from(s: JobStateOut) -> Self {
-        match s {
-            JobStateOut::Queued => Self::Queued,
-            JobStateOut::Running => Self::Running,
-            JobStateOut::Succeeded => Self::Succeeded,
-            JobStateOut::Failed => Self::Failed,
-            JobStateOut::Cancelled => Self::Cancelled,
-        }
-    }
-}
-
-/// A job.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct JobOut {
-    pub id: i64,
-    pub kind: String,
-    pub state: JobStateOut,
-    /// What was submitted: `session_ids` (resolved), `query`, `params`.
-    #[schema(value_type = Object)]
-    pub params: serde_json::Value,
-    /// 0 to 1.
-    pub progress: f64,
-    pub items_done: i64,
-    pub items_total: i64,
-    pub error: Option<String>,
-    #[schema(value_type = i64)]
-    pub created_ns: u64,
-    #[schema(value_type = Option<i64>)]
-    pub started_ns: Option<u64>,
-    #[schema(value_type = Option<i64>)]
-    pub finished_ns: Option<u64>,
-}
-
-impl From<Job> for JobOut {
-    fn from(j: Job) -> Self {
-        Self {
-            id: j.id,
-            kind: j.kind,
-            state: j.state.into(),
-            params: j.params,
-            progress: j.progress,
-            items_done: j.items_done,
-            items_total: j.items_total,
-            error: j.error,
-            created_ns: j.created_ns,
-            started_ns: j.started_ns,
-            finished_ns: j.finished_ns,
-        }
-    }
-}
+use crate::catalog::{Job, JobResult, JobState, SessionState};
 
 /// One outcome of a job (per session).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -107,7 +32,7 @@ impl From<JobResult> for JobResultOut {
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
 pub struct JobDetail {
     #[serde(flatten)]
-    pub job: JobOut,
+    pub job: Job,
     /// Items that could not be processed.
     pub errors: Vec<String>,
     pub results: Vec<JobResultOut>,
@@ -126,7 +51,7 @@ pub struct JobQuery {
         pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$"
     )]
     pub label: Option<String>,
-    pub state: Option<SessionStateOut>,
+    pub state: Option<SessionState>,
 }
 
 /// A job over given sessions.
@@ -170,14 +95,14 @@ pub struct JobKindOut {
 /// A page of jobs, newest first.
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
 pub struct JobPage {
-    pub items: Vec<JobOut>,
+    pub items: Vec<Job>,
     pub next_cursor: Option<i64>,
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct JobListQuery {
-    pub state: Option<JobStateOut>,
+    pub state: Option<JobState>,
     /// `next_cursor` of the previous page.
     pub cursor: Option<i64>,
     /// 1 to 500 (default 50).
@@ -203,11 +128,11 @@ pub const MAX_IDS: usize = 1000;
 
 /// Queues a job over sessions (given, or matched by a query). 202: it runs in the background.
 #[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs", request_body = NewJob,
-    responses((status = 202, description = "Queued", body = JobOut)))]
+    responses((status = 202, description = "Queued", body = Job)))]
 pub async fn submit(
     State(state): State<AppState>,
     ApiJson(raw): ApiJson<serde_json::Value>,
-) -> Result<(StatusCode, Json<JobOut>), ApiError> {
+) -> Result<(StatusCode, Json<Job>), ApiError> {
     let has = |k: &str| raw.get(k).is_some();
     let body = match (has("session_ids"), has("query")) {
         (true, true) | (false, false) => {
@@ -249,7 +174,7 @@ pub async fn submit(
     let mut catalog_query = match &query {
         Some(q) => {
             let mut cq = session_query(q.scenario.as_ref(), q.subject.as_ref(), q.label.as_ref())?;
-            cq.state = q.state.map(Into::into);
+            cq.state = q.state;
             cq.limit = Some(MAX_SESSIONS as u32 + 1);
             Some(cq)
         }
@@ -284,7 +209,7 @@ pub async fn submit(
         })
         .await?;
     state.inner.jobs.wake();
-    Ok((StatusCode::ACCEPTED, Json(job.into())))
+    Ok((StatusCode::ACCEPTED, Json(job)))
 }
 
 /// Jobs, newest first.
@@ -298,12 +223,12 @@ pub async fn list(
     if !(1..=500).contains(&limit) {
         return Err(ApiError::bad_request("limit must be 1 to 500"));
     }
-    let st = q.state.map(JobState::from);
+    let st = q.state;
     let mut jobs = state.db(move |c| Ok(c.list_jobs(st, q.cursor, limit + 1)?)).await?;
     let more = jobs.len() > limit as usize;
     jobs.truncate(limit as usize);
     let next_cursor = if more { jobs.last().map(|j| j.id) } else { None };
-    Ok(Json(JobPage { items: jobs.into_iter().map(Into::into).collect(), next_cursor }))
+    Ok(Json(JobPage { items: jobs.into_iter().collect(), next_cursor }))
 }
 
 /// The job kinds this server runs.
@@ -342,17 +267,14 @@ pub async fn show(
             })
         })
         .collect();
-    Ok(Json(JobDetail { job: job.into(), errors, results: results.into_iter().map(Into::into).collect() }))
+    Ok(Json(JobDetail { job, errors, results: results.into_iter().map(Into::into).collect() }))
 }
 
 /// Cancels a queued or running job (a running one stops before its next session).
 #[utoipa::path(delete, path = "/api/v1/jobs/{id}", tag = "jobs",
     params(("id" = i64, Path, description = "Job id")),
-    responses((status = 200, description = "Cancelled", body = JobOut),
+    responses((status = 200, description = "Cancelled", body = Job),
               (status = 409, description = "Already finished", body = ErrorBody)))]
-pub async fn cancel(
-    State(state): State<AppState>,
-    ApiPath(id): ApiPath<i64>,
-) -> Result<Json<JobOut>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.cancel_job(id)?)).await?.into()))
+pub async fn cancel(State(state): State<AppState>, ApiPath(id): ApiPath<i64>) -> Result<Json<Job>, ApiError> {
+    Ok(Json(state.db(move |c| Ok(c.cancel_job(id)?)).await?))
 }

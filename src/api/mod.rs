@@ -201,7 +201,7 @@ pub fn app(state: AppState) -> Router {
         .merge(sessions::routes())
         .merge(exports::routes())
         .merge(jobs::routes())
-        .route("/openapi.json", get(openapi::serve));
+        .route("/openapi.json", get(openapi::openapi_json));
     let protected = Router::new()
         .nest("/api/v1", api)
         .route("/metrics", get(metrics::metrics))
@@ -304,7 +304,10 @@ pub async fn launch_with_limits(
     Ok(())
 }
 
-async fn healthz() -> &'static str {
+/// Liveness: `ok` while the server runs. No token needed.
+#[utoipa::path(get, path = "/healthz", tag = "health", security(()),
+    responses((status = 200, description = "Alive", content_type = "text/plain", body = String)))]
+pub(crate) async fn healthz() -> &'static str {
     "ok\n"
 }
 

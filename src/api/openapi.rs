@@ -20,7 +20,7 @@ use super::{calibrations, devices, exports, jobs, metrics, scenarios, sessions, 
             Errors are `{\"error\": {\"code\", \"message\"}}`."
     ),
     paths(
-        healthz,
+        super::healthz,
         metrics::metrics,
         openapi_json,
         scenarios::create, scenarios::list, scenarios::show, scenarios::update,
@@ -48,18 +48,6 @@ use super::{calibrations, devices, exports, jobs, metrics, scenarios, sessions, 
     )
 )]
 pub struct ApiDoc;
-
-/// Liveness: `ok` while the server runs. No token needed.
-#[utoipa::path(get, path = "/healthz", tag = "health", security(()),
-    responses((status = 200, description = "Alive", content_type = "text/plain", body = String)))]
-#[allow(dead_code)]
-fn healthz() {}
-
-/// This document.
-#[utoipa::path(get, path = "/api/v1/openapi.json", tag = "health",
-    responses((status = 200, description = "The OpenAPI document", body = Object)))]
-#[allow(dead_code)]
-fn openapi_json() {}
 
 // The body of a file download (an MCAP file, a tar archive): bytes, which the document
 // declares as a binary string (a `Vec<u8>` would come out as an array of integers). Not a
@@ -138,6 +126,9 @@ pub fn to_json() -> String {
     s
 }
 
-pub async fn serve() -> impl IntoResponse {
+/// This document.
+#[utoipa::path(get, path = "/api/v1/openapi.json", tag = "health",
+    responses((status = 200, description = "The OpenAPI document", body = Object)))]
+pub async fn openapi_json() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], to_json())
 }

@@ -4,37 +4,11 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use utoipa::ToSchema;
 
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, AppState};
 use crate::catalog::{Scenario, ScenarioPatch};
-
-/// A scenario.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct ScenarioOut {
-    pub id: i64,
-    pub name: String,
-    pub task: String,
-    pub object: String,
-    /// Devices its sessions record; empty: every configured device.
-    pub device_set: Vec<String>,
-    #[schema(value_type = i64)]
-    pub created_ns: u64,
-}
-
-impl From<Scenario> for ScenarioOut {
-    fn from(s: Scenario) -> Self {
-        Self {
-            id: s.id,
-            name: s.name,
-            task: s.task,
-            object: s.object,
-            device_set: s.device_set,
-            created_ns: s.created_ns,
-        }
-    }
-}
 
 /// A new scenario. Only `name` is required.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -92,12 +66,12 @@ fn check_devices(set: &[String]) -> Result<(), ApiError> {
 
 /// Creates a scenario.
 #[utoipa::path(post, path = "/api/v1/scenarios", tag = "scenarios", request_body = NewScenario,
-    responses((status = 201, description = "Created", body = ScenarioOut),
+    responses((status = 201, description = "Created", body = Scenario),
               (status = 409, description = "The name is taken", body = super::error::ErrorBody)))]
 pub async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewScenario>,
-) -> Result<(StatusCode, Json<ScenarioOut>), ApiError> {
+) -> Result<(StatusCode, Json<Scenario>), ApiError> {
     validate::name("scenario name", &body.name)?;
     validate::text("task", &body.task)?;
     validate::text("object", &body.object)?;
@@ -105,38 +79,38 @@ pub async fn create(
     let s = state
         .db(move |c| Ok(c.create_scenario(&body.name, &body.task, &body.object, &body.device_set)?))
         .await?;
-    Ok((StatusCode::CREATED, Json(s.into())))
+    Ok((StatusCode::CREATED, Json(s)))
 }
 
 /// Every scenario, by name.
 #[utoipa::path(get, path = "/api/v1/scenarios", tag = "scenarios",
-    responses((status = 200, description = "Scenarios", body = Vec<ScenarioOut>)))]
-pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<ScenarioOut>>, ApiError> {
+    responses((status = 200, description = "Scenarios", body = Vec<Scenario>)))]
+pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<Scenario>>, ApiError> {
     let all = state.db(|c| Ok(c.list_scenarios()?)).await?;
-    Ok(Json(all.into_iter().map(Into::into).collect()))
+    Ok(Json(all.into_iter().collect()))
 }
 
 /// One scenario.
 #[utoipa::path(get, path = "/api/v1/scenarios/{id}", tag = "scenarios",
     params(("id" = i64, Path, description = "Scenario id")),
-    responses((status = 200, description = "The scenario", body = ScenarioOut)))]
+    responses((status = 200, description = "The scenario", body = Scenario)))]
 pub async fn show(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
-) -> Result<Json<ScenarioOut>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.scenario(id)?)).await?.into()))
+) -> Result<Json<Scenario>, ApiError> {
+    Ok(Json(state.db(move |c| Ok(c.scenario(id)?)).await?))
 }
 
 /// Changes a scenario (new sessions use the new device set).
 #[utoipa::path(patch, path = "/api/v1/scenarios/{id}", tag = "scenarios", request_body = UpdateScenario,
     params(("id" = i64, Path, description = "Scenario id")),
-    responses((status = 200, description = "The changed scenario", body = ScenarioOut),
+    responses((status = 200, description = "The changed scenario", body = Scenario),
               (status = 409, description = "The new name is taken", body = super::error::ErrorBody)))]
 pub async fn update(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
     ApiJson(body): ApiJson<UpdateScenario>,
-) -> Result<Json<ScenarioOut>, ApiError> {
+) -> Result<Json<Scenario>, ApiError> {
     if let Some(n) = &body.name {
         validate::name("scenario name", n)?;
     }
@@ -150,5 +124,5 @@ pub async fn update(
     }
     let patch =
         ScenarioPatch { name: body.name, task: body.task, object: body.object, device_set: body.device_set };
-    Ok(Json(state.db(move |c| Ok(c.update_scenario(id, &patch)?)).await?.into()))
+    Ok(Json(state.db(move |c| Ok(c.update_scenario(id, &patch)?)).await?))
 }

@@ -16,16 +16,13 @@ use serde::{Deserialize, Serialize};
 use tokio::io::{AsyncReadExt, AsyncSeekExt};
 use utoipa::{IntoParams, ToSchema};
 
-use super::common::{
-    integral, session_file, session_query, DerivedPath, EntityRef, SessionPath, SessionStateOut,
-};
+use super::common::{integral, session_file, session_query, DerivedPath, EntityRef, SessionPath};
 use super::error::ErrorBody;
-use super::jobs::JobOut;
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
-use crate::capture::supervisor::{LiveStatus, StreamLive};
+use crate::capture::supervisor::LiveStatus;
 use crate::capture::SessionRequest;
 use crate::catalog::{
-    AnnotationRow, Calibration, Catalog, SessionEvent, SessionState, SessionSummary, StreamStats,
+    AnnotationRow, Calibration, Catalog, Job, SessionEvent, SessionState, SessionSummary, StreamStats,
 };
 
 pub const DEFAULT_PAGE: u32 = 50;
@@ -38,7 +35,7 @@ pub struct SessionOut {
     pub id: String,
     pub scenario: String,
     pub subject: String,
-    pub state: SessionStateOut,
+    pub state: SessionState,
     pub labels: BTreeMap<String, String>,
     #[schema(value_type = i64)]
     pub started_ns: u64,
@@ -65,7 +62,7 @@ impl From<SessionSummary> for SessionOut {
             id: x.id,
             scenario: x.scenario,
             subject: x.subject,
-            state: x.state.into(),
+            state: x.state,
             labels: x.labels,
             started_ns: x.started_ns,
             stopped_ns: x.stopped_ns,
@@ -158,102 +155,6 @@ impl From<Calibration> for CalibrationOut {
     }
 }
 
-/// A gap or fault during a session.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct EventOut {
-    pub kind: String,
-    pub device: String,
-    #[schema(value_type = i64)]
-    pub start_ns: u64,
-    #[schema(value_type = i64)]
-    pub end_ns: u64,
-    #[schema(value_type = Object)]
-    pub detail: serde_json::Value,
-}
-
-impl From<SessionEvent> for EventOut {
-    fn from(e: SessionEvent) -> Self {
-        Self { kind: e.kind, device: e.device, start_ns: e.start_ns, end_ns: e.end_ns, detail: e.detail }
-    }
-}
-
-/// A label at a time in a session.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct AnnotationOut {
-    pub id: i64,
-    #[schema(value_type = i64)]
-    pub time_ns: u64,
-    pub label: String,
-    pub source: String,
-    #[schema(value_type = i64)]
-    pub created_ns: u64,
-}
-
-impl From<AnnotationRow> for AnnotationOut {
-    fn from(a: AnnotationRow) -> Self {
-        Self { id: a.id, time_ns: a.time_ns, label: a.label, source: a.source, created_ns: a.created_ns }
-    }
-}
-
-/// Live figures of one stream of a recording session.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct StreamLiveOut {
-    pub topic: String,
-    pub device: String,
-    pub message_type: String,
-    pub messages: u64,
-    pub bytes: u64,
-    pub drops: u64,
-    pub decode_errors: u64,
-    pub gaps: u64,
-    /// Over the last seconds (up to 5 s).
-    pub rate_hz: f64,
-}
-
-impl From<StreamLive> for StreamLiveOut {
-    fn from(s: StreamLive) -> Self {
-        Self {
-            topic: s.topic,
-            device: s.device,
-            message_type: s.message_type,
-            messages: s.messages,
-            bytes: s.bytes,
-            drops: s.drops,
-            decode_errors: s.decode_errors,
-            gaps: s.gaps,
-            rate_hz: s.rate_hz,
-        }
-    }
-}
-
-/// Live figures of a recording session (also each `counters` event of `/live`).
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct LiveOut {
-    pub session: String,
-    pub devices: Vec<String>,
-    pub started_ns: u64,
-    pub elapsed_secs: f64,
-    pub remaining_secs: Option<f64>,
-    pub streams: Vec<StreamLiveOut>,
-    /// The writer's error (a full disk, a file-size limit): the session is being stopped,
-    /// and the `end` event that follows gives its final state.
-    pub error: Option<String>,
-}
-
-impl From<LiveStatus> for LiveOut {
-    fn from(l: LiveStatus) -> Self {
-        Self {
-            session: l.session,
-            devices: l.devices,
-            started_ns: l.started_ns,
-            elapsed_secs: l.elapsed_secs,
-            remaining_secs: l.remaining_secs,
-            streams: l.streams.into_iter().map(Into::into).collect(),
-            error: l.error,
-        }
-    }
-}
-
 /// One session with everything about it.
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
 pub struct SessionDetail {
@@ -263,15 +164,15 @@ pub struct SessionDetail {
     /// Calibrations in force when it was recorded.
     pub calibrations: Vec<CalibrationOut>,
     /// Gaps and faults.
-    pub events: Vec<EventOut>,
-    pub annotations: Vec<AnnotationOut>,
+    pub events: Vec<SessionEvent>,
+    pub annotations: Vec<AnnotationRow>,
     /// Jobs run on it, newest first.
-    pub jobs: Vec<JobOut>,
+    pub jobs: Vec<Job>,
     /// Files derived from it by recognition jobs or the CLI (download:
     /// `GET /sessions/{id}/derived/{file_id}`).
     pub derived: Vec<DerivedFileOut>,
     /// Live figures while recording.
-    pub live: Option<LiveOut>,
+    pub live: Option<LiveStatus>,
 }
 
 /// A file derived from the session (e.g. per-frame hand postures as an MCAP channel).
@@ -364,7 +265,7 @@ pub struct ListQuery {
     /// Subject code.
     #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
     pub subject: Option<String>,
-    pub state: Option<SessionStateOut>,
+    pub state: Option<SessionState>,
     /// `key=value`: sessions with this label.
     #[param(
         pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$"
@@ -406,7 +307,7 @@ pub async fn list(
         return Err(ApiError::bad_request(format!("limit must be 1 to {MAX_PAGE}")));
     }
     let mut query = session_query(q.scenario.as_ref(), q.subject.as_ref(), q.label.as_ref())?;
-    query.state = q.state.map(Into::into);
+    query.state = q.state;
     // The query takes times since the epoch; a bound before it holds for every session
     // (after) or for none (before), as 0 does.
     let since_epoch = |t: Option<i64>| t.map(|t| u64::try_from(t).unwrap_or(0));
@@ -429,7 +330,7 @@ fn summary(c: &Catalog, id: &str) -> Result<SessionSummary, ApiError> {
 
 /// Everything about one session, from the catalog (and the live counters while recording).
 pub async fn detail(state: &AppState, id: String) -> Result<SessionDetail, ApiError> {
-    let live = state.supervisor().live(&id).map(Into::into);
+    let live = state.supervisor().live(&id);
     let mut detail = state
         .db(move |c| {
             let session = summary(c, &id)?.into();
@@ -437,15 +338,15 @@ pub async fn detail(state: &AppState, id: String) -> Result<SessionDetail, ApiEr
                 session,
                 streams: c.session_streams(&id)?.into_iter().map(Into::into).collect(),
                 calibrations: c.session_calibrations(&id)?.into_iter().map(Into::into).collect(),
-                events: c.session_events(&id)?.into_iter().map(Into::into).collect(),
-                annotations: c.annotations(&id)?.into_iter().map(Into::into).collect(),
-                jobs: c.jobs_for_session(&id)?.into_iter().map(Into::into).collect(),
+                events: c.session_events(&id)?.into_iter().collect(),
+                annotations: c.annotations(&id)?.into_iter().collect(),
+                jobs: c.jobs_for_session(&id)?.into_iter().collect(),
                 derived: c.derived_files(&id)?.into_iter().map(Into::into).collect(),
                 live: None,
             })
         })
         .await?;
-    if detail.session.state == SessionStateOut::Recording {
+    if detail.session.state == SessionState::Recording {
         detail.live = live;
     }
     Ok(detail)
@@ -530,13 +431,13 @@ pub async fn stop(
 /// Puts an annotation into a recording session (MCAP `/events` and the catalog).
 #[utoipa::path(post, path = "/api/v1/sessions/{id}/annotations", tag = "sessions", request_body = NewAnnotation,
     params(SessionPath),
-    responses((status = 201, description = "Recorded", body = AnnotationOut),
+    responses((status = 201, description = "Recorded", body = AnnotationRow),
               (status = 409, description = "Not recording", body = ErrorBody)))]
 pub async fn annotate(
     State(state): State<AppState>,
     ApiPath(SessionPath { id }): ApiPath<SessionPath>,
     ApiJson(body): ApiJson<NewAnnotation>,
-) -> Result<(StatusCode, Json<AnnotationOut>), ApiError> {
+) -> Result<(StatusCode, Json<AnnotationRow>), ApiError> {
     let id = validate::session_id(&id)?;
     let label = body.label;
     validate::annotation_label(&label)?;
@@ -559,7 +460,7 @@ pub async fn annotate(
     let created = crate::catalog::now_ns();
     Ok((
         StatusCode::CREATED,
-        Json(AnnotationOut {
+        Json(AnnotationRow {
             id: a.id,
             time_ns: a.time_ns,
             label: a.label,
@@ -595,15 +496,18 @@ pub async fn live(
                     _ = closing.changed() => {}
                 }
             }
-            let event = match state.supervisor().live(&id) {
-                Some(live) if !*closing.borrow() => {
-                    let body = serde_json::to_string(&LiveOut::from(live)).unwrap_or_default();
-                    Some(Event::default().event("counters").data(body))
-                }
-                _ => None,
-            };
-            if let Some(e) = event {
-                return Some((Ok(e), (state, id, closing, n + 1, false)));
+            let live = state.supervisor().live(&id).filter(|_| !*closing.borrow());
+            if let Some(live) = live {
+                return Some(match Event::default().event("counters").json_data(live) {
+                    Ok(e) => (Ok(e), (state, id, closing, n + 1, false)),
+                    // Never an empty `data:`: the client gets an `error` event, and the
+                    // stream ends (it would fail the same way each second).
+                    Err(e) => {
+                        tracing::error!(session = %id, "live counters not sent: {e}");
+                        let body = serde_json::json!({ "session": id, "error": e.to_string() }).to_string();
+                        (Ok(Event::default().event("error").data(body)), (state, id, closing, n + 1, true))
+                    }
+                });
             }
             let lookup = id.clone();
             let (st, error) = state

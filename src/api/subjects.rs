@@ -4,27 +4,11 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use utoipa::ToSchema;
 
 use super::{validate, ApiError, ApiJson, ApiPath, AppState};
 use crate::catalog::Subject;
-
-/// A subject.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct SubjectOut {
-    pub id: i64,
-    pub code: String,
-    pub notes: String,
-    #[schema(value_type = i64)]
-    pub created_ns: u64,
-}
-
-impl From<Subject> for SubjectOut {
-    fn from(s: Subject) -> Self {
-        Self { id: s.id, code: s.code, notes: s.notes, created_ns: s.created_ns }
-    }
-}
 
 /// A new subject. Only `code` is required; never put a name in it.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -53,57 +37,52 @@ pub fn routes() -> Router<AppState> {
 
 /// Registers a subject.
 #[utoipa::path(post, path = "/api/v1/subjects", tag = "subjects", request_body = NewSubject,
-    responses((status = 201, description = "Created", body = SubjectOut),
+    responses((status = 201, description = "Created", body = Subject),
               (status = 409, description = "The code is taken", body = super::error::ErrorBody)))]
 pub async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewSubject>,
-) -> Result<(StatusCode, Json<SubjectOut>), ApiError> {
+) -> Result<(StatusCode, Json<Subject>), ApiError> {
     validate::name("subject code", &body.code)?;
     validate::text("notes", &body.notes)?;
     let s = state.db(move |c| Ok(c.create_subject(&body.code, &body.notes)?)).await?;
-    Ok((StatusCode::CREATED, Json(s.into())))
+    Ok((StatusCode::CREATED, Json(s)))
 }
 
 /// Every subject, by code.
 #[utoipa::path(get, path = "/api/v1/subjects", tag = "subjects",
-    responses((status = 200, description = "Subjects", body = Vec<SubjectOut>)))]
-pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<SubjectOut>>, ApiError> {
+    responses((status = 200, description = "Subjects", body = Vec<Subject>)))]
+pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<Subject>>, ApiError> {
     let all = state.db(|c| Ok(c.list_subjects()?)).await?;
-    Ok(Json(all.into_iter().map(Into::into).collect()))
+    Ok(Json(all.into_iter().collect()))
 }
 
 /// One subject.
 #[utoipa::path(get, path = "/api/v1/subjects/{id}", tag = "subjects",
     params(("id" = i64, Path, description = "Subject id")),
-    responses((status = 200, description = "The subject", body = SubjectOut)))]
+    responses((status = 200, description = "The subject", body = Subject)))]
 pub async fn show(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
-) -> Result<Json<SubjectOut>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.subject(id)?)).await?.into()))
+) -> Result<Json<Subject>, ApiError> {
+    Ok(Json(state.db(move |c| Ok(c.subject(id)?)).await?))
 }
 
 /// Changes a subject.
 #[utoipa::path(patch, path = "/api/v1/subjects/{id}", tag = "subjects", request_body = UpdateSubject,
     params(("id" = i64, Path, description = "Subject id")),
-    responses((status = 200, description = "The changed subject", body = SubjectOut),
+    responses((status = 200, description = "The changed subject", body = Subject),
               (status = 409, description = "The new code is taken", body = super::error::ErrorBody)))]
 pub async fn update(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
     ApiJson(body): ApiJson<UpdateSubject>,
-) -> Result<Json<SubjectOut>, ApiError> {
+) -> Result<Json<Subject>, ApiError> {
     if let Some(c) = &body.code {
         validate::name("subject code", c)?;
     }
     if let Some(n) = &body.notes {
         validate::text("notes", n)?;
     }
-    Ok(Json(
-        state
-            .db(move |c| Ok(c.update_subject(id, body.code.as_deref(), body.notes.as_deref())?))
-            .await?
-            .into(),
-    ))
+    Ok(Json(state.db(move |c| Ok(c.update_subject(id, body.code.as_deref(), body.notes.as_deref())?)).await?))
 }

@@ -720,7 +720,7 @@ impl ActiveSession {
                 let text = session.error.clone().unwrap_or_else(|| cause.clone());
                 return Ok(report(
                     session.state,
-                    u64::try_from(session.bytes).unwrap_or(0),
+                    session.bytes,
                     session.sha256.unwrap_or_default(),
                     streams,
                     text,

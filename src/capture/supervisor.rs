@@ -68,8 +68,9 @@ struct Inner {
     next_reservation: u64,
 }
 
-/// Live figures of one stream.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+/// Live figures of one stream (also the API's `StreamLiveOut`).
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq, utoipa::ToSchema)]
+#[schema(as = StreamLiveOut, description = "Live figures of one stream of a recording session.")]
 pub struct StreamLive {
     pub topic: String,
     pub device: String,
@@ -79,21 +80,26 @@ pub struct StreamLive {
     pub drops: u64,
     pub decode_errors: u64,
     pub gaps: u64,
-    /// Messages per second over the last seconds (up to 5 s).
+    /// Over the last seconds (up to 5 s).
     pub rate_hz: f64,
 }
 
-/// Live figures of a session being recorded.
-#[derive(Debug, Clone, Serialize)]
+/// Live figures of a session being recorded (also the API's `LiveOut`).
+#[derive(Debug, Clone, Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[schema(
+    as = LiveOut,
+    description = "Live figures of a recording session (also each `counters` event of `/live`)."
+)]
 pub struct LiveStatus {
     pub session: String,
     pub devices: Vec<String>,
     pub started_ns: u64,
     pub elapsed_secs: f64,
-    /// Seconds left of the requested duration, if one was given.
+    // Seconds left of the requested duration, if one was given.
     pub remaining_secs: Option<f64>,
     pub streams: Vec<StreamLive>,
-    /// The writer's error once it failed: the session is being stopped and finalised.
+    /// The writer's error (a full disk, a file-size limit): the session is being stopped,
+    /// and the `end` event that follows gives its final state.
     pub error: Option<String>,
 }
 

@@ -324,7 +324,7 @@ pub fn run_calibrations(cmd: &CalibrationsCommand, data: &DataDir, out: &Output)
                         c.subject.as_deref().unwrap_or("-"),
                         c.version,
                         c.valid,
-                        format_utc(u64::try_from(c.created_ns).unwrap_or(0)),
+                        format_utc(c.created_ns),
                         quality
                     ));
                 }

@@ -106,7 +106,7 @@ pub fn models(cmd: &ModelsCommand, data: &DataDir, out: &Output) -> anyhow::Resu
                         m.id,
                         m.kind,
                         m.name,
-                        format_utc(u64::try_from(m.created_ns).unwrap_or(0)),
+                        format_utc(m.created_ns),
                         super::format_bytes(u64::try_from(m.bytes).unwrap_or(0))
                     ));
                 }

@@ -31,7 +31,7 @@ use std::time::Duration;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use serde_json::Value;
 
-use crate::catalog::{Catalog, CatalogError, Job, JobState, Session};
+use crate::catalog::{Catalog, CatalogError, Job, JobState, Session, SessionState};
 use crate::paths::DataDir;
 
 /// How often the worker looks for work when nobody wakes it.
@@ -81,6 +81,73 @@ pub trait JobKind: Send + Sync {
     /// Runs on one session. `Ok` is the result stored for it (it may report findings
     /// such as mismatches); `Err` means the item could not be processed.
     fn run(&self, ctx: &JobContext<'_>, session: &Session) -> Result<Value, String>;
+}
+
+/// A kind that takes parameters (a JSON object read into `Params`) and runs on finished
+/// sessions only: it gets [`JobKind`] from these, with one way of parsing, checking and
+/// refusing a recording session for every such kind.
+pub trait ParamsKind: Send + Sync {
+    type Params: serde::de::DeserializeOwned;
+    const NAME: &'static str;
+    const DESCRIPTION: &'static str;
+    /// The parameters' shape, shown with a parse error.
+    const EXPECTED: &'static str;
+    /// Checks beyond the shape; the message is shown to the client.
+    fn check(_params: &Self::Params) -> Result<(), String> {
+        Ok(())
+    }
+    /// Runs on one finished session with the job's parameters.
+    fn run_finished(
+        &self,
+        ctx: &JobContext<'_>,
+        session: &Session,
+        params: Self::Params,
+    ) -> Result<Value, String>;
+}
+
+fn parse_params<K: ParamsKind>(params: &Value) -> Result<K::Params, String> {
+    let p: K::Params = serde_json::from_value(params.clone()).map_err(|e| {
+        format!(
+            "{} parameters: {} (expected {})",
+            K::NAME,
+            crate::input::short_message(&e.to_string()),
+            K::EXPECTED
+        )
+    })?;
+    K::check(&p)?;
+    Ok(p)
+}
+
+impl<K: ParamsKind> JobKind for K {
+    fn name(&self) -> &'static str {
+        K::NAME
+    }
+
+    fn description(&self) -> &'static str {
+        K::DESCRIPTION
+    }
+
+    fn check_params(&self, params: &Value) -> Result<(), String> {
+        parse_params::<K>(params).map(|_| ())
+    }
+
+    fn run(&self, ctx: &JobContext<'_>, session: &Session) -> Result<Value, String> {
+        require_finished(session)?;
+        self.run_finished(ctx, session, parse_params::<K>(ctx.params)?)
+    }
+}
+
+/// Job kinds read finished sessions only.
+pub fn require_finished(session: &Session) -> Result<(), String> {
+    if session.state == SessionState::Recording {
+        return Err("the session is still recording".into());
+    }
+    Ok(())
+}
+
+/// The error of an item whose session file is damaged.
+pub fn damaged(damage: &impl std::fmt::Display) -> String {
+    format!("the session file is damaged ({damage}); recover or verify it first")
 }
 
 /// The job kinds this build knows.

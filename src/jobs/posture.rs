@@ -12,8 +12,8 @@
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use super::{JobContext, JobKind};
-use crate::catalog::{Session, SessionState};
+use super::{damaged, JobContext, ParamsKind};
+use crate::catalog::Session;
 use crate::recognize::posture::{
     camera_topics, load_posture, load_skin, recognize_session, require_frames, write_posture_channel,
     DerivedBy, RecognizeOptions, IMAGE_TYPE,
@@ -24,7 +24,7 @@ pub struct Posture;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Params {
+pub struct Params {
     model: i64,
     #[serde(default)]
     every: Option<usize>,
@@ -38,42 +38,31 @@ struct Params {
 const MAX_TOPICS: usize = 64;
 const MAX_TOPIC_LEN: usize = 256;
 
-fn parse(params: &Value) -> Result<Params, String> {
-    let p: Params = serde_json::from_value(params.clone()).map_err(|e| {
-        format!("posture parameters: {} (expected {{\"model\": ID, \"every\"?: N, \"topics\"?: [..], \"skin_model\"?: ID}})", crate::input::short_message(&e.to_string()))
-    })?;
-    if p.every == Some(0) {
-        return Err("posture parameters: every must be at least 1".into());
-    }
-    if p.topics.as_ref().is_some_and(|t| t.iter().any(|s| s.is_empty())) {
-        return Err("posture parameters: empty topic name".into());
-    }
-    if p.topics.as_ref().is_some_and(|t| t.len() > MAX_TOPICS || t.iter().any(|s| s.len() > MAX_TOPIC_LEN)) {
-        return Err(format!(
-            "posture parameters: at most {MAX_TOPICS} topics of at most {MAX_TOPIC_LEN} bytes each"
-        ));
-    }
-    Ok(p)
-}
+impl ParamsKind for Posture {
+    type Params = Params;
+    const NAME: &'static str = "posture";
+    const DESCRIPTION: &'static str = "classify every N-th camera frame of each session with a posture model (params: model, every?, topics?, skin_model?); class per frame, counts and class over time per topic";
+    const EXPECTED: &'static str = "{\"model\": ID, \"every\"?: N, \"topics\"?: [..], \"skin_model\"?: ID}";
 
-impl JobKind for Posture {
-    fn name(&self) -> &'static str {
-        "posture"
-    }
-
-    fn description(&self) -> &'static str {
-        "classify every N-th camera frame of each session with a posture model (params: model, every?, topics?, skin_model?); class per frame, counts and class over time per topic"
-    }
-
-    fn check_params(&self, params: &Value) -> Result<(), String> {
-        parse(params).map(|_| ())
-    }
-
-    fn run(&self, ctx: &JobContext<'_>, session: &Session) -> Result<Value, String> {
-        if session.state == SessionState::Recording {
-            return Err("the session is still recording".into());
+    fn check(p: &Params) -> Result<(), String> {
+        if p.every == Some(0) {
+            return Err("posture parameters: every must be at least 1".into());
         }
-        let p = parse(ctx.params)?;
+        if p.topics.as_ref().is_some_and(|t| t.iter().any(|s| s.is_empty())) {
+            return Err("posture parameters: empty topic name".into());
+        }
+        if p.topics
+            .as_ref()
+            .is_some_and(|t| t.len() > MAX_TOPICS || t.iter().any(|s| s.len() > MAX_TOPIC_LEN))
+        {
+            return Err(format!(
+                "posture parameters: at most {MAX_TOPICS} topics of at most {MAX_TOPIC_LEN} bytes each"
+            ));
+        }
+        Ok(())
+    }
+
+    fn run_finished(&self, ctx: &JobContext<'_>, session: &Session, p: Params) -> Result<Value, String> {
         let (model, trained_skin) = load_posture(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
         let (skin_id, skin) =
             load_skin(ctx.catalog, p.skin_model.or(trained_skin)).map_err(|e| format!("{e:#}"))?;
@@ -89,7 +78,7 @@ impl JobKind for Posture {
         let opts = RecognizeOptions { every, overlay_dir: None };
         let r = recognize_session(&path, &topics, &model, &skin, &opts).map_err(|e| format!("{e:#}"))?;
         if let Some(d) = &r.damage {
-            return Err(format!("the session file is damaged ({d}); recover or verify it first"));
+            return Err(damaged(d));
         }
         require_frames(&r, &topics).map_err(|e| format!("{e:#}"))?;
         let by = DerivedBy { job_id: Some(ctx.job.id), model_id: p.model, skin_model_id: skin_id };

@@ -10,8 +10,8 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use super::{JobContext, JobKind};
-use crate::catalog::{Session, SessionState};
+use super::{damaged, JobContext, ParamsKind};
+use crate::catalog::Session;
 use crate::recognition::trajectory::ClassifyParams;
 use crate::recognize::trajectory::{classify_reaches, load_model, read_reaches, segment_params};
 
@@ -20,45 +20,28 @@ pub struct TrajectoryJob;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Params {
+pub struct Params {
     model: i64,
     #[serde(default)]
     threshold: Option<f64>,
 }
 
-fn parse(params: &Value) -> Result<Params, String> {
-    let p: Params = serde_json::from_value(params.clone()).map_err(|e| {
-        format!(
-            "trajectory parameters: {} (expected {{\"model\": ID, \"threshold\"?: p}})",
-            crate::input::short_message(&e.to_string())
-        )
-    })?;
-    if let Some(t) = p.threshold {
-        if !(t.is_finite() && t > 0.0 && t <= 1.0) {
-            return Err("trajectory parameters: threshold must be in (0, 1]".into());
+impl ParamsKind for TrajectoryJob {
+    type Params = Params;
+    const NAME: &'static str = "trajectory";
+    const DESCRIPTION: &'static str = "recognise the grasp of every reach in each session's /tf with a trajectory model (params: model, threshold?); posterior per part, decision, final class";
+    const EXPECTED: &'static str = "{\"model\": ID, \"threshold\"?: p}";
+
+    fn check(p: &Params) -> Result<(), String> {
+        match p.threshold {
+            Some(t) if !(t.is_finite() && t > 0.0 && t <= 1.0) => {
+                Err("trajectory parameters: threshold must be in (0, 1]".into())
+            }
+            _ => Ok(()),
         }
     }
-    Ok(p)
-}
 
-impl JobKind for TrajectoryJob {
-    fn name(&self) -> &'static str {
-        "trajectory"
-    }
-
-    fn description(&self) -> &'static str {
-        "recognise the grasp of every reach in each session's /tf with a trajectory model (params: model, threshold?); posterior per part, decision, final class"
-    }
-
-    fn check_params(&self, params: &Value) -> Result<(), String> {
-        parse(params).map(|_| ())
-    }
-
-    fn run(&self, ctx: &JobContext<'_>, session: &Session) -> Result<Value, String> {
-        if session.state == SessionState::Recording {
-            return Err("the session is still recording".into());
-        }
-        let p = parse(ctx.params)?;
+    fn run_finished(&self, ctx: &JobContext<'_>, session: &Session, p: Params) -> Result<Value, String> {
         let model = load_model(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
         let mut params = ClassifyParams::default();
         if let Some(t) = p.threshold {
@@ -67,7 +50,7 @@ impl JobKind for TrajectoryJob {
         let (reaches, damage) =
             read_reaches(ctx.data, session, &segment_params(&model)).map_err(|e| format!("{e:#}"))?;
         if let Some(d) = damage {
-            return Err(format!("the session file is damaged ({d}); recover or verify it first"));
+            return Err(damaged(&d));
         }
         let results =
             classify_reaches(&session.id, &reaches, &model, &params).map_err(|e| format!("{e:#}"))?;

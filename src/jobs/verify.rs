@@ -7,7 +7,7 @@ use serde_json::{json, Value};
 
 use super::{JobContext, JobKind};
 use crate::archive;
-use crate::catalog::{Session, SessionState};
+use crate::catalog::Session;
 
 /// The `verify` job kind.
 pub struct Verify;
@@ -22,9 +22,7 @@ impl JobKind for Verify {
     }
 
     fn run(&self, ctx: &JobContext<'_>, session: &Session) -> Result<Value, String> {
-        if session.state == SessionState::Recording {
-            return Err("the session is still recording".into());
-        }
+        super::require_finished(session)?;
         let path = ctx.data.resolve(&session.mcap_path);
         let file_sha =
             archive::sha256_file(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
