@@ -72,6 +72,44 @@ fn record_list_show_and_decode_the_raw_channel() {
 }
 
 #[test]
+fn sessions_list_filters_by_label_and_pages_with_after() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = graspdb::paths::DataDir::create(dir.path()).unwrap();
+    let cat = graspdb::catalog::Catalog::open(&data.catalog()).unwrap();
+    let sc = cat.ensure_scenario("demo").unwrap();
+    let su = cat.ensure_subject("s01").unwrap();
+    for (i, grasp) in ["side", "top", "side", "side"].iter().enumerate() {
+        let id = format!("id{i}");
+        let labels = std::collections::BTreeMap::from([("grasp".to_string(), grasp.to_string())]);
+        cat.create_session(&graspdb::catalog::NewSession {
+            id: &id,
+            scenario_id: sc.id,
+            subject_id: su.id,
+            labels: &labels,
+            started_ns: 1_797_120_000_000_000_000 + i as u64,
+            mcap_path: &format!("sessions/{id}.mcap"),
+        })
+        .unwrap();
+        cat.fail_session(&id, 1_797_120_000_000_000_000 + i as u64, "made by the test").unwrap();
+    }
+    drop(cat);
+    let ids = |args: &[&str]| -> Vec<String> {
+        let list =
+            common::json_of(&common::graspdb(dir.path(), &[&["--json", "sessions", "list"], args].concat()));
+        list.as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap().to_string()).collect()
+    };
+    assert_eq!(ids(&["--label", "grasp=side", "--limit", "2"]), ["id3", "id2"]);
+    assert_eq!(ids(&["--label", "grasp=side", "--limit", "2", "--after", "id2"]), ["id0"]);
+    let text = common::graspdb(dir.path(), &["sessions", "list", "--label", "grasp=side", "--limit", "2"]);
+    let text = String::from_utf8(text.stdout).unwrap();
+    assert!(text.contains("id3") && text.ends_with("more: --after id2\n"), "{text}");
+    let last = common::graspdb(dir.path(), &["sessions", "list", "--label", "grasp=side", "--after", "id2"]);
+    assert!(!String::from_utf8(last.stdout).unwrap().contains("more:"));
+    let bad = common::graspdb(dir.path(), &["sessions", "list", "--label", "grasp"]);
+    assert_eq!(bad.status.code(), Some(2), "{}", String::from_utf8_lossy(&bad.stderr));
+}
+
+#[test]
 fn wrong_input_gets_a_clear_error_and_exit_code() {
     let dir = tempfile::tempdir().unwrap();
     let out = common::graspdb(dir.path(), &["sessions", "show", "no-such-session"]);
