@@ -8,7 +8,7 @@ use anyhow::{bail, Context};
 use serde_json::json;
 
 use super::{session_reaches, MODEL_KIND};
-use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
+use crate::catalog::{Catalog, Session, SessionQuery, SessionState};
 use crate::paths::DataDir;
 use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 use crate::recognition::trajectory::{
@@ -27,8 +27,9 @@ fn default_params() -> (FeatureParams, SegmentParams) {
 pub fn labelled_sessions(catalog: &Catalog, scenario: &str, label_key: &str) -> anyhow::Result<Vec<Session>> {
     catalog.scenario_by_name(scenario)?;
     Ok(catalog
-        .list_sessions(&SessionFilter { scenario: Some(scenario.to_string()), ..SessionFilter::default() })?
+        .query_sessions(&SessionQuery { scenario: Some(scenario.to_string()), ..SessionQuery::default() })?
         .into_iter()
+        .map(|s| s.session)
         .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
         .filter(|s| s.labels.contains_key(label_key))
         .collect())
