@@ -269,8 +269,14 @@ impl Worker {
             match self.catalog.claim_next_job() {
                 Ok(Some(job)) => {
                     if let Err(e) = self.run_job(&job) {
-                        tracing::error!(job = job.id, "job failed: {e}");
-                        let _ = self.catalog.finish_job(job.id, JobState::Failed, Some(&e.to_string()));
+                        // the catalog failed under the job: record that on the job if it can be
+                        match self.catalog.finish_job(job.id, JobState::Failed, Some(&e.to_string())) {
+                            Ok(_) => tracing::error!(job = job.id, "job failed: {e}"),
+                            Err(mark) => tracing::error!(
+                                job = job.id,
+                                "job failed: {e}; it cannot be marked failed either ({mark}), so the catalog shows it running until the next start, which runs it again"
+                            ),
+                        }
                     }
                     continue;
                 }
