@@ -10,20 +10,20 @@ use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Unsigned(pub u64);
 
-/// A value too large for a catalog column.
+/// A value that does not fit between `u64` and a catalog `INTEGER` column (carried inside
+/// rusqlite's conversion errors, so it reaches callers as `CatalogError::Sqlite`).
 #[derive(Debug, thiserror::Error)]
-#[error("{0} does not fit a catalog INTEGER column (at most {max})", max = i64::MAX)]
-pub struct TooLarge(pub u64);
-
-/// A column value that is negative where only counts and times since the epoch belong.
-#[derive(Debug, thiserror::Error)]
-#[error("negative value {0} in a column of times or counts")]
-pub struct Negative(pub i64);
+pub enum OutOfRange {
+    #[error("{0} does not fit a catalog INTEGER column (at most {max})", max = i64::MAX)]
+    TooLarge(u64),
+    #[error("negative value {0} in a column of times or counts")]
+    Negative(i64),
+}
 
 impl ToSql for Unsigned {
     fn to_sql(&self) -> rusqlite::Result<ToSqlOutput<'_>> {
         let v = i64::try_from(self.0)
-            .map_err(|_| rusqlite::Error::ToSqlConversionFailure(Box::new(TooLarge(self.0))))?;
+            .map_err(|_| rusqlite::Error::ToSqlConversionFailure(Box::new(OutOfRange::TooLarge(self.0))))?;
         Ok(ToSqlOutput::from(v))
     }
 }
@@ -31,7 +31,7 @@ impl ToSql for Unsigned {
 impl FromSql for Unsigned {
     fn column_result(value: ValueRef<'_>) -> FromSqlResult<Self> {
         let v = i64::column_result(value)?;
-        u64::try_from(v).map(Self).map_err(|_| FromSqlError::Other(Box::new(Negative(v))))
+        u64::try_from(v).map(Self).map_err(|_| FromSqlError::Other(Box::new(OutOfRange::Negative(v))))
     }
 }
 
