@@ -258,15 +258,14 @@ impl Catalog {
     /// Number of jobs per state.
     pub fn job_counts(&self) -> Result<Vec<(JobState, u64)>> {
         let mut stmt = self.conn.prepare("SELECT state, COUNT(*) FROM jobs GROUP BY state")?;
-        let rows = stmt.query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?)))?;
-        let mut out = Vec::new();
-        for row in rows {
+        let rows = stmt.query_map([], |r| Ok((r.get::<_, String>(0)?, get_u64(r, 1)?)))?;
+        rows.map(|row| {
             let (state, n) = row?;
             let state =
                 state.parse().map_err(|detail| CatalogError::Corrupt { column: "jobs.state", detail })?;
-            out.push((state, u64::try_from(n).unwrap_or(0)));
-        }
-        Ok(out)
+            Ok((state, n))
+        })
+        .collect()
     }
 }
 
