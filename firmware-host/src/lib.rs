@@ -2,6 +2,7 @@
 //! emulators and the synthetic reach-to-grasp motion model that drives them.
 //!
 //! ```no_run
+//! use firmware_host::codec::Codec;
 //! use firmware_host::liberty::codec::{Event, Units, DRIVER_ITEMS};
 //! use firmware_host::liberty::driver::LibertyDriver;
 //! use firmware_host::liberty::emulator::{EmulatorConfig, LibertyEmulator};
@@ -26,9 +27,11 @@
 //! ```
 
 pub mod camera;
+pub mod codec;
 pub mod emu;
 pub mod forceboard;
 pub mod glove5dt;
 pub mod liberty;
+pub mod link;
 pub mod motion;
 pub mod tobii;

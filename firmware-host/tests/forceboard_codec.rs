@@ -1,5 +1,6 @@
 //! Property and unit tests of the sans-IO force-board line codec.
 
+use firmware_host::codec::Codec;
 use firmware_host::forceboard::codec::*;
 use proptest::prelude::*;
 

@@ -1,5 +1,6 @@
 //! Property and unit tests of the sans-IO 5DT glove codec.
 
+use firmware_host::codec::Codec;
 use firmware_host::glove5dt::codec::*;
 use proptest::prelude::*;
 

@@ -5,6 +5,7 @@
 //! rewrites the files from the recipes below; the other tests check them, once
 //! directly and once streamed through a real pty pair and the driver's read path.
 
+use firmware_host::codec::Codec;
 use firmware_host::glove5dt::codec::*;
 use firmware_host::glove5dt::driver::GloveDriver;
 use serde_json::{json, Value};

@@ -1,5 +1,6 @@
 //! Property and unit tests of the sans-IO Liberty codec.
 
+use firmware_host::codec::Codec;
 use firmware_host::liberty::codec::*;
 use proptest::prelude::*;
 

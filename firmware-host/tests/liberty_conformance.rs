@@ -5,6 +5,7 @@
 //! rewrites the files from the recipes below; the other tests check them, once
 //! directly and once streamed through a real pty pair and the driver.
 
+use firmware_host::codec::Codec;
 use firmware_host::liberty::codec::*;
 use firmware_host::liberty::driver::LibertyDriver;
 use serde_json::{json, Value};

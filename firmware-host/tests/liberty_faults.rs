@@ -1,6 +1,7 @@
 //! Fault injection on the Liberty emulator: stable link, unplug / replug, garbage,
 //! corrupted frames and stalls, seen through `LibertyDriver`.
 
+use firmware_host::codec::Codec;
 use firmware_host::emu::Endpoint;
 use firmware_host::liberty::codec::{payload_len, DecodeError, Event, Units, DRIVER_ITEMS, HEADER_LEN};
 use firmware_host::liberty::driver::LibertyDriver;

@@ -2,6 +2,7 @@
 //!
 //! Timing assertions are lenient (the test machines are small and busy).
 
+use firmware_host::codec::Codec;
 use firmware_host::liberty::codec::{
     Event, Item, OutputFormat, StationRecord, Units, CMD_SINGLE, DEFAULT_ITEMS, DRIVER_ITEMS,
 };

@@ -5,17 +5,15 @@
 //! board without one uses the emulator's true calibration (its "factory sheet").
 
 use firmware_host::forceboard::calibration::ChannelCalibration;
-use firmware_host::forceboard::codec::Event;
+use firmware_host::forceboard::codec::{Decoder, Event};
 use firmware_host::forceboard::driver::ForceDriver;
 use firmware_host::forceboard::emulator::{ForceEmulator, ForceEmulatorConfig};
 use serialport::TTYPort;
 
 use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
-use super::gaps::GapTracker;
-use super::serial::{self, Handled, SerialLink};
-use super::streams::Payload;
+use super::serial::{self, Arrival, CounterClock, Gaps, Handler, IndexClock, Outcome, Protocol, SerialPort};
+use super::streams::{Payload, StreamId, WriterGone};
 use super::{CaptureError, SessionSetup};
-use crate::clock::{ClockFit, ClockFitParams};
 use crate::config::ForceConfig;
 use crate::encoding::{ForceSample, Header, MessageType};
 
@@ -26,18 +24,17 @@ const RAW: usize = 2;
 pub fn open(name: &str, cfg: &ForceConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
     let n = cfg.channels.len();
-    let (emulator, port) = if cfg.emulated {
-        let emu = ForceEmulator::spawn(ForceEmulatorConfig {
+    let emulator = if cfg.emulated {
+        let config = ForceEmulatorConfig {
             rate_hz: cfg.rate_hz,
             motion: setup.motion.clone(),
             ..ForceEmulatorConfig::default()
-        })
-        .map_err(|e| device_err(format!("emulator: {e}")))?;
-        let port = emu.link_path().display().to_string();
-        (Some(emu), port)
+        };
+        Some(ForceEmulator::spawn(config).map_err(|e| device_err(format!("emulator: {e}")))?)
     } else {
-        (None, cfg.port.clone().ok_or_else(|| device_err("no port configured".into()))?)
+        None
     };
+    let port = serial::port_path(name, emulator.as_ref().map(|e| e.link_path()), cfg.port.as_ref())?;
     let calibration: Vec<ChannelCalibration> = cfg
         .channels
         .iter()
@@ -62,17 +59,16 @@ pub fn open(name: &str, cfg: &ForceConfig, setup: &SessionSetup) -> Result<OpenD
             "channels without calibration record counts as newtons: {uncalibrated:?}"
         );
     }
-    let mut link = ForceLink { port: port.clone(), baud: cfg.baud, channels: n as u8, driver: None };
-    link.connect().map_err(device_err)?;
-    let mut streams = vec![
-        StreamDecl { suffix: "forces", message_type: MessageType::ForceSample },
-        StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
-    ];
-    if cfg.raw {
-        streams.push(StreamDecl { suffix: "raw", message_type: MessageType::RawBytes });
-    }
+    let port = SerialPort::open(port, cfg.baud, ForceProtocol { channels: n as u8 }).map_err(device_err)?;
+    let streams = serial::streams(
+        vec![
+            StreamDecl { suffix: "forces", message_type: MessageType::ForceSample },
+            StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
+        ],
+        cfg.raw,
+    );
     let info = serde_json::json!({
-        "port": port,
+        "port": port.path,
         "emulated": cfg.emulated,
         "baud": cfg.baud,
         "rate_hz": cfg.rate_hz,
@@ -91,7 +87,7 @@ pub fn open(name: &str, cfg: &ForceConfig, setup: &SessionSetup) -> Result<OpenD
         emulator: emulator.map(|e| Box::new(e) as Box<dyn Send>),
         faults,
         body: Box::new(ForceDevice {
-            link,
+            port,
             names: cfg.channels.iter().map(|c| c.name.clone()).collect(),
             calibration,
             period_ns: 1e9 / cfg.rate_hz,
@@ -99,71 +95,36 @@ pub fn open(name: &str, cfg: &ForceConfig, setup: &SessionSetup) -> Result<OpenD
     })
 }
 
-struct ForceLink {
-    port: String,
-    baud: u32,
+/// The board on its port: configured by starting and stopping its channels once.
+struct ForceProtocol {
     channels: u8,
-    driver: Option<ForceDriver<TTYPort>>,
 }
 
-impl SerialLink for ForceLink {
-    type Event = Event;
+impl Protocol for ForceProtocol {
+    type Codec = Decoder;
+    type Driver = ForceDriver<TTYPort>;
 
-    fn connect(&mut self) -> Result<(), String> {
-        let port = &self.port;
-        let mut d = ForceDriver::open(port, self.baud).map_err(|e| format!("{port}: {e}"))?;
+    fn connect(&mut self, port: &str, baud: u32) -> Result<ForceDriver<TTYPort>, String> {
+        let mut d = ForceDriver::open(port, baud).map_err(|e| format!("{port}: {e}"))?;
         // Configuring proves the board answers with the right channel count; streaming
         // then waits for the device thread.
         d.configure(self.channels).map_err(|e| format!("{port}: start {} channels: {e}", self.channels))?;
         d.stop().map_err(|e| format!("{port}: stop after configure: {e}"))?;
-        self.driver = Some(d);
-        Ok(())
+        Ok(d)
     }
 
-    fn start(&mut self) -> Result<(), String> {
+    fn start(&mut self, port: &str, d: &mut ForceDriver<TTYPort>) -> Result<(), String> {
         let n = self.channels;
-        match self.driver.as_mut() {
-            Some(d) => d.start(n).map(|_| ()).map_err(|e| format!("{}: start {n} channels: {e}", self.port)),
-            None => Err("not connected".into()),
-        }
+        d.start(n).map(|_| ()).map_err(|e| format!("{port}: start {n} channels: {e}"))
     }
 
-    fn connected(&self) -> bool {
-        self.driver.is_some()
-    }
-
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        match self.driver.as_mut() {
-            Some(d) => d.read_available(buf),
-            None => Ok(0),
-        }
-    }
-
-    fn decode(&mut self, data: &[u8], events: &mut Vec<Event>) {
-        if let Some(d) = self.driver.as_mut() {
-            let dec = d.decoder_mut();
-            dec.push(data);
-            events.extend(std::iter::from_fn(|| dec.next_event()));
-        }
-    }
-
-    fn idle(&mut self, _events: &mut Vec<Event>) {}
-
-    fn disconnect(&mut self) {
-        self.driver = None;
-    }
-
-    fn stop(&mut self) {
-        if let Some(d) = self.driver.as_mut() {
-            if let Err(e) = d.stop() {
-                tracing::warn!(port = %self.port, "stopping the force board: {e}");
-            }
-        }
+    fn stop(&mut self, d: &mut ForceDriver<TTYPort>) -> Result<(), String> {
+        d.stop().map_err(|e| e.to_string())
     }
 }
 
 struct ForceDevice {
-    link: ForceLink,
+    port: SerialPort<ForceProtocol>,
     names: Vec<String>,
     calibration: Vec<ChannelCalibration>,
     period_ns: f64,
@@ -171,47 +132,46 @@ struct ForceDevice {
 
 impl Device for ForceDevice {
     fn run(mut self: Box<Self>, mut ctx: DeviceContext) -> DeviceReport {
-        let mut report = DeviceReport::default();
-        let mut fit = ClockFit::new(ClockFitParams::default());
-        let mut gaps = GapTracker::new(self.period_ns, 5.0);
-        let (forces, clock) = (ctx.stream(FORCES), ctx.stream(CLOCK));
+        let forces = ctx.stream(FORCES);
+        let mut board = ForceStream {
+            forces,
+            clock: IndexClock::new(CounterClock::new(ctx.stream(CLOCK), "line_index"), self.period_ns),
+            names: std::mem::take(&mut self.names),
+            calibration: std::mem::take(&mut self.calibration),
+        };
         let raw = ctx.streams.get(RAW).copied();
-        let (names, calibration, period_ns) = (self.names.clone(), self.calibration.clone(), self.period_ns);
-        let mut index = 0u64;
-        let mut decode_errors = 0u64;
-        let closed =
-            serial::run(&mut self.link, &mut ctx, raw, &mut gaps, forces, |ctx, ev, host_ns| match ev {
-                Event::Reading(r) => {
-                    let device_ns = (index as f64 * period_ns).round() as i64;
-                    if fit.add(device_ns, host_ns) {
-                        if let Some(map) = fit.map() {
-                            ctx.send_clock(clock, "line_index", &map, host_ns)?;
-                        }
-                    }
-                    let stamp = fit.stamp(device_ns).unwrap_or(host_ns);
-                    let force_n = r.counts.iter().zip(&calibration).map(|(&c, k)| k.newtons(c)).collect();
-                    let msg = ForceSample {
-                        header: Header::new(stamp, ctx.name.clone()),
-                        sample_index: index,
-                        channels: names.clone(),
-                        counts: r.counts,
-                        force_n,
-                    };
-                    index += 1;
-                    ctx.send(forces, host_ns, stamp, Payload::Force(msg))?;
-                    Ok(Handled::Sample)
-                }
-                Event::Error(e) => {
-                    decode_errors += 1;
-                    ctx.count_decode_errors(forces, 1);
-                    tracing::debug!(device = %ctx.name, "decode error: {e}");
-                    Ok(Handled::Other)
-                }
-            });
-        report.samples = index;
-        report.decode_errors = decode_errors;
-        report.gaps = closed;
-        report.final_clock = fit.map().map(|m| ("line_index".to_string(), m));
-        report
+        let gaps = Gaps::new(self.period_ns, forces);
+        let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut board);
+        done.device_report(board.clock.index, &board.clock.clock)
+    }
+}
+
+/// Lines to `ForceSample`s: the line index over the configured rate is the device clock.
+struct ForceStream {
+    forces: StreamId,
+    clock: IndexClock,
+    names: Vec<String>,
+    calibration: Vec<ChannelCalibration>,
+}
+
+impl Handler<Event> for ForceStream {
+    fn handle(&mut self, at: &mut Arrival<'_>, ev: Event) -> Result<Outcome, WriterGone> {
+        let r = match ev {
+            Event::Reading(r) => r,
+            Event::Error(e) => return Ok(Outcome::DecodeError(e.to_string())),
+        };
+        let host_ns = at.host_ns;
+        let (index, stamp) = self.clock.next(at.ctx, host_ns)?;
+        let force_n = r.counts.iter().zip(&self.calibration).map(|(&c, k)| k.newtons(c)).collect();
+        let msg = ForceSample {
+            header: Header::new(stamp, at.ctx.name.clone()),
+            sample_index: index,
+            channels: self.names.clone(),
+            counts: r.counts,
+            force_n,
+        };
+        at.ctx.send(self.forces, host_ns, stamp, Payload::Force(msg))?;
+        at.data_flows()?;
+        Ok(Outcome::Done)
     }
 }

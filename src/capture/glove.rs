@@ -7,18 +7,16 @@
 //! (`glove_range`) is applied; without one the flexure is raw / 255 and `calibrated` is false.
 
 use firmware_host::glove5dt::calibration::GloveRange;
-use firmware_host::glove5dt::codec::{Event, GloveSample as Raw};
+use firmware_host::glove5dt::codec::{Decoder, Event, GloveSample as Raw};
 use firmware_host::glove5dt::driver::GloveDriver;
 use firmware_host::glove5dt::emulator::{GloveEmulator, GloveEmulatorConfig};
 use firmware_host::motion::MotionConfig;
 use serialport::TTYPort;
 
 use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
-use super::gaps::GapTracker;
-use super::serial::{self, Handled, SerialLink};
-use super::streams::Payload;
+use super::serial::{self, Arrival, CounterClock, Gaps, Handler, IndexClock, Outcome, Protocol, SerialPort};
+use super::streams::{Payload, StreamId, WriterGone};
 use super::{CaptureError, SessionSetup};
-use crate::clock::{ClockFit, ClockFitParams};
 use crate::config::GloveConfig;
 use crate::encoding::{GloveSample, Header, JointState, MessageType};
 
@@ -47,46 +45,47 @@ pub fn emulator_and_port(
     cfg: &GloveConfig,
     motion: &MotionConfig,
 ) -> Result<(Option<GloveEmulator>, String), CaptureError> {
-    let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
-    if cfg.emulated {
-        let emu = GloveEmulator::spawn(GloveEmulatorConfig {
+    let emulator = if cfg.emulated {
+        let config = GloveEmulatorConfig {
             rate_hz: cfg.rate_hz,
             motion: motion.clone(),
             ..GloveEmulatorConfig::default()
-        })
-        .map_err(|e| device_err(format!("emulator: {e}")))?;
-        let port = emu.link_path().display().to_string();
-        Ok((Some(emu), port))
+        };
+        let emu = GloveEmulator::spawn(config).map_err(|e| CaptureError::Device {
+            device: name.to_string(),
+            message: format!("emulator: {e}"),
+        })?;
+        Some(emu)
     } else {
-        let port = cfg.port.clone().ok_or_else(|| device_err("no port configured".into()))?;
-        Ok((None, port))
-    }
+        None
+    };
+    let port = serial::port_path(name, emulator.as_ref().map(|e| e.link_path()), cfg.port.as_ref())?;
+    Ok((emulator, port))
 }
 
 pub fn open(name: &str, cfg: &GloveConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
     let (emulator, port) = emulator_and_port(name, cfg, &setup.motion)?;
-    let mut link = GloveLink { port: port.clone(), baud: cfg.baud, driver: None, info: None };
-    link.connect().map_err(device_err)?;
-    let info = link.info.clone().unwrap_or_default();
+    let port = SerialPort::open(port, cfg.baud, GloveProtocol { info: None }).map_err(device_err)?;
+    let info = port.protocol.info.clone().unwrap_or_default();
     let range = range_in_force(setup, name);
-    let mut streams = vec![
-        StreamDecl { suffix: "joints", message_type: MessageType::JointState },
-        StreamDecl { suffix: "sample", message_type: MessageType::GloveSample },
-        StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
-    ];
-    if cfg.raw {
-        streams.push(StreamDecl { suffix: "raw", message_type: MessageType::RawBytes });
-    }
+    let streams = serial::streams(
+        vec![
+            StreamDecl { suffix: "joints", message_type: MessageType::JointState },
+            StreamDecl { suffix: "sample", message_type: MessageType::GloveSample },
+            StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
+        ],
+        cfg.raw,
+    );
     let spec = serde_json::json!({
-        "port": port,
+        "port": port.path,
         "emulated": cfg.emulated,
         "baud": cfg.baud,
         "rate_hz": cfg.rate_hz,
         "info": info,
         "range": range.map(|r| serde_json::json!({"min": r.min, "max": r.max})),
     });
-    let faults = emulator.as_ref().map(|e| e.faults());
+    let has_tilt = info.get("pitch_roll").and_then(|v| v.as_bool()).unwrap_or(false);
     Ok(OpenDevice {
         name: name.to_string(),
         kind: "glove5dt",
@@ -94,85 +93,45 @@ pub fn open(name: &str, cfg: &GloveConfig, setup: &SessionSetup) -> Result<OpenD
         serial: String::new(),
         info: spec,
         streams,
+        faults: emulator.as_ref().map(|e| e.faults()),
         emulator: emulator.map(|e| Box::new(e) as Box<dyn Send>),
-        faults,
-        body: Box::new(GloveDevice { link, range, period_ns: 1e9 / cfg.rate_hz }),
+        body: Box::new(GloveDevice { port, range, has_tilt, period_ns: 1e9 / cfg.rate_hz }),
     })
 }
 
-struct GloveLink {
-    port: String,
-    baud: u32,
-    driver: Option<GloveDriver<TTYPort>>,
+/// The glove on its port: configured by `G` (the info block, kept), streamed by `D`.
+struct GloveProtocol {
     info: Option<serde_json::Value>,
 }
 
-impl SerialLink for GloveLink {
-    type Event = Event;
+impl Protocol for GloveProtocol {
+    type Codec = Decoder;
+    type Driver = GloveDriver<TTYPort>;
 
-    fn connect(&mut self) -> Result<(), String> {
-        let port = &self.port;
-        let mut d = GloveDriver::open(port, self.baud).map_err(|e| format!("{port}: {e}"))?;
+    fn connect(&mut self, port: &str, baud: u32) -> Result<GloveDriver<TTYPort>, String> {
+        let mut d = GloveDriver::open(port, baud).map_err(|e| format!("{port}: {e}"))?;
         let info = d.configure().map_err(|e| format!("{port}: info block: {e}"))?;
         self.info = Some(serde_json::json!({
             "version": format!("{}.{}", info.version_major, info.version_minor),
             "right_hand": info.right_hand,
             "pitch_roll": info.pitch_roll,
         }));
-        self.driver = Some(d);
-        Ok(())
+        Ok(d)
     }
 
-    fn start(&mut self) -> Result<(), String> {
-        match self.driver.as_mut() {
-            Some(d) => d.start().map_err(|e| format!("{}: start streaming: {e}", self.port)),
-            None => Err("not connected".into()),
-        }
+    fn start(&mut self, port: &str, d: &mut GloveDriver<TTYPort>) -> Result<(), String> {
+        d.start().map_err(|e| format!("{port}: start streaming: {e}"))
     }
 
-    fn connected(&self) -> bool {
-        self.driver.is_some()
-    }
-
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        match self.driver.as_mut() {
-            Some(d) => d.read_available(buf),
-            None => Ok(0),
-        }
-    }
-
-    fn decode(&mut self, data: &[u8], events: &mut Vec<Event>) {
-        if let Some(d) = self.driver.as_mut() {
-            let dec = d.decoder_mut();
-            dec.push(data);
-            events.extend(std::iter::from_fn(|| dec.next_event()));
-        }
-    }
-
-    fn idle(&mut self, events: &mut Vec<Event>) {
-        if let Some(d) = self.driver.as_mut() {
-            let dec = d.decoder_mut();
-            dec.finish();
-            events.extend(std::iter::from_fn(|| dec.next_event()));
-        }
-    }
-
-    fn disconnect(&mut self) {
-        self.driver = None;
-    }
-
-    fn stop(&mut self) {
-        if let Some(d) = self.driver.as_mut() {
-            if let Err(e) = d.stop() {
-                tracing::warn!(port = %self.port, "stopping the glove stream: {e}");
-            }
-        }
+    fn stop(&mut self, d: &mut GloveDriver<TTYPort>) -> Result<(), String> {
+        d.stop().map_err(|e| e.to_string())
     }
 }
 
 struct GloveDevice {
-    link: GloveLink,
+    port: SerialPort<GloveProtocol>,
     range: Option<GloveRange>,
+    has_tilt: bool,
     period_ns: f64,
 }
 
@@ -183,51 +142,44 @@ fn tilt_deg(b: u8) -> f64 {
 
 impl Device for GloveDevice {
     fn run(mut self: Box<Self>, mut ctx: DeviceContext) -> DeviceReport {
-        let mut report = DeviceReport::default();
-        let mut fit = ClockFit::new(ClockFitParams::default());
-        let mut gaps = GapTracker::new(self.period_ns, 5.0);
-        let (joints, sample, clock) = (ctx.stream(JOINTS), ctx.stream(SAMPLE), ctx.stream(CLOCK));
+        let joints = ctx.stream(JOINTS);
+        let mut glove = GloveStream {
+            joints,
+            sample: ctx.stream(SAMPLE),
+            clock: IndexClock::new(CounterClock::new(ctx.stream(CLOCK), "sample_index"), self.period_ns),
+            range: self.range,
+            has_tilt: self.has_tilt,
+        };
         let raw = ctx.streams.get(RAW).copied();
-        let has_tilt = self
-            .link
-            .info
-            .as_ref()
-            .and_then(|i| i.get("pitch_roll"))
-            .and_then(|v| v.as_bool())
-            .unwrap_or(false);
-        let range = self.range;
-        let period_ns = self.period_ns;
-        let mut index = 0u64;
-        let mut decode_errors = 0u64;
-        let closed =
-            serial::run(&mut self.link, &mut ctx, raw, &mut gaps, joints, |ctx, ev, host_ns| match ev {
-                Event::Sample(s) => {
-                    let device_ns = (index as f64 * period_ns).round() as i64;
-                    if fit.add(device_ns, host_ns) {
-                        if let Some(map) = fit.map() {
-                            ctx.send_clock(clock, "sample_index", &map, host_ns)?;
-                        }
-                    }
-                    let stamp = fit.stamp(device_ns).unwrap_or(host_ns);
-                    let (msg_j, msg_s) = messages(&ctx.name, &s, range, has_tilt, index, stamp);
-                    index += 1;
-                    ctx.send(joints, host_ns, stamp, Payload::Joints(msg_j))?;
-                    ctx.send(sample, host_ns, stamp, Payload::Glove(msg_s))?;
-                    Ok(Handled::Sample)
-                }
-                Event::Error(e) => {
-                    decode_errors += 1;
-                    ctx.count_decode_errors(joints, 1);
-                    tracing::debug!(device = %ctx.name, "decode error: {e}");
-                    Ok(Handled::Other)
-                }
-                _ => Ok(Handled::Other),
-            });
-        report.samples = index;
-        report.decode_errors = decode_errors;
-        report.gaps = closed;
-        report.final_clock = fit.map().map(|m| ("sample_index".to_string(), m));
-        report
+        let gaps = Gaps::new(self.period_ns, joints);
+        let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut glove);
+        done.device_report(glove.clock.index, &glove.clock.clock)
+    }
+}
+
+/// Samples to messages: the sample index since streaming started is the device clock.
+struct GloveStream {
+    joints: StreamId,
+    sample: StreamId,
+    clock: IndexClock,
+    range: Option<GloveRange>,
+    has_tilt: bool,
+}
+
+impl Handler<Event> for GloveStream {
+    fn handle(&mut self, at: &mut Arrival<'_>, ev: Event) -> Result<Outcome, WriterGone> {
+        let s = match ev {
+            Event::Sample(s) => s,
+            Event::Error(e) => return Ok(Outcome::DecodeError(e.to_string())),
+            _ => return Ok(Outcome::Done),
+        };
+        let host_ns = at.host_ns;
+        let (index, stamp) = self.clock.next(at.ctx, host_ns)?;
+        let (msg_j, msg_s) = messages(&at.ctx.name, &s, self.range, self.has_tilt, index, stamp);
+        at.ctx.send(self.joints, host_ns, stamp, Payload::Joints(msg_j))?;
+        at.ctx.send(self.sample, host_ns, stamp, Payload::Glove(msg_s))?;
+        at.data_flows()?;
+        Ok(Outcome::Done)
     }
 }
 

@@ -2,26 +2,22 @@
 //!
 //! The device thread reads the port, keeps every byte on `/<name>/raw`, groups the
 //! decoded station records of one frame count into one `TFMessage`, and stamps it with the
-//! clock fit of the frame counter. A port that fails or falls silent for longer than
-//! `reconnect_after` is closed and reopened with backoff (an unplugged USB adapter comes
-//! back under the same path, by udev name or by the emulator's symlink) and the tracker
-//! is configured again; the interruption is recorded as a gap.
+//! clock fit of the frame counter. Reading, gaps and reconnecting are the shared loop of
+//! `capture::serial` (the tracker is configured again after a reconnection).
 
 use std::collections::BTreeMap;
-use std::time::{Duration, Instant};
 
-use firmware_host::liberty::codec::{Event as CodecEvent, StationRecord, Units, DRIVER_ITEMS};
+use firmware_host::liberty::codec::{Decoder, Event as CodecEvent, StationRecord, Units, DRIVER_ITEMS};
 use firmware_host::liberty::driver::{LibertyDriver, StationMap};
 use firmware_host::liberty::emulator::{EmulatorConfig, LibertyEmulator, StationSpec as EmuStation};
 use firmware_host::motion::MotionConfig;
 use serialport::TTYPort;
 
 use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
-use super::gaps::GapTracker;
-use super::streams::{Payload, WriterGone};
+use super::serial::{self, Arrival, CounterClock, Gaps, Handler, Outcome, Protocol, SerialPort};
+use super::streams::{Payload, StreamId, WriterGone};
 use super::CaptureError;
 use crate::catalog::Catalog;
-use crate::clock::{ClockFit, ClockFitParams};
 use crate::config::LibertyConfig;
 use crate::encoding::{GraspPosterior, Header, MessageType, TfMessage, TransformStamped};
 use crate::recognition::trajectory::{ClassifyParams, Model, OnlineEvent, OnlineRecogniser, SegmentParams};
@@ -32,11 +28,6 @@ pub const TRACKER_FRAME: &str = "tracker";
 const TF: usize = 0;
 const CLOCK: usize = 1;
 const RAW: usize = 2;
-
-/// How long a silent port is tolerated before it is reopened.
-const RECONNECT_AFTER: Duration = Duration::from_secs(1);
-const BACKOFF_MIN: Duration = Duration::from_millis(100);
-const BACKOFF_MAX: Duration = Duration::from_secs(2);
 
 /// What was learned about the device when it was opened.
 #[derive(Debug, Clone)]
@@ -70,12 +61,9 @@ pub fn open(
     } else {
         None
     };
-    let port = match (&emulator, &cfg.port) {
-        (Some(emu), _) => emu.link_path().display().to_string(),
-        (None, Some(p)) => p.clone(),
-        (None, None) => return Err(device_err("no port configured".into())),
-    };
-    let (driver, who_am_i, map) = connect(&port, cfg.baud).map_err(device_err)?;
+    let port = serial::port_path(name, emulator.as_ref().map(|e| e.link_path()), cfg.port.as_ref())?;
+    let port = SerialPort::open(port, cfg.baud, LibertyProtocol::default()).map_err(device_err)?;
+    let (who_am_i, map) = (port.protocol.who_am_i.clone(), port.protocol.map);
     let active = map.active_stations();
     let roles: BTreeMap<u8, String> = active
         .iter()
@@ -85,7 +73,7 @@ pub fn open(
         })
         .collect();
     let info = serde_json::json!({
-        "port": port,
+        "port": port.path,
         "emulated": cfg.emulated,
         "who_am_i": who_am_i.trim(),
         "detected_bitmap": map.detected,
@@ -97,21 +85,19 @@ pub fn open(
         "baud": cfg.baud,
     });
     let (model, serial) = model_and_serial(&who_am_i);
-    let mut streams = vec![
-        StreamDecl { suffix: "tf", message_type: MessageType::TfMessage },
-        StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
-    ];
-    if cfg.raw {
-        streams.push(StreamDecl { suffix: "raw", message_type: MessageType::RawBytes });
-    }
+    let mut streams = serial::streams(
+        vec![
+            StreamDecl { suffix: "tf", message_type: MessageType::TfMessage },
+            StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
+        ],
+        cfg.raw,
+    );
     let live = trajectory_model.and_then(|m| LiveRecognition::new(name, m, streams.len()));
     if live.is_some() {
         streams.push(StreamDecl { suffix: "grasp_posterior", message_type: MessageType::GraspPosterior });
     }
     let body = LibertyDevice {
-        driver: Some(driver),
         port,
-        baud: cfg.baud,
         period_ns: 1e9 / cfg.rate_hz,
         meta: LibertyMeta { active, roles },
         raw: cfg.raw,
@@ -130,17 +116,38 @@ pub fn open(
     })
 }
 
-/// Opens and configures: stop any stream, who-am-I, station map, binary cm output.
-fn connect(port: &str, baud: u32) -> Result<(LibertyDriver<TTYPort>, String, StationMap), String> {
-    let mut driver = LibertyDriver::open(port, baud).map_err(|e| format!("{port}: {e}"))?;
-    driver.stop().map_err(|e| format!("{port}: stopping a previous stream: {e}"))?;
-    let who_am_i = driver.who_am_i().map_err(|e| format!("{port}: who-am-I: {e}"))?;
-    let map = driver.station_map().map_err(|e| format!("{port}: station map: {e}"))?;
-    if map.active_stations().is_empty() {
-        return Err(format!("{port}: no active stations (detected bitmap {:#06x})", map.detected));
+/// The tracker on its port: configured by stopping any stream, who-am-I, the station map
+/// and binary cm output (what it answered is kept), streamed by `C`.
+#[derive(Default)]
+struct LibertyProtocol {
+    who_am_i: String,
+    map: StationMap,
+}
+
+impl Protocol for LibertyProtocol {
+    type Codec = Decoder;
+    type Driver = LibertyDriver<TTYPort>;
+
+    fn connect(&mut self, port: &str, baud: u32) -> Result<LibertyDriver<TTYPort>, String> {
+        let mut driver = LibertyDriver::open(port, baud).map_err(|e| format!("{port}: {e}"))?;
+        driver.stop().map_err(|e| format!("{port}: stopping a previous stream: {e}"))?;
+        let who_am_i = driver.who_am_i().map_err(|e| format!("{port}: who-am-I: {e}"))?;
+        let map = driver.station_map().map_err(|e| format!("{port}: station map: {e}"))?;
+        if map.active_stations().is_empty() {
+            return Err(format!("{port}: no active stations (detected bitmap {:#06x})", map.detected));
+        }
+        driver.configure(Units::Centimetres, &DRIVER_ITEMS).map_err(|e| format!("{port}: configure: {e}"))?;
+        (self.who_am_i, self.map) = (who_am_i, map);
+        Ok(driver)
     }
-    driver.configure(Units::Centimetres, &DRIVER_ITEMS).map_err(|e| format!("{port}: configure: {e}"))?;
-    Ok((driver, who_am_i, map))
+
+    fn start(&mut self, port: &str, driver: &mut LibertyDriver<TTYPort>) -> Result<(), String> {
+        driver.start_continuous().map_err(|e| format!("{port}: start continuous output: {e}"))
+    }
+
+    fn stop(&mut self, driver: &mut LibertyDriver<TTYPort>) -> Result<(), String> {
+        driver.stop().map_err(|e| e.to_string())
+    }
 }
 
 /// Model and serial as the who-am-I text gives them (best effort, for the catalog).
@@ -157,9 +164,7 @@ pub fn model_and_serial(who_am_i: &str) -> (String, String) {
 }
 
 struct LibertyDevice {
-    driver: Option<LibertyDriver<TTYPort>>,
-    port: String,
-    baud: u32,
+    port: SerialPort<LibertyProtocol>,
     period_ns: f64,
     meta: LibertyMeta,
     raw: bool,
@@ -173,197 +178,112 @@ struct Group {
     records: Vec<StationRecord>,
 }
 
+/// Station records to `/tf` samples, one per frame count, stamped by the frame counter's fit.
 struct Streamer {
-    ctx: DeviceContext,
+    tf: StreamId,
     meta: LibertyMeta,
     period_ns: f64,
-    fit: ClockFit,
-    gaps: GapTracker,
+    clock: CounterClock,
     last: Option<(u32, u64)>,
     group: Option<Group>,
-    report: DeviceReport,
+    samples: u64,
     live: Option<LiveRecognition>,
 }
 
 impl Device for LibertyDevice {
-    fn run(mut self: Box<Self>, ctx: DeviceContext) -> DeviceReport {
+    fn run(mut self: Box<Self>, mut ctx: DeviceContext) -> DeviceReport {
+        let tf = ctx.stream(TF);
         let mut s = Streamer {
-            ctx,
+            tf,
             meta: self.meta.clone(),
             period_ns: self.period_ns,
-            fit: ClockFit::new(ClockFitParams::default()),
-            gaps: GapTracker::new(self.period_ns, 5.0),
+            clock: CounterClock::new(ctx.stream(CLOCK), "frame_count"),
             last: None,
             group: None,
-            report: DeviceReport::default(),
+            samples: 0,
             live: self.live.take(),
         };
-        let raw = self.raw.then(|| s.ctx.stream(RAW));
-        let mut buf = vec![0u8; 8192];
-        let mut offset = 0u64;
-        let mut backoff = BACKOFF_MIN;
-        let mut last_bytes = Instant::now();
-        let mut streaming = false;
-        while !s.ctx.stopped() {
-            let Some(driver) = self.driver.as_mut() else {
-                std::thread::sleep(backoff);
-                backoff = (backoff * 2).min(BACKOFF_MAX);
-                match connect(&self.port, self.baud) {
-                    Ok((driver, _, map)) => {
-                        tracing::warn!(device = %s.ctx.name, "reconnected ({} active stations)", map.active_stations().len());
-                        self.driver = Some(driver);
-                        streaming = false;
-                        s.last = None;
-                        backoff = BACKOFF_MIN;
-                        last_bytes = Instant::now();
-                    }
-                    Err(e) => tracing::debug!(device = %s.ctx.name, "reconnect failed: {e}"),
-                }
-                continue;
-            };
-            if !streaming {
-                if let Err(e) = driver.start_continuous() {
-                    s.disconnected(&mut self.driver, format!("start continuous output: {e}"));
-                    continue;
-                }
-                streaming = true;
+        // Not the last stream when live recognition adds `grasp_posterior`.
+        let raw = self.raw.then(|| ctx.stream(RAW));
+        let gaps = Gaps::new(self.period_ns, tf);
+        let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut s);
+        done.device_report(s.samples, &s.clock)
+    }
+}
+
+impl Handler<CodecEvent> for Streamer {
+    fn handle(&mut self, at: &mut Arrival<'_>, ev: CodecEvent) -> Result<Outcome, WriterGone> {
+        let r = match ev {
+            CodecEvent::Record(r) => r,
+            CodecEvent::Error(e) => return Ok(Outcome::DecodeError(e.to_string())),
+            other => {
+                tracing::debug!(device = %at.ctx.name, "ignored while streaming: {other:?}");
+                return Ok(Outcome::Done);
             }
-            let n = match driver.read_available(&mut buf) {
-                Ok(n) => n,
-                Err(e) => {
-                    s.disconnected(&mut self.driver, format!("serial read: {e}"));
-                    continue;
-                }
-            };
-            let host_ns = s.ctx.clock.now_ns();
-            if n == 0 {
-                if s.gaps.on_idle(host_ns) {
-                    tracing::warn!(device = %s.ctx.name, "no data: stalled");
-                }
-                if last_bytes.elapsed() > RECONNECT_AFTER {
-                    s.disconnected(
-                        &mut self.driver,
-                        format!("silent for {} ms", RECONNECT_AFTER.as_millis()),
-                    );
-                }
-                continue;
+        };
+        let Some(frame_count) = r.frame_count else {
+            return Ok(Outcome::DecodeError("record without a frame count".into()));
+        };
+        let same = self.group.as_ref().is_some_and(|g| g.frame_count == frame_count);
+        if !same {
+            if let Some(g) = self.group.take() {
+                self.emit(at.ctx, at.gaps, g)?;
             }
-            last_bytes = Instant::now();
-            let data = &buf[..n];
-            if let Some(raw) = raw {
-                if s.ctx.send_raw(raw, host_ns, offset, data).is_err() {
-                    break;
-                }
-            }
-            offset += n as u64;
-            let decoder = driver.decoder_mut();
-            decoder.push(data);
-            let mut events = Vec::new();
-            while let Some(ev) = decoder.next_event() {
-                events.push(ev);
-            }
-            if s.handle(events, host_ns).is_err() {
-                break;
+            self.group = Some(Group { frame_count, host_ns: at.host_ns, records: Vec::new() });
+        }
+        let complete = self.group.as_mut().is_some_and(|g| {
+            g.records.push(r);
+            g.records.len() >= self.meta.active.len()
+        });
+        if complete {
+            if let Some(g) = self.group.take() {
+                self.emit(at.ctx, at.gaps, g)?;
             }
         }
-        if let Some(g) = s.group.take() {
-            // The writer may already be gone; the last sample is then lost with it.
-            let _ = s.emit(g);
+        Ok(Outcome::Done)
+    }
+
+    /// A group cut by the failure is dropped.
+    fn disconnected(&mut self) {
+        self.group = None;
+    }
+
+    /// The reopened tracker counts frames anew: no skip across the reconnection.
+    fn reconnected(&mut self) {
+        self.last = None;
+    }
+
+    fn end(&mut self, ctx: &mut DeviceContext, gaps: &mut Gaps) -> Result<(), WriterGone> {
+        match self.group.take() {
+            Some(g) => self.emit(ctx, gaps, g),
+            None => Ok(()),
         }
-        if let Some(driver) = self.driver.as_mut() {
-            if let Err(e) = driver.stop() {
-                tracing::warn!(device = %s.ctx.name, "stopping the stream: {e}");
-            }
-        }
-        let now = s.ctx.clock.now_ns();
-        if let Some(gap) = s.gaps.finish(now) {
-            let _ = s.ctx.send_gap(s.ctx.stream(TF), &gap);
-            s.report.gaps.push(gap);
-        }
-        s.report.final_clock = s.fit.map().map(|m| ("frame_count".to_string(), m));
-        s.report
     }
 }
 
 impl Streamer {
-    fn disconnected(&mut self, driver: &mut Option<LibertyDriver<TTYPort>>, why: String) {
-        tracing::error!(device = %self.ctx.name, "{why}; reconnecting");
-        let now = self.ctx.clock.now_ns();
-        self.gaps.on_disconnect(now, why);
-        *driver = None;
-        self.group = None;
-    }
-
-    fn handle(&mut self, events: Vec<CodecEvent>, host_ns: u64) -> Result<(), WriterGone> {
-        for ev in events {
-            match ev {
-                CodecEvent::Record(r) => {
-                    let Some(frame_count) = r.frame_count else {
-                        self.count_decode_error("record without a frame count");
-                        continue;
-                    };
-                    let same = self.group.as_ref().is_some_and(|g| g.frame_count == frame_count);
-                    if !same {
-                        if let Some(g) = self.group.take() {
-                            self.emit(g)?;
-                        }
-                        self.group = Some(Group { frame_count, host_ns, records: Vec::new() });
-                    }
-                    let complete = self.group.as_mut().is_some_and(|g| {
-                        g.records.push(r);
-                        g.records.len() >= self.meta.active.len()
-                    });
-                    if complete {
-                        if let Some(g) = self.group.take() {
-                            self.emit(g)?;
-                        }
-                    }
-                }
-                CodecEvent::Error(e) => self.count_decode_error(&e.to_string()),
-                other => tracing::debug!(device = %self.ctx.name, "ignored while streaming: {other:?}"),
-            }
-        }
-        Ok(())
-    }
-
-    fn count_decode_error(&mut self, what: &str) {
-        self.report.decode_errors += 1;
-        self.ctx.count_decode_errors(self.ctx.stream(TF), 1);
-        tracing::debug!(device = %self.ctx.name, "decode error: {what}");
-    }
-
-    fn emit(&mut self, g: Group) -> Result<(), WriterGone> {
+    fn emit(&mut self, ctx: &mut DeviceContext, gaps: &mut Gaps, g: Group) -> Result<(), WriterGone> {
         let device_ns = (f64::from(g.frame_count) * self.period_ns).round() as i64;
-        if self.fit.add(device_ns, g.host_ns) {
-            if let Some(map) = self.fit.map() {
-                let clock = self.ctx.stream(CLOCK);
-                self.ctx.send_clock(clock, "frame_count", &map, g.host_ns)?;
-            }
-        }
-        let stamp = self.fit.stamp(device_ns).unwrap_or(g.host_ns);
-        let tf = self.ctx.stream(TF);
-        if let Some(gap) = self.gaps.on_data(g.host_ns) {
-            self.ctx.send_gap(tf, &gap)?;
-            self.report.gaps.push(gap);
-        } else if let Some((last_count, last_stamp)) = self.last {
-            let missing = u64::from(g.frame_count.wrapping_sub(last_count)).saturating_sub(1);
-            if missing > 0 && g.frame_count > last_count {
-                let gap = self.gaps.skipped(last_stamp, stamp, missing);
-                self.ctx.send_gap(tf, &gap)?;
-                self.report.gaps.push(gap);
+        let stamp = self.clock.stamp(ctx, device_ns, g.host_ns)?;
+        if !gaps.on_data(ctx, g.host_ns)? {
+            if let Some((last_count, last_stamp)) = self.last {
+                let missing = u64::from(g.frame_count.wrapping_sub(last_count)).saturating_sub(1);
+                if missing > 0 && g.frame_count > last_count {
+                    gaps.skipped(ctx, last_stamp, stamp, missing)?;
+                }
             }
         }
         self.last = Some((g.frame_count, stamp));
         let transforms: Vec<TransformStamped> =
             g.records.iter().map(|r| station_transform(r, &self.meta.roles, stamp)).collect();
-        self.report.samples += 1;
+        self.samples += 1;
         if let Some(live) = self.live.as_mut() {
             for m in live.push(&transforms, stamp) {
-                let stream = self.ctx.stream(live.stream);
-                self.ctx.send(stream, g.host_ns, stamp, Payload::GraspPosterior(m))?;
+                let stream = ctx.stream(live.stream);
+                ctx.send(stream, g.host_ns, stamp, Payload::GraspPosterior(m))?;
             }
         }
-        self.ctx.send(tf, g.host_ns, stamp, Payload::Tf(TfMessage { transforms }))
+        ctx.send(self.tf, g.host_ns, stamp, Payload::Tf(TfMessage { transforms }))
     }
 }
 

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use firmware_host::codec::Codec as StreamCodec;
 use firmware_host::liberty::codec::{parse_item_list, Decoder as LibertyDecoder, Event, DRIVER_ITEMS};
 
 use super::Output;
@@ -84,10 +85,10 @@ trait Codec {
 
 impl Codec for LibertyDecoder {
     fn push(&mut self, bytes: &[u8]) {
-        LibertyDecoder::push(self, bytes);
+        StreamCodec::push(self, bytes);
     }
     fn finish(&mut self) {
-        LibertyDecoder::finish(self);
+        StreamCodec::finish(self);
     }
     fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
         Ok(match self.next_event() {
@@ -104,10 +105,10 @@ impl Codec for LibertyDecoder {
 
 impl Codec for firmware_host::glove5dt::codec::Decoder {
     fn push(&mut self, bytes: &[u8]) {
-        firmware_host::glove5dt::codec::Decoder::push(self, bytes);
+        StreamCodec::push(self, bytes);
     }
     fn finish(&mut self) {
-        firmware_host::glove5dt::codec::Decoder::finish(self);
+        StreamCodec::finish(self);
     }
     fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
         use firmware_host::glove5dt::codec::Event as G;
@@ -122,10 +123,10 @@ impl Codec for firmware_host::glove5dt::codec::Decoder {
 
 impl Codec for firmware_host::forceboard::codec::Decoder {
     fn push(&mut self, bytes: &[u8]) {
-        firmware_host::forceboard::codec::Decoder::push(self, bytes);
+        StreamCodec::push(self, bytes);
     }
     fn finish(&mut self) {
-        firmware_host::forceboard::codec::Decoder::finish(self);
+        StreamCodec::finish(self);
     }
     fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
         use firmware_host::forceboard::codec::Event as F;

@@ -51,3 +51,4 @@ pub(crate) mod serial;
 pub use fault::{Endpoint, FaultError, FaultHandle, FaultStats, PLUG_TIMEOUT};
 pub(crate) use fault::{FaultShared, PlugOp, StoppedOnDrop};
 pub use link::StableLink;
+pub use serial::SerialEmulator;

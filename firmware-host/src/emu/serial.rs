@@ -87,9 +87,9 @@ fn open_pair() -> io::Result<(Port, TTYPort, PathBuf)> {
     Ok((Port { master, probe }, slave, path))
 }
 
-/// A running serial emulator; stops its thread on [`SerialEmulator::shutdown`] or drop.
+/// A running serial emulator (its pty, stable link and thread); stops the thread when dropped.
 #[derive(Debug)]
-pub(crate) struct SerialEmulator {
+pub struct SerialEmulator {
     path: PathBuf,
     link: Arc<StableLink>,
     /// The slave opened with the pair, kept open (closing every slave fd would make reads
@@ -129,13 +129,15 @@ impl SerialEmulator {
         Ok(SerialEmulator { path, link, slave, faults, stop, written, thread: Some(thread) })
     }
 
-    /// The first slave path.
-    pub(crate) fn port_path(&self) -> &Path {
+    /// Path of the slave tty for the host to open, e.g. `/dev/pts/7`: the pty the
+    /// emulator started on; after a [`replug`](FaultHandle::replug) see
+    /// [`SerialEmulator::current_port_path`] or open [`SerialEmulator::link_path`].
+    pub fn port_path(&self) -> &Path {
         &self.path
     }
 
     /// The current slave path (changes on replug).
-    pub(crate) fn current_port_path(&self) -> PathBuf {
+    pub fn current_port_path(&self) -> PathBuf {
         match FaultHandle::new(self.faults.clone()).endpoint() {
             Endpoint::Pty(p) => p,
             Endpoint::Udp(_) => self.path.clone(),
@@ -143,17 +145,17 @@ impl SerialEmulator {
     }
 
     /// The stable symlink.
-    pub(crate) fn link_path(&self) -> &Path {
+    pub fn link_path(&self) -> &Path {
         self.link.path()
     }
 
     /// A fault-control handle.
-    pub(crate) fn faults(&self) -> FaultHandle {
+    pub fn faults(&self) -> FaultHandle {
         FaultHandle::new(self.faults.clone())
     }
 
     /// Bytes written to the pty so far.
-    pub(crate) fn bytes_written(&self) -> u64 {
+    pub fn bytes_written(&self) -> u64 {
         self.written.load(Ordering::Relaxed)
     }
 
@@ -177,6 +179,27 @@ impl SerialEmulator {
             let _ = thread.join();
         }
     }
+}
+
+/// Lets a serial emulator struct with an `inner: SerialEmulator` field be used as its
+/// [`SerialEmulator`] (paths, faults, bytes written) and stopped.
+#[macro_export]
+macro_rules! serial_emulator {
+    ($emulator:ident) => {
+        impl std::ops::Deref for $emulator {
+            type Target = $crate::emu::SerialEmulator;
+            fn deref(&self) -> &Self::Target {
+                &self.inner
+            }
+        }
+
+        impl $emulator {
+            /// Stops the thread and closes the pty.
+            pub fn stop(mut self) {
+                self.inner.shutdown();
+            }
+        }
+    };
 }
 
 impl Drop for SerialEmulator {

@@ -3,12 +3,13 @@
 //! See the [module doc](super) for the format. Every line (terminated by `\n`) gives
 //! exactly one event: a [`Reading`] or a [`DecodeError`] saying why the line was
 //! rejected and how many bytes it had. A line longer than [`MAX_LINE_LEN`] is
-//! discarded as it arrives (after [`Decoder::next_event`] the buffer holds at most one line's worth) and
+//! discarded as it arrives (after [`Codec::next_event`](crate::codec::Codec::next_event) the buffer holds at most one line's worth) and
 //! reported once its `\n` arrives. Decisions depend only on where the `\n` bytes are,
 //! so the event sequence does not depend on how the input was split into
-//! [`Decoder::push`] calls.
+//! [`Codec::push`](crate::codec::Codec::push) calls.
 
 use super::{MAX_CHANNELS, MAX_COUNT};
+use crate::codec::{ByteQueue, Codec};
 use serde::Serialize;
 use std::collections::VecDeque;
 
@@ -215,22 +216,22 @@ pub fn parse_line(line: &[u8], channels: Option<u8>, skipped: usize) -> Result<R
     Ok(Reading { counts })
 }
 
-/// Sans-IO line decoder.
+/// Sans-IO line decoder (a [`Codec`]).
 ///
-/// Push bytes as they arrive, then call [`Decoder::next_event`] until it returns
-/// `None`; call [`Decoder::finish`] at the end of the stream.
-#[derive(Clone, Debug, Default)]
+/// Push bytes as they arrive, then call [`Codec::next_event`] until it returns
+/// `None`; call [`Codec::finish`] at the end of the stream.
+#[derive(Clone, Debug)]
 pub struct Decoder {
-    buf: Vec<u8>,
-    pos: usize,
-    scanned: usize,
+    queue: ByteQueue,
+    /// Bytes of an overlong line already dropped, while discarding it.
     discarding: Option<usize>,
-    fin: bool,
     channels: Option<u8>,
-    pending: VecDeque<Event>,
-    readings: u64,
-    errors: u64,
-    skipped: u64,
+}
+
+impl Default for Decoder {
+    fn default() -> Self {
+        Decoder { queue: ByteQueue::new(MAX_BUFFER), discarding: None, channels: None }
+    }
 }
 
 impl Decoder {
@@ -254,158 +255,87 @@ impl Decoder {
         self.channels = channels;
     }
 
-    /// Feeds received bytes; after [`Decoder::finish`], pushing starts a new stream.
-    ///
-    /// The unconsumed buffer is bounded by [`MAX_BUFFER`]: if the caller keeps pushing
-    /// without taking events, the oldest bytes are dropped and reported as `Overflow`
-    /// (decoding resumes after the next `\n`).
-    pub fn push(&mut self, bytes: &[u8]) {
-        self.fin = false;
-        if self.pos > 0 && (self.pos == self.buf.len() || self.pos >= 4096) {
-            self.buf.drain(..self.pos);
-            self.scanned = self.scanned.saturating_sub(self.pos);
-            self.pos = 0;
-        }
-        self.buf.extend_from_slice(bytes);
-        let excess = (self.buf.len() - self.pos).saturating_sub(MAX_BUFFER);
-        if excess > 0 {
-            self.pos += excess;
-            self.scanned = self.pos;
-            self.discarding = Some(0);
-            self.skipped += excess as u64;
-            if let Some(Event::Error(DecodeError::Overflow { dropped })) = self.pending.back_mut() {
-                *dropped += excess;
-            } else {
-                self.errors += 1;
-                self.pending.push_back(Event::Error(DecodeError::Overflow { dropped: excess }));
-            }
-        }
-    }
-
-    /// Marks the end of the stream: an unterminated tail is reported.
-    pub fn finish(&mut self) {
-        self.fin = true;
-    }
-
-    /// Drops buffered bytes and pending events without reporting them.
-    pub fn clear(&mut self) {
-        self.buf.clear();
-        self.pos = 0;
-        self.scanned = 0;
-        self.discarding = None;
-        self.pending.clear();
-    }
-
-    /// Bytes buffered and not yet decoded.
-    pub fn buffered(&self) -> usize {
-        self.buf.len() - self.pos
-    }
-
-    /// Lines decoded successfully.
-    pub fn frames(&self) -> u64 {
-        self.readings
-    }
-
-    /// Error events produced.
-    pub fn errors(&self) -> u64 {
-        self.errors
-    }
-
-    /// Bytes not part of any accepted line.
-    pub fn bytes_skipped(&self) -> u64 {
-        self.skipped
-    }
-
-    /// Resets `frames`, `errors` and `bytes_skipped` to zero.
-    pub fn reset_counters(&mut self) {
-        self.readings = 0;
-        self.errors = 0;
-        self.skipped = 0;
-    }
-
     fn error(&mut self, e: DecodeError, skipped: usize) -> Event {
-        self.errors += 1;
-        self.skipped += skipped as u64;
+        self.queue.reject(skipped);
         Event::Error(e)
     }
+}
 
-    /// Next decoded event, or `None` when more bytes are needed.
-    pub fn next_event(&mut self) -> Option<Event> {
-        if let Some(ev) = self.pending.pop_front() {
-            return Some(ev);
+impl Codec for Decoder {
+    type Event = Event;
+
+    crate::codec::queue_in_field!(queue);
+
+    /// Dropped bytes leave the front inside a line: decoding resumes after the next `\n`.
+    fn on_overflow(&mut self) {
+        self.discarding = Some(0);
+    }
+
+    fn on_clear(&mut self) {
+        self.discarding = None;
+    }
+
+    fn next_event(&mut self) -> Option<Event> {
+        if let Some(dropped) = self.queue.take_overflow() {
+            return Some(Event::Error(DecodeError::Overflow { dropped }));
         }
         loop {
-            let data = &self.buf[self.pos..];
-            let from = self.scanned.saturating_sub(self.pos).min(data.len());
+            let data = self.queue.data();
+            let len = data.len();
+            let from = self.queue.scan_hint().min(len);
             let newline = data[from..].iter().position(|&b| b == b'\n').map(|i| from + i);
+            let fin = self.queue.fin();
             if let Some(done) = self.discarding {
                 match newline {
                     Some(i) => {
                         let skipped = done + i + 1;
-                        self.consume(i + 1);
                         self.discarding = None;
-                        return Some(self.error(DecodeError::LineTooLong { skipped }, skipped));
+                        self.queue.consume(i + 1);
+                        self.queue.count_error(skipped);
+                        return Some(Event::Error(DecodeError::LineTooLong { skipped }));
                     }
-                    None if self.fin && done + data.len() > 0 => {
-                        let skipped = done + data.len();
-                        self.consume(data.len());
+                    None if fin && done + len > 0 => {
+                        let skipped = done + len;
                         self.discarding = None;
-                        return Some(self.error(DecodeError::LineTooLong { skipped }, skipped));
+                        self.queue.consume(len);
+                        self.queue.count_error(skipped);
+                        return Some(Event::Error(DecodeError::LineTooLong { skipped }));
                     }
                     None => {
-                        let n = data.len();
-                        self.discarding = Some(done + n);
-                        self.consume(n);
+                        self.discarding = Some(done + len);
+                        self.queue.consume(len);
                         return None;
                     }
                 }
             }
             match newline {
                 Some(i) if i < MAX_LINE_LEN => {
-                    let result = parse_line(&data[..i], self.channels, i + 1);
-                    self.consume(i + 1);
-                    return Some(match result {
+                    return Some(match parse_line(&data[..i], self.channels, i + 1) {
                         Ok(r) => {
-                            self.readings += 1;
+                            self.queue.accept(i + 1);
                             Event::Reading(r)
                         }
                         Err(e) => self.error(e, i + 1),
                     });
                 }
                 Some(_) => self.discarding = Some(0),
-                None if data.len() >= MAX_LINE_LEN => self.discarding = Some(0),
-                None if self.fin && !data.is_empty() => {
-                    let skipped = data.len();
-                    self.consume(skipped);
-                    return Some(self.error(DecodeError::Truncated { skipped }, skipped));
+                None if len >= MAX_LINE_LEN => self.discarding = Some(0),
+                None if fin && len > 0 => {
+                    return Some(self.error(DecodeError::Truncated { skipped: len }, len))
                 }
                 None => {
-                    self.scanned = self.buf.len();
+                    self.queue.set_scan_hint(len);
                     return None;
                 }
             }
         }
-    }
-
-    fn consume(&mut self, n: usize) {
-        self.pos += n;
-        self.scanned = self.pos;
     }
 }
 
 /// Decodes a complete byte string of any length: pushed in pieces well below [`MAX_BUFFER`]
 /// with the events drained after each, then finished.
 pub fn decode_all(bytes: &[u8], channels: Option<u8>) -> Vec<Event> {
-    let mut dec = Decoder::new();
-    dec.set_channels(channels);
-    let mut out = Vec::new();
-    for piece in bytes.chunks(MAX_BUFFER / 16) {
-        dec.push(piece);
-        out.extend(std::iter::from_fn(|| dec.next_event()));
-    }
-    dec.finish();
-    out.extend(std::iter::from_fn(|| dec.next_event()));
-    out
+    crate::codec::decode_all(Decoder { channels, ..Decoder::default() }, MAX_BUFFER, bytes)
 }
 
 #[cfg(test)]

@@ -23,13 +23,11 @@ use super::codec::{encode_reading, CommandParser, HostCommand};
 use super::{MAX_CHANNELS, MAX_COUNT};
 use crate::emu::grip::GripTracker;
 use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator, Ticker};
-use crate::emu::FaultHandle;
 use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::io;
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
@@ -103,6 +101,8 @@ struct SharedStats {
     bad_commands: AtomicU64,
 }
 
+crate::serial_emulator!(ForceEmulator);
+
 /// A running force-board emulator; stops its thread on [`ForceEmulator::stop`] or drop.
 #[derive(Debug)]
 pub struct ForceEmulator {
@@ -121,26 +121,6 @@ impl ForceEmulator {
         Ok(ForceEmulator { inner, stats, calibration })
     }
 
-    /// The pty slave the emulator started on, e.g. `/dev/pts/7`.
-    pub fn port_path(&self) -> &Path {
-        self.inner.port_path()
-    }
-
-    /// The current pty slave (changes on every replug).
-    pub fn current_port_path(&self) -> PathBuf {
-        self.inner.current_port_path()
-    }
-
-    /// Stable symlink to the current slave (absent while unplugged).
-    pub fn link_path(&self) -> &Path {
-        self.inner.link_path()
-    }
-
-    /// Fault-injection handle.
-    pub fn faults(&self) -> FaultHandle {
-        self.inner.faults()
-    }
-
     /// The channels' true calibration.
     pub fn calibration(&self) -> [ChannelCalibration; 8] {
         self.calibration
@@ -156,11 +136,6 @@ impl ForceEmulator {
             bad_commands: load(&self.stats.bad_commands),
             bytes_written: self.inner.bytes_written(),
         }
-    }
-
-    /// Stops the thread and closes the pty.
-    pub fn stop(mut self) {
-        self.inner.shutdown();
     }
 }
 

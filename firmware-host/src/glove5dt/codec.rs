@@ -37,15 +37,15 @@
 //! samples of a level hand (roll = `0x80` in every sample) in live streams.
 //!
 //! Decisions are only taken once the bytes they depend on are present (or
-//! [`Decoder::finish`] was called), so the event sequence does not depend on how the
-//! input was split into [`Decoder::push`] calls, except when a garbage run longer than
+//! [`Codec::finish`](crate::codec::Codec::finish) was called), so the event sequence does not depend on how the
+//! input was split into [`Codec::push`](crate::codec::Codec::push) calls, except when a garbage run longer than
 //! [`MAX_SKIP`] is reported in pieces. Because a data byte `0x80` near the end of the
 //! buffer can only be judged once the next bytes arrive, a reader should call
-//! [`Decoder::finish`] whenever the line has been idle for longer than a packet time
+//! [`Codec::finish`](crate::codec::Codec::finish) whenever the line has been idle for longer than a packet time
 //! (the driver does, after each read timeout); a later push continues the stream.
 
+use crate::codec::{resync_step, ByteQueue, Codec, Step};
 use serde::Serialize;
-use std::collections::VecDeque;
 
 /// First byte of a sample packet.
 pub const SAMPLE_HEADER: u8 = 0x80;
@@ -235,20 +235,8 @@ impl Reason {
     }
 }
 
-/// Three-valued answer: yes, no (with why), or "cannot tell until more bytes arrive".
-enum Check<T> {
-    Yes(T),
-    No(Reason),
-    More,
-}
-
-/// What to do at the front of the buffer.
-enum Decision {
-    Accept(usize, Event),
-    /// Reject with the number of bytes to skip, or `None` to scan for the next start.
-    Reject(Reason, Option<usize>),
-    More,
-}
+type Check<T> = crate::codec::Check<T, Reason>;
+type Decision = crate::codec::Decision<Event, Reason>;
 
 /// Read-only view of the unconsumed bytes plus the decoding context.
 struct View<'a> {
@@ -426,21 +414,20 @@ impl View<'_> {
     }
 }
 
-/// Sans-IO decoder for the glove's byte stream.
+/// Sans-IO decoder for the glove's byte stream (a [`Codec`]).
 ///
-/// Push bytes as they arrive, then call [`Decoder::next_event`] until it returns
-/// `None`; call [`Decoder::finish`] at the end of the stream or when the line is idle.
-#[derive(Debug, Clone, Default)]
+/// Push bytes as they arrive, then call [`Codec::next_event`] until it returns
+/// `None`; call [`Codec::finish`] at the end of the stream or when the line is idle.
+#[derive(Debug, Clone)]
 pub struct Decoder {
-    buf: Vec<u8>,
-    pos: usize,
-    scan_hint: usize,
-    fin: bool,
+    queue: ByteQueue,
     acks: u32,
-    pending: VecDeque<Event>,
-    samples: u64,
-    errors: u64,
-    skipped: u64,
+}
+
+impl Default for Decoder {
+    fn default() -> Self {
+        Decoder { queue: ByteQueue::new(MAX_BUFFER), acks: 0 }
+    }
 }
 
 impl Decoder {
@@ -452,154 +439,54 @@ impl Decoder {
     /// Announces that an `A` was sent: the next `U` not inside a packet is its reply.
     pub fn expect_ack(&mut self) {
         self.acks = self.acks.saturating_add(1);
-        self.scan_hint = 0;
+        self.queue.set_scan_hint(0);
     }
 
     /// Acknowledgements still expected.
     pub fn acks_expected(&self) -> u32 {
         self.acks
     }
+}
 
-    /// Feeds received bytes; after [`Decoder::finish`], pushing continues the stream.
-    ///
-    /// The unconsumed buffer is bounded by [`MAX_BUFFER`]: if the caller keeps pushing
-    /// without taking events, the oldest bytes are dropped and reported as `Overflow`.
-    pub fn push(&mut self, bytes: &[u8]) {
-        if bytes.is_empty() {
-            return;
-        }
-        self.fin = false;
-        self.compact();
-        self.buf.extend_from_slice(bytes);
-        let excess = (self.buf.len() - self.pos).saturating_sub(MAX_BUFFER);
-        if excess > 0 {
-            self.pos += excess;
-            self.scan_hint = 0;
-            self.skipped += excess as u64;
-            self.errors += 1;
-            if let Some(Event::Error(DecodeError::Overflow { dropped })) = self.pending.back_mut() {
-                *dropped += excess;
-                self.errors -= 1;
-            } else {
-                self.pending.push_back(Event::Error(DecodeError::Overflow { dropped: excess }));
-            }
-        }
-    }
+impl Codec for Decoder {
+    type Event = Event;
 
-    fn compact(&mut self) {
-        if self.pos > 0 && (self.pos == self.buf.len() || self.pos >= 4096) {
-            self.buf.drain(..self.pos);
-            self.pos = 0;
-        }
-    }
+    /// A data byte `0x80` near the end of the buffer is judged only once the next bytes
+    /// arrive or the line is idle.
+    const FINISH_WHEN_IDLE: bool = true;
 
-    /// Marks the end of the stream (or an idle line): remaining bytes are decoded or
-    /// reported as errors.
-    pub fn finish(&mut self) {
-        self.fin = true;
-        self.scan_hint = 0;
-    }
+    crate::codec::queue_in_field!(queue);
 
-    /// Drops all buffered bytes and pending events without reporting them, and forgets
-    /// expected acknowledgements (e.g. after a device reset).
-    pub fn clear(&mut self) {
-        self.buf.clear();
-        self.pos = 0;
-        self.scan_hint = 0;
+    /// Forgets expected acknowledgements too (e.g. after a device reset).
+    fn on_clear(&mut self) {
         self.acks = 0;
-        self.pending.clear();
     }
 
-    /// Bytes buffered and not yet decoded.
-    pub fn buffered(&self) -> usize {
-        self.buf.len() - self.pos
-    }
-
-    /// Events decoded successfully (samples, info blocks, acknowledgements).
-    pub fn frames(&self) -> u64 {
-        self.samples
-    }
-
-    /// Error events produced.
-    pub fn errors(&self) -> u64 {
-        self.errors
-    }
-
-    /// Bytes not part of any accepted event.
-    pub fn bytes_skipped(&self) -> u64 {
-        self.skipped
-    }
-
-    /// Resets `frames`, `errors` and `bytes_skipped` to zero.
-    pub fn reset_counters(&mut self) {
-        self.samples = 0;
-        self.errors = 0;
-        self.skipped = 0;
-    }
-
-    fn view(&self) -> View<'_> {
-        View { data: &self.buf[self.pos..], fin: self.fin, acks: self.acks }
-    }
-
-    /// Next decoded event, or `None` when more bytes are needed.
-    pub fn next_event(&mut self) -> Option<Event> {
-        if let Some(ev) = self.pending.pop_front() {
-            return Some(ev);
+    /// Events decoded successfully are samples, info blocks and acknowledgements.
+    fn next_event(&mut self) -> Option<Event> {
+        if let Some(dropped) = self.queue.take_overflow() {
+            return Some(Event::Error(DecodeError::Overflow { dropped }));
         }
-        if self.buffered() == 0 {
-            return None;
-        }
-        match self.view().decide() {
-            Decision::More => None,
-            Decision::Accept(len, event) => {
-                self.pos += len;
-                self.scan_hint = 0;
-                self.samples += 1;
+        let view = View { data: self.queue.data(), fin: self.queue.fin(), acks: self.acks };
+        let front = (view.data.len(), view.fin);
+        match resync_step(front, self.queue.scan_hint(), MAX_SKIP, || view.decide(), |i| view.plausible_at(i))
+        {
+            Step::More { scan_hint } => {
+                self.queue.set_scan_hint(scan_hint);
+                None
+            }
+            Step::Accept(len, event) => {
+                self.queue.accept(len);
                 if event == Event::Ack {
                     self.acks = self.acks.saturating_sub(1);
                 }
                 Some(event)
             }
-            Decision::Reject(reason, Some(skip)) => Some(self.reject(reason, skip)),
-            Decision::Reject(reason, None) => {
-                let skip = self.scan_for_start()?;
-                Some(self.reject(reason, skip))
+            Step::Reject(reason, skip) => {
+                self.queue.reject(skip);
+                Some(Event::Error(reason.into_error(skip)))
             }
         }
-    }
-
-    fn reject(&mut self, reason: Reason, skip: usize) -> Event {
-        self.pos += skip;
-        self.scan_hint = 0;
-        self.errors += 1;
-        self.skipped += skip as u64;
-        Event::Error(reason.into_error(skip))
-    }
-
-    /// Offset of the next plausible start after a rejected front, or `None` to wait for bytes.
-    fn scan_for_start(&mut self) -> Option<usize> {
-        let (found, hint) = {
-            let view = self.view();
-            let limit = view.data.len().min(MAX_SKIP);
-            let mut r = self.scan_hint.max(1);
-            let mut found = None;
-            while r < limit {
-                match view.plausible_at(r) {
-                    Check::Yes(()) => {
-                        found = Some(r);
-                        break;
-                    }
-                    Check::More => break,
-                    Check::No(_) => r += 1,
-                }
-            }
-            if found.is_none() && r >= limit && (limit == MAX_SKIP || view.fin) {
-                found = Some(limit);
-            }
-            (found, r)
-        };
-        self.scan_hint = hint;
-        found
     }
 }
 
@@ -610,19 +497,13 @@ pub fn decode_all(bytes: &[u8], acks: u32) -> Vec<Event> {
     for _ in 0..acks {
         dec.expect_ack();
     }
-    let mut out = Vec::new();
-    for piece in bytes.chunks(MAX_BUFFER / 16) {
-        dec.push(piece);
-        out.extend(std::iter::from_fn(|| dec.next_event()));
-    }
-    dec.finish();
-    out.extend(std::iter::from_fn(|| dec.next_event()));
-    out
+    crate::codec::decode_all(dec, MAX_BUFFER, bytes)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::codec::Codec;
 
     #[test]
     fn decode_all_keeps_every_sample_of_a_multi_megabyte_dump() {

@@ -22,14 +22,12 @@ use super::calibration::GloveRange;
 use super::codec::{encode_info, encode_sample, GloveInfo, GloveSample, HostCommand, ACK};
 use crate::emu::grip::GripTracker;
 use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator, Ticker};
-use crate::emu::FaultHandle;
 use crate::motion::geom::quat_to_euler_deg;
 use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::io;
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
@@ -120,6 +118,8 @@ struct SharedStats {
     commands: AtomicU64,
 }
 
+crate::serial_emulator!(GloveEmulator);
+
 /// A running glove emulator; stops its thread on [`GloveEmulator::stop`] or drop.
 #[derive(Debug)]
 pub struct GloveEmulator {
@@ -138,26 +138,6 @@ impl GloveEmulator {
         Ok(GloveEmulator { inner, stats, range })
     }
 
-    /// The pty slave the emulator started on, e.g. `/dev/pts/7`.
-    pub fn port_path(&self) -> &Path {
-        self.inner.port_path()
-    }
-
-    /// The current pty slave (changes on every replug).
-    pub fn current_port_path(&self) -> PathBuf {
-        self.inner.current_port_path()
-    }
-
-    /// Stable symlink to the current slave (absent while unplugged).
-    pub fn link_path(&self) -> &Path {
-        self.inner.link_path()
-    }
-
-    /// Fault-injection handle.
-    pub fn faults(&self) -> FaultHandle {
-        self.inner.faults()
-    }
-
     /// The glove's true raw ranges (what a calibration should find, up to noise).
     pub fn raw_range(&self) -> GloveRange {
         self.range
@@ -172,11 +152,6 @@ impl GloveEmulator {
             commands: load(&self.stats.commands),
             bytes_written: self.inner.bytes_written(),
         }
-    }
-
-    /// Stops the thread and closes the pty.
-    pub fn stop(mut self) {
-        self.inner.shutdown();
     }
 }
 

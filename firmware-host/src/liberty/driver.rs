@@ -1,40 +1,23 @@
-//! Host-side Liberty driver over any `Read + Write` byte stream (serial port, pty, test double).
+//! Host-side Liberty driver over a [`Link`]: the Liberty's commands and replies.
 //!
-//! Command replies are awaited with a timeout. While waiting, records and decode
-//! errors are discarded: a device that was left streaming keeps sending frames,
-//! and the first bytes read after opening are usually a partial frame.
+//! Command replies are awaited with the link's timeout; records and decode errors that
+//! arrive meanwhile are discarded.
 
 pub use super::codec::StationMap;
 use super::codec::{
     DecodeMode, Decoder, Event, HostCommand, Item, OutputFormat, StationRecord, Units, DRIVER_ITEMS,
 };
-use std::io::{self, Read, Write};
-use std::time::{Duration, Instant};
-
-/// Default time to wait for a reply.
-pub const DEFAULT_REPLY_TIMEOUT: Duration = Duration::from_secs(2);
-/// Read timeout the driver sets on serial ports it opens.
-pub const PORT_READ_TIMEOUT: Duration = Duration::from_millis(20);
-/// Input silence after which [`LibertyDriver::stop`] considers the stream drained.
-pub const DRAIN_QUIET: Duration = Duration::from_millis(100);
+use crate::codec::Codec;
+use crate::link::Link;
+pub use crate::link::{LinkError, DEFAULT_REPLY_TIMEOUT, DRAIN_QUIET, PORT_READ_TIMEOUT};
+use std::io::{Read, Write};
 
 /// Errors from the driver.
 #[derive(Debug, thiserror::Error)]
 pub enum DriverError {
-    /// Opening or configuring the serial port failed.
-    #[error("serial port: {0}")]
-    Serial(#[from] serialport::Error),
-    /// Reading or writing failed.
-    #[error("i/o error: {0}")]
-    Io(#[from] io::Error),
-    /// No reply arrived in time.
-    #[error("timed out after {timeout:?} waiting for {waiting_for}")]
-    Timeout {
-        /// What was awaited.
-        waiting_for: &'static str,
-        /// How long the driver waited.
-        timeout: Duration,
-    },
+    /// The port failed or a reply did not come.
+    #[error(transparent)]
+    Link(#[from] LinkError),
     /// A reply arrived but does not make sense.
     #[error("unexpected reply while waiting for {waiting_for}: {detail}")]
     UnexpectedReply {
@@ -48,60 +31,30 @@ pub enum DriverError {
 /// Result alias for driver calls.
 pub type Result<T, E = DriverError> = std::result::Result<T, E>;
 
-/// Liberty driver over a byte stream.
+/// Liberty driver over a byte stream; dereferences to its [`Link`].
 #[derive(Debug)]
-pub struct LibertyDriver<P: Read + Write> {
-    port: P,
-    decoder: Decoder,
-    reply_timeout: Duration,
+pub struct LibertyDriver<P> {
+    link: Link<P, Decoder>,
     station_map: Option<StationMap>,
 }
+
+crate::link_driver!(LibertyDriver, Decoder);
 
 impl LibertyDriver<serialport::TTYPort> {
     /// Opens a serial device (or pty slave) with the driver's default output list.
     pub fn open(path: &str, baud: u32) -> Result<LibertyDriver<serialport::TTYPort>> {
-        let port = serialport::new(path, baud).timeout(PORT_READ_TIMEOUT).open_native()?;
-        Ok(LibertyDriver::new(port, DRIVER_ITEMS.to_vec()))
+        let link = Link::open(path, baud, Decoder::with_mode(DRIVER_ITEMS.to_vec(), DecodeMode::Auto))?;
+        Ok(LibertyDriver { link, station_map: None })
     }
 }
 
 impl<P: Read + Write> LibertyDriver<P> {
     /// Wraps a byte stream; `items` is the output list the decoder expects.
-    ///
-    /// Reads on `port` should time out (returning `TimedOut`/`WouldBlock`, or `Ok(0)`)
-    /// rather than block forever, or reply timeouts cannot fire.
     pub fn new(port: P, items: Vec<Item>) -> Self {
         LibertyDriver {
-            port,
-            decoder: Decoder::with_mode(items, DecodeMode::Auto),
-            reply_timeout: DEFAULT_REPLY_TIMEOUT,
+            link: Link::new(port, Decoder::with_mode(items, DecodeMode::Auto)),
             station_map: None,
         }
-    }
-
-    /// Changes how long replies are awaited.
-    pub fn set_reply_timeout(&mut self, timeout: Duration) {
-        self.reply_timeout = timeout;
-    }
-
-    /// The decoder used for the stream.
-    pub fn decoder(&self) -> &Decoder {
-        &self.decoder
-    }
-
-    /// Mutable decoder, for the caller's streaming loop.
-    pub fn decoder_mut(&mut self) -> &mut Decoder {
-        &mut self.decoder
-    }
-
-    /// The underlying port.
-    pub fn port_mut(&mut self) -> &mut P {
-        &mut self.port
-    }
-
-    /// Gives back the port.
-    pub fn into_inner(self) -> P {
-        self.port
     }
 
     /// Station map from the last [`LibertyDriver::station_map`] call.
@@ -111,56 +64,13 @@ impl<P: Read + Write> LibertyDriver<P> {
 
     /// Sends one command.
     pub fn send(&mut self, cmd: &HostCommand) -> Result<()> {
-        self.port.write_all(&cmd.to_bytes())?;
-        self.port.flush()?;
-        Ok(())
-    }
-
-    /// Reads whatever bytes are available; 0 on a read timeout.
-    pub fn read_available(&mut self, buf: &mut [u8]) -> io::Result<usize> {
-        match self.port.read(buf) {
-            Ok(n) => Ok(n),
-            Err(e) if is_timeout(&e) => Ok(0),
-            Err(e) => Err(e),
-        }
-    }
-
-    /// Reads once into the decoder; returns the byte count.
-    fn pump(&mut self) -> Result<usize> {
-        let mut buf = [0u8; 4096];
-        let n = self.read_available(&mut buf)?;
-        if n == 0 {
-            // Ports that report "no data" as Ok(0) would otherwise spin.
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        self.decoder.push(&buf[..n]);
-        Ok(n)
-    }
-
-    /// Feeds input to the decoder until `pick` accepts an event or the reply timeout passes.
-    fn await_event<T>(
-        &mut self,
-        waiting_for: &'static str,
-        mut pick: impl FnMut(Event) -> Option<T>,
-    ) -> Result<T> {
-        let deadline = Instant::now() + self.reply_timeout;
-        loop {
-            while let Some(ev) = self.decoder.next_event() {
-                if let Some(found) = pick(ev) {
-                    return Ok(found);
-                }
-            }
-            if Instant::now() >= deadline {
-                return Err(DriverError::Timeout { waiting_for, timeout: self.reply_timeout });
-            }
-            self.pump()?;
-        }
+        Ok(self.link.send_bytes(&cmd.to_bytes())?)
     }
 
     /// Asks the device to identify itself (`^V`).
     pub fn who_am_i(&mut self) -> Result<String> {
         self.send(&HostCommand::WhoAmI)?;
-        let text = self.await_event("who-am-I reply", |ev| match ev {
+        let text = self.link.await_event("who-am-I reply", |ev| match ev {
             Event::WhoAmI(text) => Some(text),
             _ => None,
         })?;
@@ -176,7 +86,7 @@ impl<P: Read + Write> LibertyDriver<P> {
     /// Asks for the detected / active sensors (`^U0`).
     pub fn station_map(&mut self) -> Result<StationMap> {
         self.send(&HostCommand::StationMap)?;
-        let map = self.await_event("station map reply", |ev| match ev {
+        let map = self.link.await_event("station map reply", |ev| match ev {
             Event::StationMap { detected, active } => Some(StationMap { detected, active }),
             _ => None,
         })?;
@@ -197,9 +107,9 @@ impl<P: Read + Write> LibertyDriver<P> {
         self.send(&HostCommand::Format(OutputFormat::Binary))?;
         self.send(&HostCommand::Units(units))?;
         self.send(&HostCommand::OutputList { station: None, items: items.to_vec() })?;
-        self.decoder.set_items(items.to_vec());
+        self.link.decoder_mut().set_items(items.to_vec());
         self.station_map()?;
-        self.decoder.reset_counters();
+        self.link.decoder_mut().reset_counters();
         Ok(())
     }
 
@@ -213,14 +123,8 @@ impl<P: Read + Write> LibertyDriver<P> {
     /// Gives up draining after the reply timeout (a device that keeps talking).
     pub fn stop(&mut self) -> Result<()> {
         self.send(&HostCommand::Single)?;
-        let deadline = Instant::now() + self.reply_timeout;
-        let mut last_data = Instant::now();
-        while Instant::now() < deadline && last_data.elapsed() < DRAIN_QUIET {
-            if self.pump()? > 0 {
-                last_data = Instant::now();
-            }
-        }
-        self.decoder.clear();
+        self.link.drain(DRAIN_QUIET, |_| {})?;
+        self.link.decoder_mut().clear();
         Ok(())
     }
 
@@ -233,7 +137,7 @@ impl<P: Read + Write> LibertyDriver<P> {
         self.send(&HostCommand::Single)?;
         let mut got: Vec<StationRecord> = Vec::new();
         while got.len() < active.len() {
-            let rec = self.await_event("single record", |ev| match ev {
+            let rec = self.link.await_event("single record", |ev| match ev {
                 Event::Record(r) if active.contains(&r.station) => Some(r),
                 _ => None,
             })?;
@@ -248,8 +152,4 @@ impl<P: Read + Write> LibertyDriver<P> {
         got.sort_by_key(|r| r.station);
         Ok(got)
     }
-}
-
-fn is_timeout(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted)
 }

@@ -34,11 +34,9 @@ use super::codec::{
     DEFAULT_ITEMS, HEADER_LEN,
 };
 use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator};
-use crate::emu::FaultHandle;
 use crate::motion::geom::{quat_to_dcm, quat_to_euler_deg};
 use crate::motion::{MotionConfig, MotionModel, StationPose};
 use std::io;
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -145,6 +143,8 @@ fn bump(counter: &AtomicU64, n: u64) {
     counter.fetch_add(n, Ordering::Relaxed);
 }
 
+crate::serial_emulator!(LibertyEmulator);
+
 /// A running emulator; stops its thread on [`LibertyEmulator::stop`] or drop.
 #[derive(Debug)]
 pub struct LibertyEmulator {
@@ -161,41 +161,11 @@ impl LibertyEmulator {
         Ok(LibertyEmulator { inner, stats })
     }
 
-    /// Path of the slave tty for the host to open, e.g. `/dev/pts/7`.
-    ///
-    /// This is the pty the emulator started on; after a
-    /// [`replug`](crate::emu::FaultHandle::replug) see [`LibertyEmulator::current_port_path`]
-    /// or open [`LibertyEmulator::link_path`].
-    pub fn port_path(&self) -> &Path {
-        self.inner.port_path()
-    }
-
-    /// The current slave tty (changes on every replug).
-    pub fn current_port_path(&self) -> PathBuf {
-        self.inner.current_port_path()
-    }
-
-    /// Stable symlink to the current slave, `<tmp>/graspdb-emu-<pid>-<n>/liberty`
-    /// (absent while unplugged).
-    pub fn link_path(&self) -> &Path {
-        self.inner.link_path()
-    }
-
-    /// Fault-injection handle (clonable, usable from other threads).
-    pub fn faults(&self) -> FaultHandle {
-        self.inner.faults()
-    }
-
     /// Counters so far.
     pub fn stats(&self) -> EmulatorStats {
         let mut s = self.stats.snapshot();
         s.bytes_written = self.inner.bytes_written();
         s
-    }
-
-    /// Stops the thread and closes the pty.
-    pub fn stop(mut self) {
-        self.inner.shutdown();
     }
 }
 

@@ -6,8 +6,8 @@ use super::types::{
     CMD_STATION_MAP, CMD_WHO_AM_I,
 };
 use super::{MAX_BUFFER, MAX_LINE_LEN, MAX_SKIP, MAX_TEXT_LEN};
+use crate::codec::{resync_step, ByteQueue, Codec, Step};
 use serde::Serialize;
-use std::collections::VecDeque;
 
 /// Which output formats the decoder looks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Default)]
@@ -158,12 +158,8 @@ impl Reason {
     }
 }
 
-/// Three-valued answer: yes, no (with why), or "cannot tell until more bytes arrive".
-enum Check<T> {
-    Yes(T),
-    No(Reason),
-    More,
-}
+type Check<T> = crate::codec::Check<T, Reason>;
+type Decision = crate::codec::Decision<Event, Reason>;
 
 /// A parsed, plausibility-checked binary header.
 #[derive(Clone, Copy, Debug)]
@@ -173,13 +169,6 @@ struct Header {
     command: u8,
     error: u8,
     len: usize,
-}
-
-/// What to do at the front of the buffer.
-enum Decision {
-    Accept(usize, Event),
-    Reject(Reason, Option<usize>),
-    More,
 }
 
 /// Read-only view of the unconsumed bytes plus the decoding context.
@@ -556,23 +545,16 @@ fn ascii_record(station: u8, err: u8, body: &[u8], items: &[Item]) -> Result<Eve
     }
 }
 
-/// Sans-IO decoder for Liberty binary frames and ASCII lines.
+/// Sans-IO decoder for Liberty binary frames and ASCII lines (a [`Codec`]).
 ///
-/// Push bytes as they arrive, then call [`Decoder::next_event`] until it returns
-/// `None`; call [`Decoder::finish`] at the end of the stream.
+/// Push bytes as they arrive, then call [`Codec::next_event`] until it returns
+/// `None`; call [`Codec::finish`] at the end of the stream.
 #[derive(Debug, Clone)]
 pub struct Decoder {
     items: Vec<Item>,
     expected: usize,
     mode: DecodeMode,
-    buf: Vec<u8>,
-    pos: usize,
-    scan_hint: usize,
-    fin: bool,
-    pending: VecDeque<Event>,
-    frames: u64,
-    errors: u64,
-    skipped: u64,
+    queue: ByteQueue,
 }
 
 impl Decoder {
@@ -583,19 +565,7 @@ impl Decoder {
 
     /// A decoder for the given output list and mode.
     pub fn with_mode(items: Vec<Item>, mode: DecodeMode) -> Self {
-        Decoder {
-            expected: payload_len(&items),
-            items,
-            mode,
-            buf: Vec::new(),
-            pos: 0,
-            scan_hint: 0,
-            fin: false,
-            pending: VecDeque::new(),
-            frames: 0,
-            errors: 0,
-            skipped: 0,
-        }
+        Decoder { expected: payload_len(&items), items, mode, queue: ByteQueue::new(MAX_BUFFER) }
     }
 
     /// The output list records are decoded with.
@@ -607,7 +577,7 @@ impl Decoder {
     pub fn set_items(&mut self, items: Vec<Item>) {
         self.expected = payload_len(&items);
         self.items = items;
-        self.scan_hint = 0;
+        self.queue.set_scan_hint(0);
     }
 
     /// Current mode.
@@ -618,172 +588,51 @@ impl Decoder {
     /// Changes the mode (takes effect for the next frame decoded).
     pub fn set_mode(&mut self, mode: DecodeMode) {
         self.mode = mode;
-        self.scan_hint = 0;
+        self.queue.set_scan_hint(0);
     }
+}
 
-    /// Feeds received bytes; after [`Decoder::finish`], pushing starts a new stream.
-    ///
-    /// The unconsumed buffer is bounded by [`MAX_BUFFER`]: if the caller keeps pushing
-    /// without taking events, the oldest bytes are dropped and reported as `Overflow`.
-    pub fn push(&mut self, bytes: &[u8]) {
-        self.fin = false;
-        self.compact();
-        self.buf.extend_from_slice(bytes);
-        let excess = (self.buf.len() - self.pos).saturating_sub(MAX_BUFFER);
-        if excess > 0 {
-            self.pos += excess;
-            self.scan_hint = 0;
-            self.skipped += excess as u64;
-            self.record_overflow(excess);
+impl Codec for Decoder {
+    type Event = Event;
+
+    crate::codec::queue_in_field!(queue);
+
+    /// Frames the device flagged as bad count as errors and skipped bytes.
+    fn next_event(&mut self) -> Option<Event> {
+        if let Some(dropped) = self.queue.take_overflow() {
+            return Some(Event::Error(DecodeError::Overflow { dropped }));
         }
-    }
-
-    fn record_overflow(&mut self, dropped: usize) {
-        if let Some(Event::Error(DecodeError::Overflow { dropped: d })) = self.pending.back_mut() {
-            *d += dropped;
-            return;
-        }
-        self.errors += 1;
-        self.pending.push_back(Event::Error(DecodeError::Overflow { dropped }));
-    }
-
-    fn compact(&mut self) {
-        if self.pos > 0 && (self.pos == self.buf.len() || self.pos >= 4096) {
-            self.buf.drain(..self.pos);
-            self.pos = 0;
-        }
-    }
-
-    /// Marks the end of the stream: remaining bytes are decoded or reported as errors.
-    pub fn finish(&mut self) {
-        self.fin = true;
-    }
-
-    /// Drops all buffered bytes without reporting them (e.g. after a device reset).
-    pub fn clear(&mut self) {
-        self.buf.clear();
-        self.pos = 0;
-        self.scan_hint = 0;
-        self.pending.clear();
-    }
-
-    /// Bytes buffered and not yet decoded.
-    pub fn buffered(&self) -> usize {
-        self.buf.len() - self.pos
-    }
-
-    /// Frames and lines decoded successfully (records and replies).
-    pub fn frames(&self) -> u64 {
-        self.frames
-    }
-
-    /// Error events produced.
-    pub fn errors(&self) -> u64 {
-        self.errors
-    }
-
-    /// Bytes not part of any accepted frame (garbage, bad frames, device-error frames).
-    pub fn bytes_skipped(&self) -> u64 {
-        self.skipped
-    }
-
-    /// Resets `frames`, `errors` and `bytes_skipped` to zero.
-    pub fn reset_counters(&mut self) {
-        self.frames = 0;
-        self.errors = 0;
-        self.skipped = 0;
-    }
-
-    fn view(&self) -> View<'_> {
-        View {
-            data: &self.buf[self.pos..],
-            fin: self.fin,
+        let view = View {
+            data: self.queue.data(),
+            fin: self.queue.fin(),
             items: &self.items,
             expected: self.expected,
             mode: self.mode,
-        }
-    }
-
-    fn consume(&mut self, n: usize) {
-        self.pos += n;
-        self.scan_hint = 0;
-    }
-
-    /// Next decoded event, or `None` when more bytes are needed.
-    pub fn next_event(&mut self) -> Option<Event> {
-        if let Some(ev) = self.pending.pop_front() {
-            return Some(ev);
-        }
-        if self.buffered() == 0 {
-            return None;
-        }
-        let decision = self.view().decide();
-        match decision {
-            Decision::More => None,
-            Decision::Accept(len, event) => Some(self.accept(len, event)),
-            Decision::Reject(reason, Some(resume)) => Some(self.reject(reason, resume)),
-            Decision::Reject(reason, None) => {
-                let resume = self.scan_for_start()?;
-                Some(self.reject(reason, resume))
-            }
-        }
-    }
-
-    fn accept(&mut self, len: usize, event: Event) -> Event {
-        self.consume(len);
-        if matches!(event, Event::Error(_)) {
-            self.errors += 1;
-            self.skipped += len as u64;
-        } else {
-            self.frames += 1;
-        }
-        event
-    }
-
-    fn reject(&mut self, reason: Reason, skip: usize) -> Event {
-        self.consume(skip);
-        self.errors += 1;
-        self.skipped += skip as u64;
-        Event::Error(reason.into_error(skip))
-    }
-
-    /// Offset of the next possible start after a rejected front, or `None` to wait for bytes.
-    fn scan_for_start(&mut self) -> Option<usize> {
-        let (found, hint) = {
-            let view = self.view();
-            let limit = view.data.len().min(MAX_SKIP);
-            let mut r = self.scan_hint.max(1);
-            let mut found = None;
-            while r < limit {
-                match view.start_at(r) {
-                    Check::Yes(()) => {
-                        found = Some(r);
-                        break;
-                    }
-                    Check::More => break,
-                    Check::No(_) => r += 1,
-                }
-            }
-            if found.is_none() && r >= limit && (limit == MAX_SKIP || view.fin) {
-                found = Some(limit);
-            }
-            (found, r)
         };
-        self.scan_hint = hint;
-        found
+        let front = (view.data.len(), view.fin);
+        match resync_step(front, self.queue.scan_hint(), MAX_SKIP, || view.decide(), |i| view.start_at(i)) {
+            Step::More { scan_hint } => {
+                self.queue.set_scan_hint(scan_hint);
+                None
+            }
+            Step::Accept(len, event @ Event::Error(_)) => {
+                self.queue.reject(len);
+                Some(event)
+            }
+            Step::Accept(len, event) => {
+                self.queue.accept(len);
+                Some(event)
+            }
+            Step::Reject(reason, skip) => {
+                self.queue.reject(skip);
+                Some(Event::Error(reason.into_error(skip)))
+            }
+        }
     }
 }
 
 /// Decodes a complete byte string of any length: pushed in pieces well below [`MAX_BUFFER`]
 /// with the events drained after each, then finished.
 pub fn decode_all(items: &[Item], mode: DecodeMode, bytes: &[u8]) -> Vec<Event> {
-    let mut dec = Decoder::with_mode(items.to_vec(), mode);
-    let mut out = Vec::new();
-    for piece in bytes.chunks(MAX_BUFFER / 16) {
-        dec.push(piece);
-        out.extend(std::iter::from_fn(|| dec.next_event()));
-    }
-    dec.finish();
-    out.extend(std::iter::from_fn(|| dec.next_event()));
-    out
+    crate::codec::decode_all(Decoder::with_mode(items.to_vec(), mode), MAX_BUFFER, bytes)
 }

@@ -44,8 +44,8 @@
 //! [`DecodeError::Device`] and skipped whole.
 //!
 //! Decisions are only taken once the bytes they depend on are present (or
-//! [`Decoder::finish`] was called), so the event sequence does not depend on how the
-//! input was split into [`Decoder::push`] calls, except when a garbage run longer
+//! [`Codec::finish`](crate::codec::Codec::finish) was called), so the event sequence does not depend on how the
+//! input was split into [`Codec::push`](crate::codec::Codec::push) calls, except when a garbage run longer
 //! than [`MAX_SKIP`] is reported in pieces.
 //!
 //! ASCII lines are accepted only if every token looks like `%8.3f` output (digits,
