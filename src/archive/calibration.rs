@@ -65,23 +65,13 @@ pub struct FrameRef {
 impl CameraStream {
     /// The camera model of its `CameraInfo`.
     pub fn model(&self) -> Option<PinholeCamera> {
-        let i = self.info.as_ref()?;
-        let info = crate::calibration::CameraInfo {
-            width: i.width,
-            height: i.height,
-            distortion_model: i.distortion_model.clone(),
-            d: i.d.clone(),
-            k: i.k,
-            r: i.r,
-            p: i.p,
-        };
-        PinholeCamera::from_camera_info(&info).ok()
+        PinholeCamera::from_camera_info(&self.info.as_ref()?.calibration).ok()
     }
 
     /// True when the camera's projection matrix carries a baseline (`P[3] = −fx'·B`), i.e.
     /// it is the right camera of a rectified pair.
     pub fn is_right_of_pair(&self) -> bool {
-        self.info.as_ref().is_some_and(|i| i.p[3] < 0.0)
+        self.info.as_ref().is_some_and(|i| i.calibration.p[3] < 0.0)
     }
 }
 

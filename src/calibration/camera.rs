@@ -114,16 +114,7 @@ pub struct PinholeCamera {
 }
 
 /// ROS `sensor_msgs/CameraInfo` calibration fields (row-major arrays as in the message).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CameraInfo {
-    pub width: u32,
-    pub height: u32,
-    pub distortion_model: String,
-    pub d: Vec<f64>,
-    pub k: [f64; 9],
-    pub r: [f64; 9],
-    pub p: [f64; 12],
-}
+pub use firmware_host::camera::CameraInfo;
 
 impl PinholeCamera {
     /// The camera of a ROS `CameraInfo` (`K`, `D` plumb-bob, and its `R`, `P`).

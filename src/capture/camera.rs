@@ -244,27 +244,9 @@ fn calibrated_camera_info(cfg: &CameraConfig, calibrations: &[Calibration]) -> O
         CameraSide::Left => left,
         CameraSide::Right => right,
     };
-    let info = CamInfo {
-        width: m.width,
-        height: m.height,
-        distortion_model: m.distortion_model,
-        d: m.d,
-        k: m.k,
-        r: m.r,
-        p: m.p,
-    };
-    Some((info, c.id))
+    Some((m, c.id))
 }
 
 fn camera_info(m: &CamInfo, header: Header) -> CameraInfo {
-    CameraInfo {
-        header,
-        height: m.height,
-        width: m.width,
-        distortion_model: m.distortion_model.clone(),
-        d: m.d.clone(),
-        k: m.k,
-        r: m.r,
-        p: m.p,
-    }
+    CameraInfo { header, calibration: m.clone() }
 }

@@ -348,27 +348,23 @@ impl CompressedImage {
     }
 }
 
-/// `sensor_msgs/msg/CameraInfo` (plumb-bob model; ROI unused).
+/// `sensor_msgs/msg/CameraInfo` (plumb-bob model; ROI unused): a header and the calibration
+/// fields.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct CameraInfo {
     pub header: Header,
-    pub height: u32,
-    pub width: u32,
-    pub distortion_model: String,
-    pub d: Vec<f64>,
-    pub k: [f64; 9],
-    pub r: [f64; 9],
-    pub p: [f64; 12],
+    pub calibration: firmware_host::camera::CameraInfo,
 }
 
 impl CameraInfo {
     pub fn encode(&self, w: &mut CdrWriter) {
         self.header.encode(w);
-        w.u32(self.height);
-        w.u32(self.width);
-        w.string(&self.distortion_model);
-        f64_seq(w, &self.d);
-        for v in self.k.iter().chain(&self.r).chain(&self.p) {
+        let c = &self.calibration;
+        w.u32(c.height);
+        w.u32(c.width);
+        w.string(&c.distortion_model);
+        f64_seq(w, &c.d);
+        for v in c.k.iter().chain(&c.r).chain(&c.p) {
             w.f64(*v);
         }
         w.u32(0); // binning_x
@@ -381,16 +377,18 @@ impl CameraInfo {
 
     pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
         let mut r = CdrReader::new(bytes)?;
-        let info = Self {
-            header: Header::decode(&mut r)?,
-            height: r.u32()?,
-            width: r.u32()?,
+        let header = Header::decode(&mut r)?;
+        let (height, width) = (r.u32()?, r.u32()?);
+        let calibration = firmware_host::camera::CameraInfo {
+            width,
+            height,
             distortion_model: r.string()?,
             d: read_f64_seq(&mut r)?,
             k: read_f64_array(&mut r)?,
             r: read_f64_array(&mut r)?,
             p: read_f64_array(&mut r)?,
         };
+        let info = Self { header, calibration };
         // binning x/y and the ROI are written as zeros and not kept, but must be present.
         for _ in 0..6 {
             r.u32()?;
@@ -555,13 +553,15 @@ mod sensor_tests {
         round_trip(
             &CameraInfo {
                 header: h.clone(),
-                height: 480,
-                width: 640,
-                distortion_model: "plumb_bob".into(),
-                d: vec![0.0; 5],
-                k: [700.0, 0.0, 320.0, 0.0, 700.0, 240.0, 0.0, 0.0, 1.0],
-                r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                p: [700.0, 0.0, 320.0, -63.0, 0.0, 700.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                calibration: firmware_host::camera::CameraInfo {
+                    height: 480,
+                    width: 640,
+                    distortion_model: "plumb_bob".into(),
+                    d: vec![0.0; 5],
+                    k: [700.0, 0.0, 320.0, 0.0, 700.0, 240.0, 0.0, 0.0, 1.0],
+                    r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                    p: [700.0, 0.0, 320.0, -63.0, 0.0, 700.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                },
             },
             CameraInfo::encode,
             CameraInfo::decode,

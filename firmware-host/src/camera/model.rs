@@ -293,8 +293,9 @@ impl StereoRig {
     }
 }
 
-/// The calibration fields of ROS `sensor_msgs/CameraInfo` (row-major arrays).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The calibration fields of ROS `sensor_msgs/CameraInfo` (row-major arrays): the one
+/// definition the emulated cameras, the calibration math and the recorded message share.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CameraInfo {
     /// Image width, pixels.
     pub width: u32,
