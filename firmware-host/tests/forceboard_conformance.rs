@@ -5,13 +5,11 @@
 //! rewrites the files from the recipes below; the other tests check them, once
 //! directly and once streamed through a real pty pair and the driver's read path.
 
-use firmware_host::codec::Codec;
+mod common;
+
 use firmware_host::forceboard::codec::*;
-use firmware_host::forceboard::driver::ForceDriver;
 use serde_json::{json, Value};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 fn dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/conformance/forceboard")
@@ -148,30 +146,9 @@ fn golden_files_match_recipes() {
 #[test]
 fn golden_files_over_pty() {
     for (name, bytes, channels, want) in golden() {
-        let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
-        let mut drv = ForceDriver::new(slave);
-        drv.decoder_mut().set_channels(channels);
-        let data = bytes.clone();
-        let writer = std::thread::spawn(move || {
-            for piece in data.chunks(13) {
-                master.write_all(piece).expect("write");
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            master
-        });
-        let (mut got, mut received) = (Vec::new(), 0);
-        let mut buf = [0u8; 256];
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while received < bytes.len() && Instant::now() < deadline {
-            let n = drv.read_available(&mut buf).expect("read");
-            received += n;
-            drv.decoder_mut().push(&buf[..n]);
-            got.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()));
-        }
-        let _master = writer.join().expect("writer");
-        assert_eq!(received, bytes.len(), "{name}: all bytes arrive");
-        drv.decoder_mut().finish();
-        got.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()));
+        let mut decoder = Decoder::new();
+        decoder.set_channels(channels);
+        let got = common::over_pty(decoder, &bytes, 13);
         assert_eq!(to_value(&got), want, "{name} over pty");
     }
 }

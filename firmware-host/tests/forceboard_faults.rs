@@ -1,5 +1,7 @@
 //! Fault injection on the force-board emulator, seen through the driver.
 
+mod common;
+
 use firmware_host::emu::Endpoint;
 use firmware_host::forceboard::codec::{DecodeError, Event};
 use firmware_host::forceboard::driver::ForceDriver;
@@ -14,17 +16,7 @@ fn open_link(emu: &ForceEmulator) -> Driver {
     ForceDriver::open(&emu.link_path().to_string_lossy(), BAUD).expect("open force-board link")
 }
 
-fn collect(drv: &mut Driver, secs: f64) -> Vec<(Instant, Event)> {
-    let mut out = Vec::new();
-    let mut events = Vec::new();
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < until {
-        drv.read_events(&mut events).expect("read");
-        let now = Instant::now();
-        out.extend(events.drain(..).map(|e| (now, e)));
-    }
-    out
-}
+use common::collect;
 
 fn readings(evs: &[(Instant, Event)]) -> usize {
     evs.iter().filter(|(_, e)| matches!(e, Event::Reading(_))).count()

@@ -2,6 +2,8 @@
 //!
 //! Timing assertions are lenient (the test machines are small and busy).
 
+mod common;
+
 use firmware_host::forceboard::calibration::to_newtons;
 use firmware_host::forceboard::codec::{Event, HostCommand, Reading};
 use firmware_host::forceboard::driver::{DriverError, ForceDriver};
@@ -17,19 +19,10 @@ fn open(emu: &ForceEmulator) -> Driver {
 }
 
 fn stream_for(drv: &mut Driver, secs: f64) -> (Vec<Reading>, Vec<Event>) {
-    let (mut readings, mut other) = (Vec::new(), Vec::new());
-    let mut events = Vec::new();
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < until {
-        drv.read_events(&mut events).expect("read");
-        for ev in events.drain(..) {
-            match ev {
-                Event::Reading(r) => readings.push(r),
-                e => other.push(e),
-            }
-        }
-    }
-    (readings, other)
+    common::stream_for(drv, secs, |ev| match ev {
+        Event::Reading(r) => Ok(r),
+        other => Err(other),
+    })
 }
 
 #[test]

@@ -1,6 +1,8 @@
 //! Fault injection on the glove emulator: unplug / replug through the stable link,
 //! garbage, corrupted packets and stalls, seen through the driver.
 
+mod common;
+
 use firmware_host::emu::{Endpoint, FaultError};
 use firmware_host::glove5dt::codec::{DecodeError, Event, HostCommand};
 use firmware_host::glove5dt::driver::GloveDriver;
@@ -15,18 +17,7 @@ fn open_link(emu: &GloveEmulator) -> Driver {
     GloveDriver::open(&emu.link_path().to_string_lossy(), BAUD).expect("open glove link")
 }
 
-/// Reads for `secs`; returns (arrival time, event) pairs.
-fn collect(drv: &mut Driver, secs: f64) -> Vec<(Instant, Event)> {
-    let mut out = Vec::new();
-    let mut events = Vec::new();
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < until {
-        drv.read_events(&mut events).expect("read");
-        let now = Instant::now();
-        out.extend(events.drain(..).map(|e| (now, e)));
-    }
-    out
-}
+use common::collect;
 
 fn samples(evs: &[(Instant, Event)]) -> usize {
     evs.iter().filter(|(_, e)| matches!(e, Event::Sample(_))).count()

@@ -2,13 +2,15 @@
 //!
 //! Timing assertions are lenient (the test machines are small and busy).
 
+mod common;
+
 use firmware_host::glove5dt::calibration::GloveRange;
 use firmware_host::glove5dt::codec::{Event, GloveSample};
 use firmware_host::glove5dt::driver::GloveDriver;
 use firmware_host::glove5dt::emulator::{GloveEmulator, GloveEmulatorConfig};
 use firmware_host::glove5dt::BAUD;
 use firmware_host::motion::{CycleTiming, MotionConfig};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 type Driver = GloveDriver<serialport::TTYPort>;
 
@@ -18,19 +20,10 @@ fn open(emu: &GloveEmulator) -> Driver {
 
 /// Reads and decodes for `secs`; returns samples and other events.
 fn stream_for(drv: &mut Driver, secs: f64) -> (Vec<GloveSample>, Vec<Event>) {
-    let (mut samples, mut other) = (Vec::new(), Vec::new());
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    let mut events = Vec::new();
-    while Instant::now() < until {
-        drv.read_events(&mut events).expect("read");
-        for ev in events.drain(..) {
-            match ev {
-                Event::Sample(s) => samples.push(s),
-                other_ev => other.push(other_ev),
-            }
-        }
-    }
-    (samples, other)
+    common::stream_for(drv, secs, |ev| match ev {
+        Event::Sample(s) => Ok(s),
+        other => Err(other),
+    })
 }
 
 fn fast_motion() -> MotionConfig {

@@ -5,13 +5,11 @@
 //! rewrites the files from the recipes below; the other tests check them, once
 //! directly and once streamed through a real pty pair and the driver.
 
-use firmware_host::codec::Codec;
+mod common;
+
 use firmware_host::liberty::codec::*;
-use firmware_host::liberty::driver::LibertyDriver;
 use serde_json::{json, Value};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 fn dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/conformance/liberty")
@@ -214,31 +212,8 @@ fn golden_files_match_recipes() {
 #[test]
 fn golden_files_over_pty() {
     for (name, bytes, items, mode, want) in golden() {
-        let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
-        let mut drv = LibertyDriver::new(slave, items);
-        drv.decoder_mut().set_mode(mode);
-        let data = bytes.clone();
-        let writer = std::thread::spawn(move || {
-            for piece in data.chunks(37) {
-                master.write_all(piece).expect("write");
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            master
-        });
-        let mut got = Vec::new();
-        let mut received = 0;
-        let mut buf = [0u8; 256];
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while received < bytes.len() && Instant::now() < deadline {
-            let n = drv.read_available(&mut buf).expect("read");
-            received += n;
-            drv.decoder_mut().push(&buf[..n]);
-            got.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()));
-        }
-        let _master = writer.join().expect("writer");
-        assert_eq!(received, bytes.len(), "{name}: all bytes arrive");
-        drv.decoder_mut().finish();
-        got.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()));
+        let decoder = Decoder::with_mode(items, mode);
+        let got = common::over_pty(decoder, &bytes, 37);
         assert_eq!(to_value(&got), want, "{name} over pty");
     }
 }

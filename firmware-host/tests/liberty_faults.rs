@@ -1,7 +1,8 @@
 //! Fault injection on the Liberty emulator: stable link, unplug / replug, garbage,
 //! corrupted frames and stalls, seen through `LibertyDriver`.
 
-use firmware_host::codec::Codec;
+mod common;
+
 use firmware_host::emu::Endpoint;
 use firmware_host::liberty::codec::{payload_len, DecodeError, Event, Units, DRIVER_ITEMS, HEADER_LEN};
 use firmware_host::liberty::driver::LibertyDriver;
@@ -15,18 +16,7 @@ fn open_link(emu: &LibertyEmulator) -> Driver {
     LibertyDriver::open(&emu.link_path().to_string_lossy(), 115_200).expect("open liberty link")
 }
 
-fn collect(drv: &mut Driver, secs: f64) -> Vec<(Instant, Event)> {
-    let mut buf = [0u8; 8192];
-    let mut out = Vec::new();
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < until {
-        let n = drv.read_available(&mut buf).expect("read");
-        drv.decoder_mut().push(&buf[..n]);
-        let now = Instant::now();
-        out.extend(std::iter::from_fn(|| drv.decoder_mut().next_event()).map(|e| (now, e)));
-    }
-    out
-}
+use common::collect;
 
 fn records(evs: &[(Instant, Event)]) -> usize {
     evs.iter().filter(|(_, e)| matches!(e, Event::Record(_))).count()

@@ -2,6 +2,8 @@
 //!
 //! Timing assertions are lenient (the test machines are small and busy).
 
+mod common;
+
 use firmware_host::codec::Codec;
 use firmware_host::liberty::codec::{
     Event, Item, OutputFormat, StationRecord, Units, CMD_SINGLE, DEFAULT_ITEMS, DRIVER_ITEMS,
@@ -19,20 +21,10 @@ fn open(emu: &LibertyEmulator) -> Driver {
 
 /// Reads and decodes for `secs`; returns records and the number of decode errors.
 fn stream_for(drv: &mut Driver, secs: f64) -> (Vec<StationRecord>, Vec<Event>) {
-    let mut buf = [0u8; 8192];
-    let (mut recs, mut errs) = (Vec::new(), Vec::new());
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < until {
-        let n = drv.read_available(&mut buf).expect("read");
-        drv.decoder_mut().push(&buf[..n]);
-        while let Some(ev) = drv.decoder_mut().next_event() {
-            match ev {
-                Event::Record(r) => recs.push(r),
-                other => errs.push(other),
-            }
-        }
-    }
-    (recs, errs)
+    common::stream_for(drv, secs, |ev| match ev {
+        Event::Record(r) => Ok(r),
+        other => Err(other),
+    })
 }
 
 #[test]
