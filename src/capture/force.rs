@@ -139,10 +139,9 @@ impl Device for ForceDevice {
             names: std::mem::take(&mut self.names),
             calibration: std::mem::take(&mut self.calibration),
         };
-        let raw = ctx.streams.get(RAW).copied();
-        let gaps = Gaps::new(self.period_ns, forces);
+        let (raw, gaps) = (ctx.streams.get(RAW).copied(), Gaps::new(self.period_ns, forces));
         let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut board);
-        done.device_report(board.clock.index, &board.clock.clock)
+        board.clock.report(done)
     }
 }
 

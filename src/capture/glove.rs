@@ -150,10 +150,9 @@ impl Device for GloveDevice {
             range: self.range,
             has_tilt: self.has_tilt,
         };
-        let raw = ctx.streams.get(RAW).copied();
-        let gaps = Gaps::new(self.period_ns, joints);
+        let (raw, gaps) = (ctx.streams.get(RAW).copied(), Gaps::new(self.period_ns, joints));
         let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut glove);
-        done.device_report(glove.clock.index, &glove.clock.clock)
+        glove.clock.report(done)
     }
 }
 

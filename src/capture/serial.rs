@@ -359,6 +359,11 @@ impl IndexClock {
         self.index += 1;
         Ok((index, stamp))
     }
+
+    /// The device's report: the loop's counts, the samples and the final clock.
+    pub fn report(&self, done: LoopReport) -> DeviceReport {
+        done.device_report(self.index, &self.clock)
+    }
 }
 
 /// The port to open: the emulator's link when one runs, else the configured port.
