@@ -124,7 +124,7 @@ fn stream_fingers(
     let mut events = Vec::new();
     while Instant::now() < deadline {
         events.clear();
-        driver.read_events(&mut events).map_err(device("read"))?;
+        driver.read_events(&mut events).map_err(|e| device("read")(e.into()))?;
         fingers.extend(events.iter().filter_map(|e| match e {
             Event::Sample(s) => Some(s.fingers),
             _ => None,
