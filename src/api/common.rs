@@ -1,10 +1,11 @@
 //! What several resources share: path parameters, scenario/subject references, the session
-//! filters of list / export / job queries, and the one check that a path from the catalog stays inside the data directory.
+//! filters of list / export / job queries, the one check that a path from the catalog stays
+//! inside the data directory, and the documented body of a file download.
 
 use std::path::{Component, Path, PathBuf};
 
 use serde::Deserialize;
-use utoipa::IntoParams;
+use utoipa::{IntoParams, ToSchema};
 
 use super::{validate, ApiError};
 use crate::catalog::SessionQuery;
@@ -85,6 +86,14 @@ pub fn session_file(data: &DataDir, rel: &str) -> Result<PathBuf, ApiError> {
     }
     Ok(data.resolve(rel))
 }
+
+// The body of a file download (an MCAP file, a tar archive): bytes, which the document
+// declares as a binary string (a `Vec<u8>` would come out as an array of integers). Not a
+// doc comment: that would become the schema's description in every response.
+#[derive(ToSchema)]
+#[schema(value_type = String, format = Binary)]
+#[allow(dead_code)]
+pub struct FileBody(Vec<u8>);
 
 #[cfg(test)]
 mod tests {

@@ -6,7 +6,7 @@ use axum::http::header;
 use axum::response::IntoResponse;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
-use utoipa::{Modify, OpenApi, ToSchema};
+use utoipa::{Modify, OpenApi};
 
 use super::{calibrations, devices, exports, jobs, metrics, scenarios, sessions, subjects, trajectory};
 
@@ -48,14 +48,6 @@ use super::{calibrations, devices, exports, jobs, metrics, scenarios, sessions, 
     )
 )]
 pub struct ApiDoc;
-
-// The body of a file download (an MCAP file, a tar archive): bytes, which the document
-// declares as a binary string (a `Vec<u8>` would come out as an array of integers). Not a
-// doc comment: that would become the schema's description in every response.
-#[derive(ToSchema)]
-#[schema(value_type = String, format = Binary)]
-#[allow(dead_code)]
-pub struct FileBody(Vec<u8>);
 
 struct Security;
 

@@ -567,8 +567,8 @@ fn parse_range(header: Option<&str>, len: u64) -> RangeSpec {
 /// The session's MCAP file, streamed from disk, with `ETag` (its SHA-256) and `Range`.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/mcap", tag = "sessions",
     params(SessionPath, ("Range" = Option<String>, Header, description = "bytes=START-END (one range)")),
-    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
-              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
+    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = inline(super::common::FileBody)),
+              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = inline(super::common::FileBody)),
               (status = 304, description = "Not modified (If-None-Match)"),
               (status = 409, description = "Still recording", body = ErrorBody),
               (status = 416, description = "Range not satisfiable", body = ErrorBody)))]
@@ -593,8 +593,8 @@ pub async fn download(
 /// A derived file of the session (an MCAP file of its own), streamed like the session's file.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/derived/{file_id}", tag = "sessions",
     params(DerivedPath, ("Range" = Option<String>, Header, description = "bytes=START-END (one range)")),
-    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
-              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = inline(super::openapi::FileBody)),
+    responses((status = 200, description = "The file", content_type = "application/octet-stream", body = inline(super::common::FileBody)),
+              (status = 206, description = "A range of the file", content_type = "application/octet-stream", body = inline(super::common::FileBody)),
               (status = 304, description = "Not modified (If-None-Match)"),
               (status = 404, description = "No such session or derived file", body = ErrorBody),
               (status = 416, description = "Range not satisfiable", body = ErrorBody)))]

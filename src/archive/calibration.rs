@@ -339,7 +339,9 @@ pub fn session_correspondences(
         })
         .collect();
     type Pixels = (MarkerDetection, MarkerDetection);
-    let mut waiting: HashMap<(usize, usize), [Option<Result<CompressedImage, String>>; 2]> = HashMap::new();
+    /// The left and right image of a pair, as each arrives (or why it cannot be used).
+    type Halves = [Option<Result<CompressedImage, String>>; 2];
+    let mut waiting: HashMap<(usize, usize), Halves> = HashMap::new();
     let mut outcomes: Vec<Vec<Option<Result<Pixels, String>>>> =
         examined.iter().map(|chosen| vec![None; chosen.len()]).collect();
     let detect = |l: &CompressedImage, r: &CompressedImage| -> Result<Pixels, String> {

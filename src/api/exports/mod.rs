@@ -92,7 +92,7 @@ struct Item {
 
 /// A dataset of sessions as one tar archive (see the module docs for the layout).
 #[utoipa::path(get, path = "/api/v1/datasets", tag = "datasets", params(DatasetQuery),
-    responses((status = 200, description = "A tar archive", content_type = "application/x-tar", body = inline(crate::api::openapi::FileBody))))]
+    responses((status = 200, description = "A tar archive", content_type = "application/x-tar", body = inline(crate::api::common::FileBody))))]
 pub async fn download(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<DatasetQuery>,
