@@ -340,6 +340,7 @@ fn project(args: &ProjectArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
     let doc = project(data, &catalog, &req).map_err(|e| match e {
         // the catalog's own error, so the exit code tells what it was
         ProjectionError::Catalog(e) => anyhow::Error::from(e),
+        e @ ProjectionError::NoCalibration { .. } => anyhow::anyhow!("{e}; pass --calibration ID"),
         e => e.into(),
     })?;
     out.emit(&doc, || {

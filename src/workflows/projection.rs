@@ -44,6 +44,9 @@ pub enum ProjectionError {
     /// The request or the session does not allow a projection (the caller's to fix).
     #[error("{0}")]
     Input(String),
+    /// No calibration given, and none was in force when the session was recorded.
+    #[error("session {session} was recorded with no {TRACKER_CAMERA} calibration in force")]
+    NoCalibration { session: String },
     #[error(transparent)]
     Catalog(#[from] CatalogError),
     #[error(transparent)]
@@ -115,12 +118,7 @@ pub fn project(
             .into_iter()
             .filter(|c| c.kind == TRACKER_CAMERA)
             .max_by_key(|c| c.id)
-            .ok_or_else(|| {
-                input(format!(
-                    "session {} was recorded with no tracker_camera calibration in force; pass --calibration ID",
-                    session.id
-                ))
-            })?,
+            .ok_or_else(|| ProjectionError::NoCalibration { session: session.id.clone() })?,
     };
     if calibration.kind != TRACKER_CAMERA {
         return Err(input(format!(
