@@ -171,3 +171,33 @@ async fn a_glove_range_run_is_stored_for_its_subject() {
     assert_eq!(listed.as_array().unwrap().len(), 1);
     server.stop().await;
 }
+
+/// A glove calibration takes the glove through the supervisor: a session start that needs
+/// the glove while it runs is refused (409 `device_busy`), and succeeds once it ended.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_start_during_a_glove_calibration_is_refused() {
+    let server = Server::start().await;
+    scenario_and_subject(&server, "demo", "s01").await;
+    let body = json!({"kind": "glove_range", "subject": "s07", "duration_secs": 5});
+    let calibration = tokio::spawn(server.post("/api/v1/calibrations", body.clone()).send());
+    // The calibration streams for 5 s; its request reaches the handler well within 1 s.
+    tokio::time::sleep(std::time::Duration::from_secs(1)).await;
+    assert!(!calibration.is_finished(), "the calibration ended early");
+    let session = json!({"scenario": "demo", "subject": "s01"});
+    let r = server.post("/api/v1/sessions", session.clone()).send().await.unwrap();
+    let message = expect_error(r, 409, "device_busy").await;
+    assert!(message.contains("glove") && message.contains("glove calibration"), "{message}");
+    let r = server.post("/api/v1/calibrations", body.clone()).send().await.unwrap();
+    let message = expect_error(r, 409, "device_busy").await;
+    assert!(message.contains("being calibrated"), "{message}");
+
+    let r = calibration.await.unwrap().unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let r = server.post("/api/v1/sessions", session).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let id = r.json::<serde_json::Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    let r = server.post(&format!("/api/v1/sessions/{id}/stop"), json!({})).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    assert_eq!(server.json("/api/v1/calibrations?kind=glove_range").await.as_array().unwrap().len(), 1);
+    server.stop().await;
+}

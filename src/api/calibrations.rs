@@ -14,6 +14,7 @@ use super::sessions::CalibrationOut;
 use super::{validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::archive::calibration::SessionCalibrationOptions;
 use crate::calibration::session::SessionCalibrationParams;
+use crate::capture::supervisor::SupervisorError;
 use crate::workflows::glove::{glove_device, record_glove_range, store_glove_range, GloveError};
 use crate::workflows::tracker_camera::{CalibrateError, Input, Request};
 
@@ -234,26 +235,6 @@ fn glove_run_of(body: NewCalibrationRun) -> Result<GloveRun, ApiError> {
     Ok(GloveRun { subject, device: body.device, duration: std::time::Duration::from_secs_f64(secs) })
 }
 
-/// Gloves being calibrated over the API now: one calibration per device at a time.
-static CALIBRATING: std::sync::Mutex<std::collections::BTreeSet<String>> =
-    std::sync::Mutex::new(std::collections::BTreeSet::new());
-
-/// A glove taken for a calibration; given back on drop.
-struct Calibrating(String);
-
-impl Calibrating {
-    fn take(device: &str) -> Option<Self> {
-        let mut set = CALIBRATING.lock().unwrap_or_else(|p| p.into_inner());
-        set.insert(device.to_string()).then(|| Self(device.to_string()))
-    }
-}
-
-impl Drop for Calibrating {
-    fn drop(&mut self) {
-        CALIBRATING.lock().unwrap_or_else(|p| p.into_inner()).remove(&self.0);
-    }
-}
-
 fn glove_error(e: GloveError) -> ApiError {
     match e {
         GloveError::NotConfigured(_) | GloveError::NoRange(_) => ApiError::unprocessable(e.to_string()),
@@ -270,20 +251,21 @@ fn glove_error(e: GloveError) -> ApiError {
 async fn run_glove(state: AppState, run: GloveRun) -> Result<serde_json::Value, ApiError> {
     let supervisor = state.supervisor().clone();
     let name = glove_device(supervisor.config(), run.device.as_deref()).map_err(glove_error)?.0.to_string();
-    if let Some(live) = supervisor.device_live(&name) {
-        return Err(ApiError::new(
+    // Taken through the supervisor: a session start needing the glove is refused (409) until
+    // the calibration ends. A `graspdb calibrate glove` in another process is not seen.
+    let taken = supervisor.reserve(&name, "glove calibration").map_err(|e| match e {
+        SupervisorError::Busy { sessions, .. } if !sessions.is_empty() => ApiError::new(
             StatusCode::CONFLICT,
             "device_busy",
-            format!("device {name} is recording session {}; stop it first", live.session),
-        ));
-    }
-    let Some(taken) = Calibrating::take(&name) else {
-        return Err(ApiError::new(
+            format!("device {name} is recording session {}; stop it first", sessions.join(", ")),
+        ),
+        SupervisorError::Busy { .. } => ApiError::new(
             StatusCode::CONFLICT,
             "device_busy",
             format!("device {name} is being calibrated by another request"),
-        ));
-    };
+        ),
+        e => e.into(),
+    })?;
     let duration = run.duration;
     let recording = tokio::task::spawn_blocking(move || {
         let _taken = taken;

@@ -7,6 +7,12 @@
 //! `duration` has passed or whose writer or devices all stopped, and keeps one live
 //! snapshot a second per session for rates over the last seconds.
 //!
+//! Work other than a session can hold a device too: [`Supervisor::reserve`] gives a
+//! [`Reservation`] (the API's glove calibration takes the glove with it), which a start
+//! needing that device is refused for, and which is not given while a session records the
+//! device. It covers this process only: a `graspdb calibrate glove` run in another process
+//! while `serve` runs is not seen here.
+//!
 //! Every method blocks (device I/O, joins, SQLite); async callers use `spawn_blocking`.
 
 use std::collections::{BTreeMap, VecDeque};
@@ -29,8 +35,10 @@ const WATCHDOG_PERIOD: Duration = Duration::from_millis(200);
 /// Errors of the supervisor boundary.
 #[derive(Debug, thiserror::Error)]
 pub enum SupervisorError {
-    #[error("device(s) {} already recording (session {})", devices.join(", "), sessions.join(", "))]
-    Busy { devices: Vec<String>, sessions: Vec<String> },
+    /// `sessions`: the sessions recording (or `starting`) on `devices`; `reserved`: what
+    /// holds the others through a [`Reservation`].
+    #[error("{}", busy_message(devices, sessions, reserved))]
+    Busy { devices: Vec<String>, sessions: Vec<String>, reserved: Vec<String> },
     #[error("device {0:?} is not configured")]
     UnknownDevice(String),
     #[error("session {0} is not recording")]
@@ -43,11 +51,28 @@ pub enum SupervisorError {
     Capture(#[from] CaptureError),
 }
 
-/// A busy device: reserved by a start in progress, or recording a session.
+fn busy_message(devices: &[String], sessions: &[String], reserved: &[String]) -> String {
+    let devices = devices.join(", ");
+    match (sessions.is_empty(), reserved.is_empty()) {
+        (_, true) => format!("device(s) {devices} already recording (session {})", sessions.join(", ")),
+        (true, false) => {
+            format!("device(s) {devices} reserved ({}); try again when it ends", reserved.join(", "))
+        }
+        (false, false) => format!(
+            "device(s) {devices} already recording (session {}) or reserved ({})",
+            sessions.join(", "),
+            reserved.join(", ")
+        ),
+    }
+}
+
+/// A busy device: reserved by a start in progress, recording a session, or held by a
+/// [`Reservation`] (`purpose` says for what).
 #[derive(Debug, Clone)]
 enum Slot {
     Starting(u64),
     Recording(String),
+    Reserved { token: u64, purpose: String },
 }
 
 /// One session being recorded.
@@ -182,21 +207,9 @@ impl Supervisor {
                 .filter_map(|d| inner.busy.get(d).map(|slot| (d.clone(), slot.clone())))
                 .collect();
             if !taken.is_empty() {
-                let mut sessions: Vec<String> = taken
-                    .iter()
-                    .map(|(_, s)| match s {
-                        Slot::Starting(_) => "starting".to_string(),
-                        Slot::Recording(id) => id.clone(),
-                    })
-                    .collect();
-                sessions.dedup();
-                return Err(SupervisorError::Busy {
-                    devices: taken.into_iter().map(|(d, _)| d).collect(),
-                    sessions,
-                });
+                return Err(busy(taken));
             }
-            inner.next_reservation += 1;
-            let r = inner.next_reservation;
+            let r = next_token(&mut inner);
             for d in &devices {
                 inner.busy.insert(d.clone(), Slot::Starting(r));
             }
@@ -232,6 +245,23 @@ impl Supervisor {
             }),
         );
         Ok(started)
+    }
+
+    /// Takes `device` for work other than a session (`purpose`, e.g. `glove calibration`)
+    /// until the [`Reservation`] drops: a start that needs it is refused with
+    /// [`SupervisorError::Busy`] meanwhile. Refused ([`SupervisorError::Busy`]) while a
+    /// session records or starts on the device, or another reservation holds it.
+    pub fn reserve(self: &Arc<Self>, device: &str, purpose: &str) -> Result<Reservation, SupervisorError> {
+        if !self.config.devices.iter().any(|d| d.name == device) {
+            return Err(SupervisorError::UnknownDevice(device.to_string()));
+        }
+        let mut inner = lock(&self.inner);
+        if let Some(slot) = inner.busy.get(device) {
+            return Err(busy(vec![(device.to_string(), slot.clone())]));
+        }
+        let token = next_token(&mut inner);
+        inner.busy.insert(device.to_string(), Slot::Reserved { token, purpose: purpose.to_string() });
+        Ok(Reservation { supervisor: Arc::downgrade(self), device: device.to_string(), token })
     }
 
     /// Stops a recording session and finishes it (`complete`).
@@ -350,6 +380,54 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+fn next_token(inner: &mut Inner) -> u64 {
+    inner.next_reservation += 1;
+    inner.next_reservation
+}
+
+/// The refusal for devices found taken.
+fn busy(taken: Vec<(String, Slot)>) -> SupervisorError {
+    let (mut sessions, mut reserved) = (Vec::new(), Vec::new());
+    for (_, slot) in &taken {
+        match slot {
+            Slot::Starting(_) => sessions.push("starting".to_string()),
+            Slot::Recording(id) => sessions.push(id.clone()),
+            Slot::Reserved { purpose, .. } => reserved.push(purpose.clone()),
+        }
+    }
+    sessions.dedup();
+    reserved.dedup();
+    SupervisorError::Busy { devices: taken.into_iter().map(|(d, _)| d).collect(), sessions, reserved }
+}
+
+/// A device held through [`Supervisor::reserve`]; given back on drop.
+#[derive(Debug)]
+pub struct Reservation {
+    supervisor: Weak<Supervisor>,
+    device: String,
+    token: u64,
+}
+
+impl Reservation {
+    pub fn device(&self) -> &str {
+        &self.device
+    }
+}
+
+impl Drop for Reservation {
+    fn drop(&mut self) {
+        if let Some(sup) = self.supervisor.upgrade() {
+            let mut inner = lock(&sup.inner);
+            let token = self.token;
+            release(
+                &mut inner,
+                std::slice::from_ref(&self.device),
+                |slot| matches!(slot, Slot::Reserved { token: t, .. } if *t == token),
+            );
+        }
+    }
+}
+
 fn release(inner: &mut Inner, devices: &[String], owned: impl Fn(&Slot) -> bool) {
     for d in devices {
         if inner.busy.get(d).is_some_and(&owned) {
@@ -462,6 +540,26 @@ fn watchdog(sup: Weak<Supervisor>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reserved_device_refuses_starts_until_the_reservation_drops() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = DataDir::create(dir.path()).unwrap();
+        let sup = Supervisor::new(data, Config::embedded().unwrap()).unwrap();
+        let device = sup.config().devices[0].name.clone();
+        assert!(matches!(sup.reserve("nope", "test"), Err(SupervisorError::UnknownDevice(_))));
+        let held = sup.reserve(&device, "glove calibration").unwrap();
+        assert_eq!(held.device(), device);
+        let again = sup.reserve(&device, "glove calibration").unwrap_err();
+        assert!(
+            matches!(&again, SupervisorError::Busy { reserved, .. } if reserved == &["glove calibration"])
+        );
+        let req = SessionRequest { scenario: "demo".into(), subject: "s01".into(), ..Default::default() };
+        let refused = sup.start(&req, &[device.clone()], None).unwrap_err();
+        assert!(refused.to_string().contains("reserved (glove calibration)"), "{refused}");
+        drop(held);
+        drop(sup.reserve(&device, "glove calibration").unwrap());
+    }
 
     #[test]
     fn a_busy_device_is_refused_and_released_after_stop() {
