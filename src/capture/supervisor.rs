@@ -555,7 +555,7 @@ mod tests {
             matches!(&again, SupervisorError::Busy { reserved, .. } if reserved == &["glove calibration"])
         );
         let req = SessionRequest { scenario: "demo".into(), subject: "s01".into(), ..Default::default() };
-        let refused = sup.start(&req, &[device.clone()], None).unwrap_err();
+        let refused = sup.start(&req, std::slice::from_ref(&device), None).unwrap_err();
         assert!(refused.to_string().contains("reserved (glove calibration)"), "{refused}");
         drop(held);
         drop(sup.reserve(&device, "glove calibration").unwrap());

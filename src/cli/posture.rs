@@ -19,6 +19,7 @@ use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
+use super::recognition::workflow_error;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;
@@ -226,7 +227,7 @@ fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, Gaussia
     if id.is_none() && catalog.list_models(Some(SKIN_KIND))?.is_empty() {
         bail!("no skin model in the catalog: train one with `graspdb train skin` or pass --silhouette");
     }
-    crate::workflows::posture::load_skin(catalog, id)
+    crate::workflows::posture::load_skin(catalog, id).map_err(workflow_error)
 }
 
 impl ImageSource {
@@ -280,7 +281,8 @@ pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> 
     let skin = if source.is_colour() { Some(load_skin(&catalog, a.source.skin_model)?) } else { None };
     let t = std::time::Instant::now();
     let trained = training::train_posture(&source, skin.as_ref().map(|(id, m)| (*id, m)), &params)?;
-    let id = save_posture(&catalog, &a.name, &params, &trained.stored, &trained.training_json(&source))?;
+    let id = save_posture(&catalog, &a.name, &params, &trained.stored, &trained.training_json(&source))
+        .map_err(workflow_error)?;
     let report = TrainReport {
         model: id,
         name: a.name.clone(),
@@ -357,7 +359,7 @@ struct PostureEval {
 
 pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
-    let stored = load_posture(&catalog, a.model)?;
+    let stored = load_posture(&catalog, a.model).map_err(workflow_error)?;
     let source = a.source.source(SplitArg::Test)?;
     let skin = if source.is_colour() {
         Some(load_skin(&catalog, a.source.skin_model.or(stored.input.skin_model))?.1)
@@ -572,23 +574,26 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
 
 pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
-    let stored = load_posture(&catalog, a.model)?;
+    let stored = load_posture(&catalog, a.model).map_err(workflow_error)?;
     let (skin_id, skin) = load_skin(&catalog, a.skin_model.or(stored.input.skin_model))?;
     let session = catalog.session(&a.session)?;
     let topics: Vec<String> = if a.topic.is_empty() {
-        crate::workflows::posture::camera_topics(&catalog, &a.session)?
+        crate::workflows::posture::camera_topics(&catalog, &a.session).map_err(workflow_error)?
     } else {
         a.topic.clone()
     };
     let path = data.resolve(&session.mcap_path);
     let opts = RecognizeOptions { every: a.every, overlay_dir: a.overlay_dir.clone() };
-    let r = recognize_session(&path, &topics, &stored.model, &skin, &opts)?;
+    let r = recognize_session(&path, &topics, &stored.model, &skin, &opts).map_err(workflow_error)?;
     let derived = if a.no_derived || r.frames.is_empty() {
         None
     } else {
         let by = DerivedBy { job_id: None, model_id: a.model, skin_model_id: skin_id };
         let name = format!("posture-model{}", a.model);
-        Some(write_posture_channel(data, &catalog, &session.id, &name, by, &stored.model.class_names, &r)?)
+        Some(
+            write_posture_channel(data, &catalog, &session.id, &name, by, &stored.model.class_names, &r)
+                .map_err(workflow_error)?,
+        )
     };
     let v = serde_json::json!({
         "session": a.session,

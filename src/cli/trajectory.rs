@@ -8,6 +8,7 @@ use anyhow::{bail, Context};
 use clap::Args;
 use serde_json::json;
 
+use super::recognition::workflow_error;
 use super::Output;
 use crate::archive::import::{import_trajectory_csv, ImportRequest};
 use crate::catalog::{Catalog, Session};
@@ -122,7 +123,7 @@ fn training_sessions(catalog: &Catalog, args: &TrainArgs) -> anyhow::Result<Vec<
     let Some(scenario) = &args.scenario else {
         bail!("give --scenario S (its labelled sessions are used) or --session ID...");
     };
-    training::labelled_sessions(catalog, scenario, &args.label_key)
+    training::labelled_sessions(catalog, scenario, &args.label_key).map_err(workflow_error)
 }
 
 pub fn train(args: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
@@ -138,13 +139,14 @@ pub fn train(args: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<(
             args.label_key
         );
     }
-    let trained = training::train_on_sessions(data, &sessions, &args.label_key, args.scenario.as_deref())?;
+    let trained = training::train_on_sessions(data, &sessions, &args.label_key, args.scenario.as_deref())
+        .map_err(workflow_error)?;
     let name = args
         .name
         .clone()
         .unwrap_or_else(|| format!("trajectory-{}", args.scenario.as_deref().unwrap_or("sessions")));
     let attach_to = if args.attach { args.scenario.as_deref() } else { None };
-    let id = training::save_trajectory_model(&catalog, &name, &trained, attach_to)?;
+    let id = training::save_trajectory_model(&catalog, &name, &trained, attach_to).map_err(workflow_error)?;
     let (model, per_class, skipped) = (&trained.model, &trained.reaches_per_class, &trained.skipped);
     let dir = args.svg_dir.clone().unwrap_or_else(|| data.root().join("models").join(id.to_string()));
     let files = write_model_svgs(model, &dir)?;
@@ -245,11 +247,11 @@ pub fn recognize(args: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::
         bail!("--threshold must be in (0, 1]");
     }
     let catalog = Catalog::open(&data.catalog())?;
-    let model = load_model(&catalog, args.model)?;
+    let model = load_model(&catalog, args.model).map_err(workflow_error)?;
     let params = ClassifyParams { decision_threshold: args.threshold, ..ClassifyParams::default() };
     let mut all = Vec::new();
     for id in &args.sessions {
-        all.extend(recognize_session(data, &catalog, id, &model, &params)?);
+        all.extend(recognize_session(data, &catalog, id, &model, &params).map_err(workflow_error)?);
     }
     out.emit(&all, || {
         let mut t = String::new();
@@ -332,19 +334,20 @@ pub fn eval(args: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()>
             spread: args.spread,
             seed: args.seed,
             ..CohortParams::default()
-        })?,
+        })
+        .map_err(workflow_error)?,
         Some(sc) => {
             let catalog = Catalog::open(&data.catalog())?;
-            training::scenario_trials(data, &catalog, sc, &args.label_key)?
+            training::scenario_trials(data, &catalog, sc, &args.label_key).map_err(workflow_error)?
         }
     };
     let training::EvalTrials { trials, source, detection } = inputs;
-    let e = training::evaluate(&trials, args.threshold)?;
+    let e = training::evaluate(&trials, args.threshold).map_err(workflow_error)?;
     let (bayes, dtw, table) = (&e.bayes, &e.dtw, &e.posterior_table);
     let classes = bayes.confusion.classes.clone();
     if let Some(dir) = &args.svg_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_model_svgs(&training::train_on_trials(&trials)?, dir)?;
+        write_model_svgs(&training::train_on_trials(&trials).map_err(workflow_error)?, dir)?;
     }
     let value = json!({
         "command": command,

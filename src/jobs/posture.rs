@@ -14,6 +14,7 @@ use serde_json::{json, Value};
 
 use super::{JobContext, JobKind};
 use crate::catalog::{Session, SessionState};
+use crate::workflows::error_chain;
 use crate::workflows::posture::{
     camera_topics, load_posture, load_skin, recognize_session, require_frames, write_posture_channel,
     DerivedBy, RecognizeOptions, IMAGE_TYPE,
@@ -74,13 +75,13 @@ impl JobKind for Posture {
             return Err("the session is still recording".into());
         }
         let p = parse(ctx.params)?;
-        let stored = load_posture(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
+        let stored = load_posture(ctx.catalog, p.model).map_err(|e| error_chain(&e))?;
         let (skin_id, skin) =
-            load_skin(ctx.catalog, p.skin_model.or(stored.input.skin_model)).map_err(|e| format!("{e:#}"))?;
+            load_skin(ctx.catalog, p.skin_model.or(stored.input.skin_model)).map_err(|e| error_chain(&e))?;
         let model = stored.model;
         let topics = match &p.topics {
             Some(t) if !t.is_empty() => t.clone(),
-            _ => camera_topics(ctx.catalog, &session.id).map_err(|e| format!("{e:#}"))?,
+            _ => camera_topics(ctx.catalog, &session.id).map_err(|e| error_chain(&e))?,
         };
         if topics.is_empty() {
             return Err(format!("the session has no camera channel ({IMAGE_TYPE})"));
@@ -88,16 +89,16 @@ impl JobKind for Posture {
         let path = ctx.data.resolve(&session.mcap_path);
         let every = p.every.unwrap_or(1);
         let opts = RecognizeOptions { every, overlay_dir: None };
-        let r = recognize_session(&path, &topics, &model, &skin, &opts).map_err(|e| format!("{e:#}"))?;
+        let r = recognize_session(&path, &topics, &model, &skin, &opts).map_err(|e| error_chain(&e))?;
         if let Some(d) = &r.damage {
             return Err(format!("the session file is damaged ({d}); recover or verify it first"));
         }
-        require_frames(&r, &topics).map_err(|e| format!("{e:#}"))?;
+        require_frames(&r, &topics).map_err(|e| error_chain(&e))?;
         let by = DerivedBy { job_id: Some(ctx.job.id), model_id: p.model, skin_model_id: skin_id };
         let name = format!("posture-job{}", ctx.job.id);
         let derived =
             write_posture_channel(ctx.data, ctx.catalog, &session.id, &name, by, &model.class_names, &r)
-                .map_err(|e| format!("cannot write the derived posture channel: {e:#}"))?;
+                .map_err(|e| format!("cannot write the derived posture channel: {}", error_chain(&e)))?;
         let classified: usize = r.topics.iter().map(|t| t.frames_classified).sum();
         let failed: usize = r.topics.iter().map(|t| t.frames_failed).sum();
         let in_file: usize = r.topics.iter().map(|t| t.frames_in_file).sum();

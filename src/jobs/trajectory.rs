@@ -13,6 +13,7 @@ use serde_json::{json, Value};
 use super::{JobContext, JobKind};
 use crate::catalog::{Session, SessionState};
 use crate::recognition::trajectory::ClassifyParams;
+use crate::workflows::error_chain;
 use crate::workflows::trajectory::{classify_reaches, load_model, read_reaches, segment_params};
 
 /// The `trajectory` job kind.
@@ -59,18 +60,18 @@ impl JobKind for TrajectoryJob {
             return Err("the session is still recording".into());
         }
         let p = parse(ctx.params)?;
-        let model = load_model(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
+        let model = load_model(ctx.catalog, p.model).map_err(|e| error_chain(&e))?;
         let mut params = ClassifyParams::default();
         if let Some(t) = p.threshold {
             params.decision_threshold = t;
         }
         let (reaches, damage) =
-            read_reaches(ctx.data, session, &segment_params(&model)).map_err(|e| format!("{e:#}"))?;
+            read_reaches(ctx.data, session, &segment_params(&model)).map_err(|e| error_chain(&e))?;
         if let Some(d) = damage {
             return Err(format!("the session file is damaged ({d}); recover or verify it first"));
         }
         let results =
-            classify_reaches(&session.id, &reaches, &model, &params).map_err(|e| format!("{e:#}"))?;
+            classify_reaches(&session.id, &reaches, &model, &params).map_err(|e| error_chain(&e))?;
         let mut decisions: BTreeMap<String, usize> = BTreeMap::new();
         let mut finals: BTreeMap<String, usize> = BTreeMap::new();
         for r in &results {

@@ -15,3 +15,24 @@ pub mod posture;
 pub mod projection;
 pub mod tracker_camera;
 pub mod trajectory;
+
+use crate::catalog::CatalogError;
+
+/// A workflow error that may be the catalog's own: the edges (CLI exit codes 3/4, the API's
+/// 404/409) take it back with [`CatalogCause::into_catalog`] to tell what it was.
+pub trait CatalogCause: Sized {
+    /// The catalog error this is, or `self` when it is another one.
+    fn into_catalog(self) -> Result<CatalogError, Self>;
+}
+
+/// `e` and its sources joined by ": ", as the CLI prints an error: what a job stores.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
+}

@@ -6,22 +6,23 @@
 pub mod model;
 pub mod training;
 
-pub use model::{InputMode, StoredPostureModel};
+pub use model::{InputMode, ModelFormatError, StoredPostureModel};
 
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context};
 use serde::Serialize;
 
-use crate::archive::derived::{derived_rel_path, write_derived, DerivedChannel, DerivedMessage, WrittenFile};
-use crate::archive::read::{try_for_each_message, Message};
-use crate::catalog::Catalog;
+use crate::archive::derived::{
+    derived_rel_path, write_derived, DerivedChannel, DerivedError, DerivedMessage, WrittenFile,
+};
+use crate::archive::read::{try_for_each_message, Message, ReadError};
 use crate::catalog::NewDerivedFile;
+use crate::catalog::{Catalog, CatalogError};
 use crate::encoding::{CdrWriter, CompressedImage, Header, MessageType, PostureResult};
 use crate::paths::DataDir;
-use crate::public_data::images;
+use crate::public_data::{images, DatasetError};
 use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
 use crate::recognition::posture::skin::GaussianSkinModel;
 use crate::recognition::posture::{PostureModel, RgbImage};
@@ -33,25 +34,85 @@ pub const POSTURE_KIND: &str = "posture";
 /// ROS type of camera frames.
 pub const IMAGE_TYPE: &str = "sensor_msgs/msg/CompressedImage";
 
+/// Errors of posture recognition over sessions and of the stored models. A catalog error
+/// stays itself ([`PostureWorkflowError::Catalog`]: `NotFound` is a 404 or exit code 3).
+#[derive(Debug, thiserror::Error)]
+pub enum PostureWorkflowError {
+    #[error(transparent)]
+    Catalog(#[from] CatalogError),
+    #[error("no skin model in the catalog: train one with `graspdb train skin`")]
+    NoSkinModel,
+    #[error("skin model {id} does not parse")]
+    SkinModel {
+        id: i64,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("posture model {id}")]
+    PostureModel {
+        id: i64,
+        #[source]
+        source: ModelFormatError,
+    },
+    /// A model that does not encode for storing.
+    #[error(transparent)]
+    Format(#[from] ModelFormatError),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    #[error("no camera frames ({IMAGE_TYPE}) in {file}")]
+    NoFrames { file: String },
+    #[error("no camera frames ({IMAGE_TYPE}) on {topics} in {file}")]
+    NoFramesOn { topics: String, file: String },
+    #[error("cannot create {}", path.display())]
+    CreateDir {
+        #[source]
+        source: std::io::Error,
+        path: PathBuf,
+    },
+    #[error("cannot read {}", path.display())]
+    Read {
+        #[source]
+        source: ReadError,
+        path: PathBuf,
+    },
+    /// An overlay PNG that cannot be written.
+    #[error(transparent)]
+    Overlay(#[from] DatasetError),
+    #[error(transparent)]
+    Derived(#[from] DerivedError),
+}
+
+impl crate::workflows::CatalogCause for PostureWorkflowError {
+    fn into_catalog(self) -> Result<CatalogError, Self> {
+        match self {
+            Self::Catalog(e) => Ok(e),
+            e => Err(e),
+        }
+    }
+}
+
+type Result<T, E = PostureWorkflowError> = std::result::Result<T, E>;
+
 /// A skin model from the catalog: `id`, or the newest one.
-pub fn load_skin(catalog: &Catalog, id: Option<i64>) -> anyhow::Result<(i64, GaussianSkinModel)> {
+pub fn load_skin(catalog: &Catalog, id: Option<i64>) -> Result<(i64, GaussianSkinModel)> {
     let id = match id {
         Some(id) => id,
         None => catalog
             .list_models(Some(SKIN_KIND))?
             .first()
             .map(|m| m.id)
-            .context("no skin model in the catalog: train one with `graspdb train skin`")?,
+            .ok_or(PostureWorkflowError::NoSkinModel)?,
     };
     let row = catalog.model_of_kind(id, SKIN_KIND)?;
-    let m = serde_json::from_value(row.data).with_context(|| format!("skin model {id} does not parse"))?;
+    let m =
+        serde_json::from_value(row.data).map_err(|source| PostureWorkflowError::SkinModel { id, source })?;
     Ok((id, m))
 }
 
 /// A posture model from the catalog (kind `posture`), in the one stored format.
-pub fn load_posture(catalog: &Catalog, id: i64) -> anyhow::Result<StoredPostureModel> {
+pub fn load_posture(catalog: &Catalog, id: i64) -> Result<StoredPostureModel> {
     let row = catalog.model_of_kind(id, POSTURE_KIND)?;
-    StoredPostureModel::load(row.data).with_context(|| format!("posture model {id}"))
+    StoredPostureModel::load(row.data).map_err(|source| PostureWorkflowError::PostureModel { id, source })
 }
 
 /// Stores a posture model in the catalog (kind `posture`); returns its id.
@@ -61,12 +122,12 @@ pub fn save_posture(
     params: &crate::recognition::posture::PostureParams,
     stored: &StoredPostureModel,
     training: &serde_json::Value,
-) -> anyhow::Result<i64> {
+) -> Result<i64> {
     Ok(catalog.add_model(POSTURE_KIND, name, &serde_json::to_value(params)?, &stored.save()?, training)?)
 }
 
 /// The camera topics (`sensor_msgs/msg/CompressedImage` streams) of a session in the catalog.
-pub fn camera_topics(catalog: &Catalog, session_id: &str) -> anyhow::Result<Vec<String>> {
+pub fn camera_topics(catalog: &Catalog, session_id: &str) -> Result<Vec<String>> {
     Ok(catalog
         .session_streams(session_id)?
         .into_iter()
@@ -76,12 +137,12 @@ pub fn camera_topics(catalog: &Catalog, session_id: &str) -> anyhow::Result<Vec<
 }
 
 /// Fails when `r` holds no camera frame at all (wrong topics, or a session without cameras).
-pub fn require_frames(r: &SessionRecognition, topics: &[String]) -> anyhow::Result<()> {
+pub fn require_frames(r: &SessionRecognition, topics: &[String]) -> Result<()> {
     if r.topics.iter().all(|t| t.frames_in_file == 0) {
         if topics.is_empty() {
-            bail!("no camera frames ({IMAGE_TYPE}) in {}", r.file);
+            return Err(PostureWorkflowError::NoFrames { file: r.file.clone() });
         }
-        bail!("no camera frames ({IMAGE_TYPE}) on {} in {}", topics.join(", "), r.file);
+        return Err(PostureWorkflowError::NoFramesOn { topics: topics.join(", "), file: r.file.clone() });
     }
     Ok(())
 }
@@ -153,15 +214,16 @@ pub fn recognize_session(
     model: &PostureModel,
     skin: &GaussianSkinModel,
     opts: &RecognizeOptions,
-) -> anyhow::Result<SessionRecognition> {
+) -> Result<SessionRecognition> {
     if let Some(dir) = &opts.overlay_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|source| PostureWorkflowError::CreateDir { source, path: dir.clone() })?;
     }
     let every = opts.every.max(1);
     let mut per_topic: BTreeMap<String, usize> = BTreeMap::new();
     let mut frames = Vec::new();
     let style = DrawStyle::default();
-    let mut failure: Option<anyhow::Error> = None;
+    let mut failure: Option<PostureWorkflowError> = None;
     // one frame at a time: memory stays bounded whatever the session's length
     let damage = try_for_each_message(
         path,
@@ -187,7 +249,7 @@ pub fn recognize_session(
             }
         },
     )
-    .with_context(|| format!("cannot read {}", path.display()))?;
+    .map_err(|source| PostureWorkflowError::Read { source, path: path.to_path_buf() })?;
     if let Some(e) = failure {
         return Err(e);
     }
@@ -238,7 +300,7 @@ fn recognize_frame(
     skin: &GaussianSkinModel,
     overlay_dir: Option<&Path>,
     style: &DrawStyle,
-) -> anyhow::Result<FrameRecognition> {
+) -> Result<FrameRecognition> {
     let mut fr = FrameRecognition {
         topic: m.topic.to_string(),
         sequence: m.sequence,
@@ -337,7 +399,7 @@ pub fn write_posture_channel(
     by: DerivedBy,
     classes: &[String],
     r: &SessionRecognition,
-) -> anyhow::Result<WrittenFile> {
+) -> Result<WrittenFile> {
     let rel = derived_rel_path(session_id, name)?;
     let topics: Vec<String> = r.topics.iter().map(|t| t.topic.clone()).collect();
     let channels: Vec<DerivedChannel> = topics

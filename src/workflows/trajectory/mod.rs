@@ -7,18 +7,92 @@ pub mod training;
 
 use std::collections::BTreeMap;
 
-use anyhow::Context;
 use serde::Serialize;
 
-use crate::archive::trajectory::read_trajectory;
-use crate::catalog::{Catalog, Session};
+use crate::archive::trajectory::{read_trajectory, TrajectoryReadError};
+use crate::catalog::{Catalog, CatalogError, Session};
 use crate::paths::DataDir;
 use crate::recognition::trajectory::{
-    classify, extract_features, ClassifyParams, Model, SegmentParams, Trajectory,
+    classify, extract_features, ClassifyParams, Model, SegmentParams, Trajectory, TrajectoryError,
 };
 
 /// The catalog kind of trajectory models.
 pub const MODEL_KIND: &str = "trajectory";
+
+/// Errors of trajectory recognition, training and evaluation over sessions and cohorts. A
+/// catalog error stays itself ([`TrajectoryWorkflowError::Catalog`]: `NotFound` is a 404 or
+/// exit code 3).
+#[derive(Debug, thiserror::Error)]
+pub enum TrajectoryWorkflowError {
+    #[error(transparent)]
+    Catalog(#[from] CatalogError),
+    /// The session's `/tf` does not read.
+    #[error("session {session}")]
+    Read {
+        session: String,
+        #[source]
+        source: TrajectoryReadError,
+    },
+    #[error("session {session}: segmenting reaches")]
+    Segment {
+        session: String,
+        #[source]
+        source: TrajectoryError,
+    },
+    #[error("session {session} reach {trial}: features")]
+    Features {
+        session: String,
+        trial: usize,
+        #[source]
+        source: TrajectoryError,
+    },
+    #[error("session {session} reach {trial}")]
+    Classify {
+        session: String,
+        trial: usize,
+        #[source]
+        source: TrajectoryError,
+    },
+    #[error("model {id}: stored data is not a trajectory model")]
+    Model {
+        id: i64,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("session {session} has no label {label_key}")]
+    Unlabelled { session: String, label_key: String },
+    #[error("training")]
+    Train(#[source] TrajectoryError),
+    #[error(
+        "only one class ({classes:?}) in the training reaches: label the sessions with at least two values"
+    )]
+    OneClass { classes: Vec<String> },
+    #[error("leave-one-subject-out needs --subjects >= 2 and --trials >= 1")]
+    CohortTooSmall,
+    #[error("cutting the cohort's reaches")]
+    Cohort(#[source] TrajectoryError),
+    #[error("leave-one-subject-out needs reaches of at least two subjects (found {0})")]
+    TooFewSubjects(usize),
+    #[error("LOSO")]
+    Loso(#[source] TrajectoryError),
+    #[error("DTW LOSO")]
+    DtwLoso(#[source] TrajectoryError),
+    #[error(transparent)]
+    Recognition(#[from] TrajectoryError),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+impl crate::workflows::CatalogCause for TrajectoryWorkflowError {
+    fn into_catalog(self) -> Result<CatalogError, Self> {
+        match self {
+            Self::Catalog(e) => Ok(e),
+            e => Err(e),
+        }
+    }
+}
+
+type Result<T, E = TrajectoryWorkflowError> = std::result::Result<T, E>;
 
 /// The segmentation used with a model: default parameters, the model's hand point.
 pub fn segment_params(model: &Model) -> SegmentParams {
@@ -34,7 +108,7 @@ pub struct Reach {
 }
 
 /// The reaches of an archived session (its `/tf` trajectory cut by `segment`).
-pub fn session_reaches(data: &DataDir, s: &Session, segment: &SegmentParams) -> anyhow::Result<Vec<Reach>> {
+pub fn session_reaches(data: &DataDir, s: &Session, segment: &SegmentParams) -> Result<Vec<Reach>> {
     Ok(read_reaches(data, s, segment)?.0)
 }
 
@@ -44,11 +118,12 @@ pub fn read_reaches(
     data: &DataDir,
     s: &Session,
     segment: &SegmentParams,
-) -> anyhow::Result<(Vec<Reach>, Option<String>)> {
+) -> Result<(Vec<Reach>, Option<String>)> {
     let path = data.resolve(&s.mcap_path);
-    let st = read_trajectory(&path, None).with_context(|| format!("session {}", s.id))?;
+    let st = read_trajectory(&path, None)
+        .map_err(|source| TrajectoryWorkflowError::Read { session: s.id.clone(), source })?;
     let moves = crate::recognition::trajectory::segment_reaches(&st.trajectory, segment)
-        .with_context(|| format!("session {}: segmenting reaches", s.id))?;
+        .map_err(|source| TrajectoryWorkflowError::Segment { session: s.id.clone(), source })?;
     let reaches = moves
         .iter()
         .filter(|m| m.is_reach)
@@ -96,7 +171,7 @@ pub fn recognize_session(
     session_id: &str,
     model: &Model,
     params: &ClassifyParams,
-) -> anyhow::Result<Vec<ReachRecognition>> {
+) -> Result<Vec<ReachRecognition>> {
     let s = catalog.session(session_id)?;
     classify_reaches(&s.id, &session_reaches(data, &s, &segment_params(model))?, model, params)
 }
@@ -107,13 +182,18 @@ pub fn classify_reaches(
     reaches: &[Reach],
     model: &Model,
     params: &ClassifyParams,
-) -> anyhow::Result<Vec<ReachRecognition>> {
+) -> Result<Vec<ReachRecognition>> {
     let mut out = Vec::new();
     for r in reaches {
-        let f = extract_features(&r.trajectory, &model.features)
-            .with_context(|| format!("session {session_id} reach {}: features", r.trial))?;
-        let c =
-            classify(model, &f, params).with_context(|| format!("session {session_id} reach {}", r.trial))?;
+        let session = || session_id.to_string();
+        let f = extract_features(&r.trajectory, &model.features).map_err(|source| {
+            TrajectoryWorkflowError::Features { session: session(), trial: r.trial, source }
+        })?;
+        let c = classify(model, &f, params).map_err(|source| TrajectoryWorkflowError::Classify {
+            session: session(),
+            trial: r.trial,
+            source,
+        })?;
         out.push(ReachRecognition {
             session: session_id.to_string(),
             trial: r.trial,
@@ -136,8 +216,7 @@ pub fn classify_reaches(
 }
 
 /// Loads a stored trajectory model.
-pub fn load_model(catalog: &Catalog, id: i64) -> anyhow::Result<Model> {
+pub fn load_model(catalog: &Catalog, id: i64) -> Result<Model> {
     let row = catalog.model_of_kind(id, MODEL_KIND)?;
-    serde_json::from_value(row.data)
-        .with_context(|| format!("model {id}: stored data is not a trajectory model"))
+    serde_json::from_value(row.data).map_err(|source| TrajectoryWorkflowError::Model { id, source })
 }

@@ -4,10 +4,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use anyhow::{bail, Context};
 use serde_json::json;
 
-use super::{session_reaches, MODEL_KIND};
+use super::{session_reaches, Result, TrajectoryWorkflowError as Error, MODEL_KIND};
 use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
 use crate::paths::DataDir;
 use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
@@ -24,7 +23,7 @@ fn default_params() -> (FeatureParams, SegmentParams) {
 }
 
 /// A scenario's complete or interrupted sessions that carry `label_key`.
-pub fn labelled_sessions(catalog: &Catalog, scenario: &str, label_key: &str) -> anyhow::Result<Vec<Session>> {
+pub fn labelled_sessions(catalog: &Catalog, scenario: &str, label_key: &str) -> Result<Vec<Session>> {
     catalog.scenario_by_name(scenario)?;
     Ok(catalog
         .list_sessions(&SessionFilter { scenario: Some(scenario.to_string()), ..SessionFilter::default() })?
@@ -55,14 +54,14 @@ pub fn train_on_sessions(
     sessions: &[Session],
     label_key: &str,
     scenario: Option<&str>,
-) -> anyhow::Result<TrainedTrajectory> {
+) -> Result<TrainedTrajectory> {
     let (features, segment) = default_params();
     let mut examples: Vec<(String, TrajectoryFeatures)> = Vec::new();
     let mut used = Vec::new();
     let mut skipped: Vec<serde_json::Value> = Vec::new();
     for s in sessions {
         let Some(label) = s.labels.get(label_key) else {
-            bail!("session {} has no label {label_key}", s.id);
+            return Err(Error::Unlabelled { session: s.id.clone(), label_key: label_key.to_string() });
         };
         let reaches = session_reaches(data, s, &segment)?;
         let mut n = 0;
@@ -82,12 +81,9 @@ pub fn train_on_sessions(
     }
     let refs: Vec<(&str, &TrajectoryFeatures)> = examples.iter().map(|(l, f)| (l.as_str(), f)).collect();
     let train_params = TrainParams::default();
-    let model = train(&refs, &features, &train_params).context("training")?;
+    let model = train(&refs, &features, &train_params).map_err(Error::Train)?;
     if model.classes.len() < 2 {
-        bail!(
-            "only one class ({:?}) in the training reaches: label the sessions with at least two values",
-            model.classes
-        );
+        return Err(Error::OneClass { classes: model.classes });
     }
     let reaches_per_class: BTreeMap<String, usize> =
         model.classes.iter().cloned().zip(model.trials_per_class.iter().copied()).collect();
@@ -110,7 +106,7 @@ pub fn save_trajectory_model(
     name: &str,
     t: &TrainedTrajectory,
     attach_to: Option<&str>,
-) -> anyhow::Result<i64> {
+) -> Result<i64> {
     let id = catalog.add_model(MODEL_KIND, name, &t.params, &serde_json::to_value(&t.model)?, &t.training)?;
     if let Some(sc) = attach_to {
         catalog.attach_scenario_model(sc, MODEL_KIND, id)?;
@@ -127,13 +123,13 @@ pub struct EvalTrials {
 }
 
 /// The reaches of a cohort generated from the emulator's motion model.
-pub fn cohort_trials(p: &CohortParams) -> anyhow::Result<EvalTrials> {
+pub fn cohort_trials(p: &CohortParams) -> Result<EvalTrials> {
     if p.subjects < 2 || p.trials_per_class == 0 {
-        bail!("leave-one-subject-out needs --subjects >= 2 and --trials >= 1");
+        return Err(Error::CohortTooSmall);
     }
     let (_, segment) = default_params();
     let cohort = generate_cohort(p);
-    let (trials, rep) = cut_reaches(&cohort, &segment).context("cutting the cohort's reaches")?;
+    let (trials, rep) = cut_reaches(&cohort, &segment).map_err(Error::Cohort)?;
     let source = json!({"cohort": p, "generator": "firmware_host::motion (the emulator's motion model)"});
     Ok(EvalTrials { trials, source, detection: serde_json::to_value(rep)? })
 }
@@ -144,7 +140,7 @@ pub fn scenario_trials(
     catalog: &Catalog,
     scenario: &str,
     label_key: &str,
-) -> anyhow::Result<EvalTrials> {
+) -> Result<EvalTrials> {
     let (_, segment) = default_params();
     let sessions = labelled_sessions(catalog, scenario, label_key)?;
     let mut trials = Vec::new();
@@ -174,16 +170,16 @@ pub struct TrajectoryEvaluation {
 }
 
 /// Evaluates `trials` leaving one subject out at a time, deciding at `threshold`.
-pub fn evaluate(trials: &[EvalTrial], threshold: f64) -> anyhow::Result<TrajectoryEvaluation> {
+pub fn evaluate(trials: &[EvalTrial], threshold: f64) -> Result<TrajectoryEvaluation> {
     let subjects: BTreeSet<&str> = trials.iter().map(|t| t.subject.as_str()).collect();
     if subjects.len() < 2 {
-        bail!("leave-one-subject-out needs reaches of at least two subjects (found {})", subjects.len());
+        return Err(Error::TooFewSubjects(subjects.len()));
     }
     let (features, _) = default_params();
     let classify_params = ClassifyParams { decision_threshold: threshold, ..ClassifyParams::default() };
     let bayes =
-        evaluate_loso(trials, &features, &TrainParams::default(), &classify_params).context("LOSO")?;
-    let dtw = evaluate_dtw_loso(trials, &features, &DtwParams::default()).context("DTW LOSO")?;
+        evaluate_loso(trials, &features, &TrainParams::default(), &classify_params).map_err(Error::Loso)?;
+    let dtw = evaluate_dtw_loso(trials, &features, &DtwParams::default()).map_err(Error::DtwLoso)?;
     let classes = bayes.confusion.classes.clone();
     let posterior_table =
         bayes.outcomes.iter().find(|o| o.label == "side").or_else(|| bayes.outcomes.first()).map(|o| {
@@ -203,7 +199,7 @@ pub fn evaluate(trials: &[EvalTrial], threshold: f64) -> anyhow::Result<Trajecto
 }
 
 /// A model trained on every trial (for its tables), skipping trials without features.
-pub fn train_on_trials(trials: &[EvalTrial]) -> anyhow::Result<Model> {
+pub fn train_on_trials(trials: &[EvalTrial]) -> Result<Model> {
     let (features, _) = default_params();
     let prepared: Vec<(String, TrajectoryFeatures)> = trials
         .iter()
