@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde_json::json;
 
 use super::{session_reaches, Result, TrajectoryWorkflowError as Error, MODEL_KIND};
-use crate::catalog::{Catalog, Session, SessionFilter, SessionState};
+use crate::catalog::{Catalog, Session, SessionQuery, SessionState};
 use crate::paths::DataDir;
 use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 use crate::recognition::trajectory::{
@@ -26,8 +26,9 @@ fn default_params() -> (FeatureParams, SegmentParams) {
 pub fn labelled_sessions(catalog: &Catalog, scenario: &str, label_key: &str) -> Result<Vec<Session>> {
     catalog.scenario_by_name(scenario)?;
     Ok(catalog
-        .list_sessions(&SessionFilter { scenario: Some(scenario.to_string()), ..SessionFilter::default() })?
+        .query_sessions(&SessionQuery { scenario: Some(scenario.to_string()), ..SessionQuery::default() })?
         .into_iter()
+        .map(|s| s.session)
         .filter(|s| matches!(s.state, SessionState::Complete | SessionState::Interrupted))
         .filter(|s| s.labels.contains_key(label_key))
         .collect())
