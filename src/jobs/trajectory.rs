@@ -13,6 +13,7 @@ use serde_json::{json, Value};
 use super::{damaged, JobContext, ParamsKind};
 use crate::catalog::Session;
 use crate::recognition::trajectory::ClassifyParams;
+use crate::workflows::error_chain;
 use crate::workflows::trajectory::{classify_reaches, load_model, read_reaches, segment_params};
 
 /// The `trajectory` job kind.
@@ -42,18 +43,18 @@ impl ParamsKind for TrajectoryJob {
     }
 
     fn run_finished(&self, ctx: &JobContext<'_>, session: &Session, p: Params) -> Result<Value, String> {
-        let model = load_model(ctx.catalog, p.model).map_err(|e| format!("{e:#}"))?;
+        let model = load_model(ctx.catalog, p.model).map_err(|e| error_chain(&e))?;
         let mut params = ClassifyParams::default();
         if let Some(t) = p.threshold {
             params.decision_threshold = t;
         }
         let (reaches, damage) =
-            read_reaches(ctx.data, session, &segment_params(&model)).map_err(|e| format!("{e:#}"))?;
+            read_reaches(ctx.data, session, &segment_params(&model)).map_err(|e| error_chain(&e))?;
         if let Some(d) = damage {
             return Err(damaged(&d));
         }
         let results =
-            classify_reaches(&session.id, &reaches, &model, &params).map_err(|e| format!("{e:#}"))?;
+            classify_reaches(&session.id, &reaches, &model, &params).map_err(|e| error_chain(&e))?;
         let mut decisions: BTreeMap<String, usize> = BTreeMap::new();
         let mut finals: BTreeMap<String, usize> = BTreeMap::new();
         for r in &results {
