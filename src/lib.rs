@@ -37,3 +37,17 @@ pub mod paths;
 pub mod public_data;
 pub mod recognition;
 pub mod workflows;
+
+/// An error and the errors under it, joined by ": " as the CLI prints them ("I/O error from
+/// writing: No space left on device"): what a job, a session note or a log line stores, since
+/// what the operator needs is usually the innermost one.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
+}

@@ -31,23 +31,10 @@ use crate::encoding::{CdrWriter, RawBytes, MESSAGE_ENCODING};
 /// Errors of the writer boundary.
 #[derive(Debug, thiserror::Error)]
 pub enum WriterError {
-    #[error("MCAP write to {path} failed: {}", with_causes(.source))]
+    #[error("MCAP write to {path} failed: {}", crate::error_chain(.source))]
     Mcap { path: PathBuf, source: mcap::McapError },
     #[error("I/O on {path} failed: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-}
-
-/// An error with the errors under it ("I/O error from writing: No space left on device"):
-/// what the operator needs is usually the innermost one.
-fn with_causes(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        text.push_str(": ");
-        text.push_str(&c.to_string());
-        cause = c.source();
-    }
-    text
 }
 
 /// What the writer hands back when the session ends.

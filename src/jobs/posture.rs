@@ -14,7 +14,7 @@ use serde_json::{json, Value};
 
 use super::{damaged, JobContext, ParamsKind};
 use crate::catalog::Session;
-use crate::workflows::error_chain;
+use crate::error_chain;
 use crate::workflows::posture::{
     camera_topics, load_posture, load_skin, recognize_session, require_frames, write_posture_channel,
     DerivedBy, RecognizeOptions, IMAGE_TYPE,

@@ -12,8 +12,8 @@ use serde_json::{json, Value};
 
 use super::{damaged, JobContext, ParamsKind};
 use crate::catalog::Session;
+use crate::error_chain;
 use crate::recognition::trajectory::ClassifyParams;
-use crate::workflows::error_chain;
 use crate::workflows::trajectory::{classify_reaches, load_model, read_reaches, segment_params};
 
 /// The `trajectory` job kind.

@@ -24,15 +24,3 @@ pub trait CatalogCause: Sized {
     /// The catalog error this is, or `self` when it is another one.
     fn into_catalog(self) -> Result<CatalogError, Self>;
 }
-
-/// `e` and its sources joined by ": ", as the CLI prints an error: what a job stores.
-pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        out.push_str(": ");
-        out.push_str(&c.to_string());
-        cause = c.source();
-    }
-    out
-}
