@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use firmware_host::codec::Codec as StreamCodec;
+use firmware_host::codec::Codec;
+use firmware_host::forceboard::codec::{Decoder as ForceDecoder, Event as ForceEvent};
+use firmware_host::glove5dt::codec::{Decoder as GloveDecoder, Event as GloveEvent};
 use firmware_host::liberty::codec::{parse_item_list, Decoder as LibertyDecoder, Event, DRIVER_ITEMS};
 
 use super::Output;
@@ -47,24 +49,24 @@ pub fn run(args: &DecodeArgs, _out: &Output) -> anyhow::Result<()> {
         ),
         _ => (Box::new(std::io::stdin().lock()), "stdin".into()),
     };
-    let mut codec: Box<dyn Codec> = match args.protocol {
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let decoded = match args.protocol {
         Protocol::Liberty => {
             let items = match args.items.as_deref() {
                 Some(text) => parse_item_list(text).map_err(|e| anyhow::anyhow!("--items {text:?}: {e}"))?,
                 None => DRIVER_ITEMS.to_vec(),
             };
-            Box::new(LibertyDecoder::new(items))
+            decode_stream(input, &name, LibertyDecoder::new(items), &mut out)
         }
-        Protocol::Glove5dt => Box::new(firmware_host::glove5dt::codec::Decoder::new()),
+        Protocol::Glove5dt => decode_stream(input, &name, GloveDecoder::new(), &mut out),
         Protocol::Forceboard => {
-            let mut d = firmware_host::forceboard::codec::Decoder::new();
+            let mut d = ForceDecoder::new();
             d.set_channels(args.channels);
-            Box::new(d)
+            decode_stream(input, &name, d, &mut out)
         }
     };
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
-    match decode_stream(input, &name, codec.as_mut(), &mut out) {
+    match decoded {
         // The reader went away (`decode … | head`): that is how such a pipe ends, not an error.
         Err(e) if stdout_closed(&e) => Ok(()),
         other => other,
@@ -75,80 +77,58 @@ fn stdout_closed(e: &anyhow::Error) -> bool {
     e.downcast_ref::<std::io::Error>().is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
 }
 
-/// One codec behind the byte-stream loop: push bytes, take events as JSON lines.
-trait Codec {
-    fn push(&mut self, bytes: &[u8]);
-    fn finish(&mut self);
-    /// The next event: whether it is a frame, and its JSON line (an "error" key counts as an error).
-    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>>;
+/// A device codec's events as JSON lines.
+trait JsonLines: Codec {
+    /// Whether the event is a frame, and its JSON line (an "error" key counts as an error).
+    fn line(event: Self::Event) -> serde_json::Result<(bool, serde_json::Value)>;
 }
 
-impl Codec for LibertyDecoder {
-    fn push(&mut self, bytes: &[u8]) {
-        StreamCodec::push(self, bytes);
-    }
-    fn finish(&mut self) {
-        StreamCodec::finish(self);
-    }
-    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
-        Ok(match self.next_event() {
-            None => None,
-            Some(Event::Record(r)) => Some((true, serde_json::to_value(&r)?)),
-            Some(Event::StationMap { detected, active }) => {
-                Some((false, serde_json::json!({"station_map": {"detected": detected, "active": active}})))
+impl JsonLines for LibertyDecoder {
+    fn line(event: Event) -> serde_json::Result<(bool, serde_json::Value)> {
+        Ok(match event {
+            Event::Record(r) => (true, serde_json::to_value(&r)?),
+            Event::StationMap { detected, active } => {
+                (false, serde_json::json!({"station_map": {"detected": detected, "active": active}}))
             }
-            Some(Event::WhoAmI(text)) => Some((false, serde_json::json!({"who_am_i": text}))),
-            Some(Event::Error(e)) => Some((false, serde_json::json!({"error": e.to_string()}))),
+            Event::WhoAmI(text) => (false, serde_json::json!({"who_am_i": text})),
+            Event::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
         })
     }
 }
 
-impl Codec for firmware_host::glove5dt::codec::Decoder {
-    fn push(&mut self, bytes: &[u8]) {
-        StreamCodec::push(self, bytes);
-    }
-    fn finish(&mut self) {
-        StreamCodec::finish(self);
-    }
-    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
-        use firmware_host::glove5dt::codec::Event as G;
-        Ok(self.next_event().map(|ev| match ev {
-            G::Sample(s) => (true, serde_json::json!({"sample": s})),
-            G::Info(i) => (false, serde_json::json!({"info": i})),
-            G::Ack => (false, serde_json::json!({"ack": true})),
-            G::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
-        }))
+impl JsonLines for GloveDecoder {
+    fn line(event: GloveEvent) -> serde_json::Result<(bool, serde_json::Value)> {
+        Ok(match event {
+            GloveEvent::Sample(s) => (true, serde_json::json!({"sample": s})),
+            GloveEvent::Info(i) => (false, serde_json::json!({"info": i})),
+            GloveEvent::Ack => (false, serde_json::json!({"ack": true})),
+            GloveEvent::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
+        })
     }
 }
 
-impl Codec for firmware_host::forceboard::codec::Decoder {
-    fn push(&mut self, bytes: &[u8]) {
-        StreamCodec::push(self, bytes);
-    }
-    fn finish(&mut self) {
-        StreamCodec::finish(self);
-    }
-    fn next_line(&mut self) -> anyhow::Result<Option<(bool, serde_json::Value)>> {
-        use firmware_host::forceboard::codec::Event as F;
-        Ok(self.next_event().map(|ev| match ev {
-            F::Reading(r) => (true, serde_json::json!({"counts": r.counts})),
-            F::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
-        }))
+impl JsonLines for ForceDecoder {
+    fn line(event: ForceEvent) -> serde_json::Result<(bool, serde_json::Value)> {
+        Ok(match event {
+            ForceEvent::Reading(r) => (true, serde_json::json!({"counts": r.counts})),
+            ForceEvent::Error(e) => (false, serde_json::json!({"error": e.to_string()})),
+        })
     }
 }
 
 /// Reads `input` in [`READ_CHUNK`] pieces through `codec`, printing one JSON line per event
 /// as it comes, then the summary line. Memory stays bounded whatever the input's size.
-fn decode_stream(
+fn decode_stream<C: JsonLines>(
     mut input: impl Read,
     name: &str,
-    codec: &mut dyn Codec,
+    mut codec: C,
     out: &mut impl Write,
 ) -> anyhow::Result<()> {
     let mut buf = vec![0u8; READ_CHUNK];
     let (mut frames, mut errors, mut bytes) = (0u64, 0u64, 0u64);
-    let mut drain = |codec: &mut dyn Codec, out: &mut dyn Write| -> anyhow::Result<()> {
-        while let Some((frame, value)) = codec.next_line()? {
+    let mut drain = |codec: &mut C, out: &mut dyn Write| -> anyhow::Result<()> {
+        while let Some(event) = codec.next_event() {
+            let (frame, value) = C::line(event)?;
             frames += u64::from(frame);
             errors += u64::from(value.get("error").is_some());
             writeln!(out, "{value}")?;
@@ -164,10 +144,10 @@ fn decode_stream(
         };
         bytes += n as u64;
         codec.push(&buf[..n]);
-        drain(codec, out)?;
+        drain(&mut codec, out)?;
     }
     codec.finish();
-    drain(codec, out)?;
+    drain(&mut codec, out)?;
     writeln!(
         out,
         "{}",
