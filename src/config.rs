@@ -1,5 +1,6 @@
 //! TOML configuration, and the embedded default that runs with emulated devices.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -35,6 +36,42 @@ pub struct Config {
     pub devices: Vec<DeviceConfig>,
     #[serde(default)]
     pub api: ApiConfig,
+    #[serde(default)]
+    pub dataset: DatasetConfig,
+    #[serde(default)]
+    pub foxglove: FoxgloveConfig,
+    #[serde(default)]
+    pub lsl: LslSettings,
+}
+
+/// What a dataset export says about itself (BIDS `dataset_description.json` and `README`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DatasetConfig {
+    /// The dataset's name; default "graspdb export".
+    pub name: Option<String>,
+    /// Who made the data, in citation order.
+    pub authors: Vec<String>,
+    /// The licence the data are shared under, as an SPDX identifier (e.g. "CC-BY-4.0").
+    pub license: Option<String>,
+    /// How users should acknowledge the data (e.g. a paper to cite).
+    pub how_to_acknowledge: Option<String>,
+    /// A paragraph on the study, put at the top of the export's README.
+    pub description: Option<String>,
+    /// Where the data were recorded (BIDS `InstitutionName`, `InstitutionAddress`,
+    /// `InstitutionalDepartmentName` of every motion sidecar).
+    pub institution_name: Option<String>,
+    pub institution_address: Option<String>,
+    pub institution_department: Option<String>,
+}
+
+/// The Lab Streaming Layer on this box (`[lsl]`): the outlets and where inlets look.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LslSettings {
+    /// While recording, offer the tracker stations, glove, force, gaze and `/events` as LSL
+    /// outlets on the box's clock. Off by default: it opens ports on the lab network.
+    pub outlets: bool,
 }
 
 /// The HTTP API of `graspdb serve`.
@@ -52,6 +89,33 @@ pub struct ApiConfig {
 impl Default for ApiConfig {
     fn default() -> Self {
         Self { listen: std::net::SocketAddr::from(([127, 0, 0, 1], 8080)), tokens: Vec::new() }
+    }
+}
+
+/// The Foxglove WebSocket server of `graspdb serve`: the current session's channels live.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoxgloveConfig {
+    /// Whether `serve` runs it. Without clients it costs a check per message.
+    pub enabled: bool,
+    /// Address and port; loopback by default (no authentication: reach it through an SSH
+    /// tunnel from elsewhere).
+    pub listen: std::net::SocketAddr,
+    /// Messages queued for each client before its oldest are dropped (a slow viewer).
+    pub client_backlog: usize,
+    /// Messages queued from the writer to the server's forwarding thread; beyond it the
+    /// live view drops (counted and logged), never the recording.
+    pub queue_capacity: usize,
+}
+
+impl Default for FoxgloveConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            listen: std::net::SocketAddr::from(([127, 0, 0, 1], 8765)),
+            client_backlog: 1024,
+            queue_capacity: 4096,
+        }
     }
 }
 
@@ -92,7 +156,7 @@ impl Default for RecorderConfig {
 /// `deny_unknown_fields` does not combine with `flatten` here.)
 #[derive(Debug, Clone, Deserialize)]
 pub struct DeviceConfig {
-    /// Unique name, used in topics (`/<name>/tf`) and the catalog.
+    /// Unique name, used in topics (`/<name>/raw`, `/<name>/clock`, ...) and the catalog.
     pub name: String,
     #[serde(flatten)]
     pub kind: DeviceKind,
@@ -107,6 +171,8 @@ pub enum DeviceKind {
     Forceboard(ForceConfig),
     Tobii(TobiiConfig),
     Camera(CameraConfig),
+    /// A stream from the lab network (Lab Streaming Layer inlet).
+    Lsl(LslConfig),
 }
 
 impl DeviceKind {
@@ -118,6 +184,7 @@ impl DeviceKind {
             Self::Forceboard(_) => "forceboard",
             Self::Tobii(_) => "tobii",
             Self::Camera(_) => "camera",
+            Self::Lsl(_) => "lsl",
         }
     }
 
@@ -128,6 +195,19 @@ impl DeviceKind {
             Self::Forceboard(c) => c.emulated,
             Self::Tobii(c) => c.emulated,
             Self::Camera(c) => c.emulated,
+            Self::Lsl(_) => false,
+        }
+    }
+
+    /// The emulator's settings (used only when `emulated = true`).
+    pub fn emulator(&self) -> &EmulatorSettings {
+        match self {
+            Self::Liberty(c) => &c.emulator,
+            Self::Glove5dt(c) => &c.emulator,
+            Self::Forceboard(c) => &c.emulator,
+            Self::Tobii(c) => &c.emulator,
+            Self::Camera(c) => &c.emulator,
+            Self::Lsl(c) => &c.emulator,
         }
     }
 
@@ -139,6 +219,7 @@ impl DeviceKind {
             Self::Forceboard(c) => c.port.as_deref(),
             Self::Tobii(c) => c.address.as_deref(),
             Self::Camera(c) => c.path.as_deref(),
+            Self::Lsl(c) => c.stream_name.as_deref().or(c.source_id.as_deref()).or(c.stream_type.as_deref()),
         }
     }
 }
@@ -159,6 +240,8 @@ pub struct GloveConfig {
     pub rate_hz: f64,
     #[serde(default = "yes")]
     pub raw: bool,
+    #[serde(default)]
+    pub emulator: EmulatorSettings,
 }
 
 /// A force board (serial, 115200): `N\n` starts N channels of `a0,…\n` lines.
@@ -177,6 +260,8 @@ pub struct ForceConfig {
     pub channels: Vec<ForceChannel>,
     #[serde(default = "yes")]
     pub raw: bool,
+    #[serde(default)]
+    pub emulator: EmulatorSettings,
 }
 
 /// One force channel: `force_n = (counts - offset_counts) * newtons_per_count`.
@@ -203,6 +288,53 @@ pub struct TobiiConfig {
     /// Nominal gaze rate (50 Hz on the Glasses 2), for stall detection.
     #[serde(default = "gaze_rate")]
     pub rate_hz: f64,
+    #[serde(default)]
+    pub emulator: EmulatorSettings,
+}
+
+/// An LSL stream recorded with the session, found by name, type and/or source id (all
+/// that are given must match).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LslConfig {
+    #[serde(default)]
+    pub stream_name: Option<String>,
+    #[serde(default)]
+    pub stream_type: Option<String>,
+    #[serde(default)]
+    pub source_id: Option<String>,
+    /// Refuse the stream unless it has this many channels.
+    #[serde(default)]
+    pub channel_count: Option<usize>,
+    /// Refuse the stream unless its values are of this format (`float32`, `double64`,
+    /// `string`, `int32`, `int16`, `int8`, `int64`).
+    #[serde(default)]
+    pub channel_format: Option<String>,
+    /// How long the start waits for the stream to be found.
+    #[serde(default = "lsl_resolve_ms")]
+    pub resolve_timeout_ms: u64,
+    /// How often the stream's clock offset is measured (LabRecorder: every 5 s).
+    #[serde(default = "lsl_time_correction_ms")]
+    pub time_correction_interval_ms: u64,
+    /// No data for this long opens a gap (a stream with a nominal rate; default 5 sample
+    /// periods, at least 200 ms). Irregular streams (markers) open gaps only when the
+    /// connection is lost.
+    #[serde(default)]
+    pub stall_ms: Option<u64>,
+    /// Hosts asked by unicast (liblsl's `KnownPeers`), besides this machine and the
+    /// multicast groups: for networks that drop multicast.
+    #[serde(default)]
+    pub known_peers: Vec<std::net::IpAddr>,
+    #[serde(skip)]
+    pub emulator: EmulatorSettings,
+}
+
+fn lsl_resolve_ms() -> u64 {
+    5000
+}
+
+fn lsl_time_correction_ms() -> u64 {
+    5000
 }
 
 /// Which camera of a stereo rig.
@@ -212,6 +344,35 @@ pub enum CameraSide {
     #[default]
     Left,
     Right,
+}
+
+/// How the two cameras of a rig are synchronised.
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraSync {
+    /// Each camera exposes on its own clock; a pair is matched by nearest stamps.
+    #[default]
+    FreeRunning,
+    /// Both cameras are exposed by one trigger: one exposure, one stamp, one sequence.
+    SharedTrigger,
+    /// One device delivering both views in one double-width frame (left half = left);
+    /// the left camera's `path` is that device, the right one has none.
+    SideBySide,
+}
+
+impl CameraSync {
+    /// Whether the left and right images of one exposure share a stamp and a sequence.
+    pub fn synchronised(self) -> bool {
+        self != CameraSync::FreeRunning
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CameraSync::FreeRunning => "free_running",
+            CameraSync::SharedTrigger => "shared_trigger",
+            CameraSync::SideBySide => "side_by_side",
+        }
+    }
 }
 
 /// A camera: V4L2 (`path`, needs the `v4l` feature) or emulated.
@@ -236,6 +397,29 @@ pub struct CameraConfig {
     pub fps: f64,
     #[serde(default = "cam_quality")]
     pub jpeg_quality: u8,
+    /// Exposure time, milliseconds (at most the frame period); the frame's instant is the
+    /// middle of it.
+    #[serde(default = "cam_exposure_ms")]
+    pub exposure_ms: f64,
+    /// Sensor read-out after the exposure, milliseconds.
+    #[serde(default = "cam_readout_ms")]
+    pub readout_ms: f64,
+    /// How this camera and the other one of its rig are synchronised (both say the same).
+    #[serde(default)]
+    pub sync: CameraSync,
+    #[serde(default)]
+    pub emulator: EmulatorSettings,
+}
+
+impl CameraConfig {
+    /// Exposure and read-out in nanoseconds.
+    pub fn exposure_ns(&self) -> u64 {
+        (self.exposure_ms * 1e6).round() as u64
+    }
+
+    pub fn readout_ns(&self) -> u64 {
+        (self.readout_ms * 1e6).round() as u64
+    }
 }
 
 fn glove_baud() -> u32 {
@@ -264,6 +448,16 @@ fn cam_fps() -> f64 {
 }
 fn cam_quality() -> u8 {
     85
+}
+/// An assumption (see `firmware_host::camera::emulator::DEFAULT_EXPOSURE`): a fixed 10 ms
+/// exposure, short enough for a reaching hand.
+fn cam_exposure_ms() -> f64 {
+    10.0
+}
+/// An assumption (see `firmware_host::camera::emulator::DEFAULT_READOUT`): a rolling-shutter
+/// VGA sensor at 30 fps reads its lines in about 30 ms.
+fn cam_readout_ms() -> f64 {
+    30.0
 }
 
 /// A Polhemus Liberty (or Patriot/Latus, same protocol).
@@ -300,17 +494,45 @@ pub struct StationRole {
     pub role: String,
 }
 
-/// Settings of an emulated device.
+/// Settings of an emulated device (`[devices.emulator]`, any kind; ignored for a real one).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EmulatorSettings {
     /// How fast the emulated device clock runs against the host, in parts per million.
     pub clock_drift_ppm: f64,
+    /// Deliver data as late as the real link would: serial bytes paced at the configured
+    /// baud, camera frames after their exposure and read-out, datagrams with network jitter.
+    pub latency: bool,
+    /// Bounded random delay added to each delivery on top of the modelled latency,
+    /// microseconds (at most this much; uniform).
+    pub jitter_us: f64,
+    /// A further delay the host's latency model does not know, milliseconds: its stamps
+    /// come out this much late (to test that `sync check` finds it).
+    pub extra_delay_ms: f64,
+    /// Record the emulator's true acquisition time of every sample on `/<name>/truth`
+    /// (`graspdb_msgs/AcquisitionTruth`), for tests and evaluations.
+    pub truth: bool,
 }
 
 impl Default for EmulatorSettings {
     fn default() -> Self {
-        Self { clock_drift_ppm: 25.0 }
+        Self { clock_drift_ppm: 25.0, latency: true, jitter_us: 500.0, extra_delay_ms: 0.0, truth: false }
+    }
+}
+
+impl EmulatorSettings {
+    /// Checks the ranges (`what` names the device in the message).
+    pub fn validate(&self, what: &str) -> Result<(), String> {
+        if !self.clock_drift_ppm.is_finite() || self.clock_drift_ppm.abs() > 10_000.0 {
+            return Err(format!("{what}: emulator.clock_drift_ppm {} outside ±10000", self.clock_drift_ppm));
+        }
+        if !self.jitter_us.is_finite() || !(0.0..=100_000.0).contains(&self.jitter_us) {
+            return Err(format!("{what}: emulator.jitter_us {} outside 0..=100000", self.jitter_us));
+        }
+        if !self.extra_delay_ms.is_finite() || !(0.0..=1_000.0).contains(&self.extra_delay_ms) {
+            return Err(format!("{what}: emulator.extra_delay_ms {} outside 0..=1000", self.extra_delay_ms));
+        }
+        Ok(())
     }
 }
 
@@ -396,6 +618,7 @@ impl Config {
             if !names.insert(d.name.as_str()) {
                 return Err(invalid(format!("device name {:?} is used twice", d.name)));
             }
+            d.kind.emulator().validate(&format!("device {:?}", d.name)).map_err(invalid)?;
             match &d.kind {
                 DeviceKind::Glove5dt(g) => {
                     one_source(g.emulated, g.port.is_some(), "port")?;
@@ -420,13 +643,54 @@ impl Config {
                         )));
                     }
                 }
+                DeviceKind::Lsl(l) => {
+                    if l.stream_name.is_none() && l.stream_type.is_none() && l.source_id.is_none() {
+                        return Err(invalid(format!(
+                            "device {:?}: give at least one of stream_name, stream_type, source_id",
+                            d.name
+                        )));
+                    }
+                    if let Some(f) = &l.channel_format {
+                        if crate::lsl::protocol::ChannelFormat::parse(f).is_none() {
+                            return Err(invalid(format!("device {:?}: channel_format {f:?}", d.name)));
+                        }
+                    }
+                    if l.channel_count.is_some_and(|n| n == 0 || n > crate::lsl::protocol::MAX_CHANNELS) {
+                        return Err(invalid(format!("device {:?}: channel_count out of 1..=4096", d.name)));
+                    }
+                    if l.time_correction_interval_ms < 100 {
+                        return Err(invalid(format!(
+                            "device {:?}: time_correction_interval_ms below 100",
+                            d.name
+                        )));
+                    }
+                }
                 DeviceKind::Tobii(t) => {
                     one_source(t.emulated, t.address.is_some(), "address")?;
                     rate(t.rate_hz, 200.0)?;
                 }
                 DeviceKind::Camera(c) => {
-                    one_source(c.emulated, c.path.is_some(), "path")?;
+                    if c.sync == CameraSync::SideBySide && c.side == CameraSide::Right {
+                        if c.path.is_some() {
+                            return Err(invalid(format!(
+                                "device {:?}: the right view of a side-by-side camera has no `path` (the left one's device delivers both)",
+                                d.name
+                            )));
+                        }
+                    } else {
+                        one_source(c.emulated, c.path.is_some(), "path")?;
+                    }
                     rate(c.fps, 120.0)?;
+                    let period_ms = 1e3 / c.fps;
+                    if !(c.exposure_ms > 0.0
+                        && c.exposure_ms <= period_ms
+                        && (0.0..=1000.0).contains(&c.readout_ms))
+                    {
+                        return Err(invalid(format!(
+                            "device {:?}: exposure_ms {} must be in (0, {period_ms:.3}] (the frame period), readout_ms {} in 0..=1000",
+                            d.name, c.exposure_ms, c.readout_ms
+                        )));
+                    }
                     if c.width == 0 || c.height == 0 || c.jpeg_quality == 0 || c.jpeg_quality > 100 {
                         return Err(invalid(format!(
                             "device {:?}: width/height must be > 0, jpeg_quality 1..=100",
@@ -453,9 +717,25 @@ impl Config {
                             d.name, s.number
                         )));
                     }
+                    // A role is a tf2 frame name on /tf: no slash (frames are not paths
+                    // here), no space, and one per station.
+                    let valid_role = |r: &str| {
+                        !r.is_empty() && r.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                    };
+                    if let Some(s) = l.stations.iter().find(|s| !valid_role(&s.role)) {
+                        return Err(invalid(format!(
+                            "device {:?}: station {} role {:?}: use letters, digits, _ and - (it is a tf2 frame name)",
+                            d.name, s.number, s.role
+                        )));
+                    }
+                    let mut roles = std::collections::BTreeSet::new();
+                    if let Some(s) = l.stations.iter().find(|s| !roles.insert(s.role.as_str())) {
+                        return Err(invalid(format!("device {:?}: role {:?} is used twice", d.name, s.role)));
+                    }
                 }
             }
         }
+        self.validate_rigs().map_err(invalid)?;
         if let Some(t) =
             self.api.tokens.iter().find(|t| t.len() < 16 || !t.chars().all(|c| c.is_ascii_graphic()))
         {
@@ -464,11 +744,68 @@ impl Config {
                 "api.tokens: token starting {shown:?} must be at least 16 printable ASCII characters without spaces"
             )));
         }
+        if self.foxglove.client_backlog == 0 || self.foxglove.queue_capacity == 0 {
+            return Err(invalid(
+                "foxglove.client_backlog and foxglove.queue_capacity must be at least 1".into(),
+            ));
+        }
         if self.recorder.queue_capacity == 0 {
             return Err(invalid("recorder.queue_capacity must be at least 1".into()));
         }
         if self.recorder.flush_interval_ms == 0 || self.recorder.flush_interval_ms > 1000 {
             return Err(invalid("recorder.flush_interval_ms must be in 1..=1000".into()));
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    /// The cameras of each rig, left and right.
+    pub fn rig_cameras(&self) -> BTreeMap<&str, Vec<(&str, &CameraConfig)>> {
+        let mut rigs: BTreeMap<&str, Vec<(&str, &CameraConfig)>> = BTreeMap::new();
+        for d in &self.devices {
+            if let DeviceKind::Camera(c) = &d.kind {
+                if let Some(rig) = c.rig.as_deref() {
+                    rigs.entry(rig).or_default().push((d.name.as_str(), c));
+                }
+            }
+        }
+        rigs
+    }
+
+    /// A synchronised rig is one left and one right camera that agree on how they are
+    /// synchronised, their rate, timing and source.
+    fn validate_rigs(&self) -> Result<(), String> {
+        for d in &self.devices {
+            if let DeviceKind::Camera(c) = &d.kind {
+                if c.sync.synchronised() && c.rig.is_none() {
+                    return Err(format!("device {:?}: sync = {:?} needs a `rig`", d.name, c.sync.as_str()));
+                }
+            }
+        }
+        for (rig, cams) in self.rig_cameras() {
+            if !cams.iter().any(|(_, c)| c.sync.synchronised()) {
+                continue;
+            }
+            let sides: Vec<CameraSide> = cams.iter().map(|(_, c)| c.side).collect();
+            let (l, r) = (
+                cams.iter().find(|(_, c)| c.side == CameraSide::Left),
+                cams.iter().find(|(_, c)| c.side == CameraSide::Right),
+            );
+            let (Some((_, l)), Some((_, r)), 2) = (l, r, sides.len()) else {
+                return Err(format!("rig {rig:?}: a synchronised rig is one left and one right camera"));
+            };
+            let same = l.sync == r.sync
+                && l.fps == r.fps
+                && l.emulated == r.emulated
+                && l.exposure_ms == r.exposure_ms
+                && l.readout_ms == r.readout_ms
+                && (l.width, l.height) == (r.width, r.height);
+            if !same {
+                return Err(format!(
+                    "rig {rig:?}: its two cameras must have the same sync, fps, emulated, exposure_ms, readout_ms, width and height"
+                ));
+            }
         }
         Ok(())
     }
@@ -496,6 +833,12 @@ mod tests {
         assert_eq!(c.recorder.flush_interval_ms, 500);
         assert_eq!(c.api.listen.to_string(), "127.0.0.1:8080");
         assert!(c.api.tokens.is_empty());
+        assert!(c.foxglove.enabled);
+        assert_eq!(c.foxglove.listen.to_string(), "127.0.0.1:8765");
+        let off = Config::parse("[foxglove]\nenabled = false\n", "x").unwrap();
+        assert!(!off.foxglove.enabled);
+        let zero = Config::parse("[foxglove]\nqueue_capacity = 0\n", "x").unwrap_err();
+        assert!(zero.to_string().contains("foxglove.queue_capacity"), "{zero}");
     }
 
     #[test]
@@ -512,6 +855,32 @@ mod tests {
         assert!(Config::parse(short, "x").unwrap_err().to_string().contains("api.tokens"));
         let typo = "[api]\nlisten = '127.0.0.1:9000'\ntoken = 'x'\n";
         assert!(Config::parse(typo, "x").unwrap_err().to_string().contains("token"));
+    }
+
+    #[test]
+    fn a_synchronised_rig_is_one_left_and_one_right_camera_that_agree() {
+        let cam = |name: &str, side: &str, extra: &str| {
+            format!("[[devices]]\nname='{name}'\nkind='camera'\nrig='r'\nside='{side}'\n{extra}\n")
+        };
+        let pair = |left: &str, right: &str| cam("l", "left", left) + &cam("r", "right", right);
+        let ok = pair("emulated=true\nsync='shared_trigger'", "emulated=true\nsync='shared_trigger'");
+        let c = Config::parse(&ok, "x").unwrap();
+        let DeviceKind::Camera(l) = &c.devices[0].kind else { panic!("a camera") };
+        assert_eq!((l.exposure_ns(), l.readout_ns()), (10_000_000, 30_000_000));
+        let alone = cam("l", "left", "emulated=true\nsync='shared_trigger'");
+        assert!(Config::parse(&alone, "x").unwrap_err().to_string().contains("one left and one right"));
+        let rates =
+            pair("emulated=true\nsync='shared_trigger'", "emulated=true\nsync='shared_trigger'\nfps=15.0");
+        assert!(Config::parse(&rates, "x").unwrap_err().to_string().contains("same sync, fps"));
+        let sbs = pair("path='/dev/video0'\nsync='side_by_side'", "sync='side_by_side'");
+        Config::parse(&sbs, "x").unwrap();
+        let sbs_path =
+            pair("path='/dev/video0'\nsync='side_by_side'", "path='/dev/video1'\nsync='side_by_side'");
+        assert!(Config::parse(&sbs_path, "x").unwrap_err().to_string().contains("has no `path`"));
+        let long = cam("l", "left", "emulated=true\nexposure_ms=40.0");
+        assert!(Config::parse(&long, "x").unwrap_err().to_string().contains("exposure_ms 40"));
+        let no_rig = "[[devices]]\nname='c'\nkind='camera'\nemulated=true\nsync='shared_trigger'\n";
+        assert!(Config::parse(no_rig, "x").unwrap_err().to_string().contains("needs a `rig`"));
     }
 
     #[test]

@@ -85,7 +85,7 @@ async fn record_annotate_download_export_verify() {
     let last = text.split("event: counters").last().unwrap();
     let data_line = last.lines().find(|l| l.starts_with("data: ")).unwrap();
     let live: Value = serde_json::from_str(&data_line["data: ".len()..]).unwrap();
-    let tf = live["streams"].as_array().unwrap().iter().find(|x| x["topic"] == "/tracker/tf").unwrap();
+    let tf = live["streams"].as_array().unwrap().iter().find(|x| x["topic"] == "/tf").unwrap();
     assert!(tf["messages"].as_u64().unwrap() > 0, "{live}");
     assert!(tf["rate_hz"].as_f64().unwrap() > 100.0, "rate over the last seconds: {live}");
 
@@ -113,7 +113,7 @@ async fn record_annotate_download_export_verify() {
         .as_array()
         .unwrap()
         .iter()
-        .any(|x| x["topic"] == "/tracker/tf" && x["messages"].as_u64().unwrap() > 240));
+        .any(|x| x["topic"] == "/tf" && x["messages"].as_u64().unwrap() > 240));
     assert!(stopped["live"].is_null());
     let sha = stopped["sha256"].as_str().unwrap().to_string();
 
@@ -183,22 +183,42 @@ async fn record_annotate_download_export_verify() {
     let description: Value = serde_json::from_slice(&files["dataset_description.json"]).unwrap();
     assert!(description["BIDSVersion"].is_string());
     assert!(String::from_utf8_lossy(&files["participants.tsv"]).contains("sub-s01"));
-    let ses = id.replace('-', "");
-    let stem = format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_tracksys-tracker");
+    // The BIDS session is the UTC day of the recording (the session has no `bids_session`
+    // label); the graspdb session is its run-1, named in the session's scans.tsv.
+    let ses: String = files
+        .keys()
+        .find_map(|k| k.strip_prefix("sub-s01/ses-").and_then(|r| r.split('/').next()))
+        .unwrap()
+        .to_string();
+    assert!(ses.len() == 8 && ses.chars().all(|c| c.is_ascii_digit()), "ses-{ses}");
+    let readme = String::from_utf8(files["README.md"].clone()).unwrap();
+    assert!(readme.contains(&format!("| `{id}` | sub-s01 ses-{ses} run-1 |")), "{readme}");
+    let scans =
+        String::from_utf8(files[&format!("sub-s01/ses-{ses}/sub-s01_ses-{ses}_scans.tsv")].clone()).unwrap();
+    assert!(scans.starts_with("filename\tacq_time\tgraspdb_session\n"), "{scans}");
+    let tracker_row = format!("motion/sub-s01_ses-{ses}_task-mugtop_tracksys-tracker_run-1_motion.tsv\t");
+    assert!(scans.lines().any(|l| l.starts_with(&tracker_row) && l.ends_with(&id)), "{scans}");
+    let stem = format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_tracksys-tracker_run-1");
     let sidecar: Value = serde_json::from_slice(&files[&format!("{stem}_motion.json")]).unwrap();
     assert_eq!(sidecar["SamplingFrequency"], 240.0);
     assert_eq!(sidecar["TaskName"], "mug-top");
     assert_eq!(sidecar["TrackedPointsCount"], 6);
     let channels = String::from_utf8(files[&format!("{stem}_channels.tsv")].clone()).unwrap();
-    assert!(channels.starts_with("name\tcomponent\ttype\ttracked_point\tunits\n"));
-    assert!(channels.contains("thumb_x\tx\tPOS\tthumb\tm"));
+    assert!(
+        channels.starts_with("name\tcomponent\ttype\ttracked_point\tunits\treference_frame\tdescription\n")
+    );
+    assert!(channels.contains("thumb_x\tx\tPOS\tthumb\tm\ttracker\t"));
+    let frames: Value = serde_json::from_slice(&files[&format!("{stem}_channels.json")]).unwrap();
+    assert_eq!(frames["reference_frame"]["Levels"]["tracker"]["RotationRule"], "right-hand");
+    assert!(sidecar.get("RotationOrder").is_none() && sidecar.get("RotationRule").is_none());
     let motion = String::from_utf8(files[&format!("{stem}_motion.tsv")].clone()).unwrap();
     let columns = channels.lines().count() - 1;
     let rows: Vec<&str> = motion.lines().collect();
     assert!(rows.len() > 240, "{} rows", rows.len());
     assert!(rows.iter().all(|r| r.split('\t').count() == columns), "every row has one value per channel");
-    // The glove (when the config has one) becomes its own tracking system of joint angles.
-    let glove = format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_tracksys-glove");
+    // The glove (when the config has one) becomes its own tracking system of normalised
+    // flexures (MISC, no unit: they are not joint angles).
+    let glove = format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_tracksys-glove_run-1");
     if stopped["streams"]
         .as_array()
         .unwrap()
@@ -206,13 +226,13 @@ async fn record_annotate_download_export_verify() {
         .any(|x| x["topic"] == "/glove/joints" && x["messages"].as_u64().unwrap() > 0)
     {
         let channels = String::from_utf8(files[&format!("{glove}_channels.tsv")].clone()).unwrap();
-        assert!(channels.contains("\tJNTANG\t"), "{channels}");
+        assert!(channels.contains("\tMISC\t") && !channels.contains("JNTANG"), "{channels}");
         let motion = String::from_utf8(files[&format!("{glove}_motion.tsv")].clone()).unwrap();
         let columns = channels.lines().count() - 1;
         assert!(motion.lines().all(|r| r.split('\t').count() == columns));
     }
     let events = String::from_utf8(
-        files[&format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_events.tsv")].clone(),
+        files[&format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_run-1_events.tsv")].clone(),
     )
     .unwrap();
     assert!(events.contains("grasp onset"));

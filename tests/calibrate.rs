@@ -98,12 +98,27 @@ fn csv_calibration_is_stored_and_put_in_force() {
     }
     let (msgs, _) = archive::read_messages(&file, Some(&["/tf_static"])).unwrap();
     assert_eq!(msgs.len(), 1);
+    // tf2's tree: tracker -> camera_left (the camera's pose: camera_from_tracker inverted)
+    // -> camera_right (the rig's stereo extrinsics inverted), each camera once.
     let tf = TfMessage::decode(&msgs[0].data).unwrap();
-    assert_eq!(tf.transforms[0].header.frame_id, "stereo");
-    assert_eq!(tf.transforms[0].child_frame_id, "tracker");
-    for (a, b) in tf.transforms[0].translation_m.iter().zip(translation) {
-        assert!((a - b).abs() < 1e-12);
+    let edges: Vec<(&str, &str)> =
+        tf.transforms.iter().map(|t| (t.header.frame_id.as_str(), t.child_frame_id.as_str())).collect();
+    assert_eq!(edges, [("tracker", "camera_left"), ("camera_left", "camera_right")]);
+    let rotation = nalgebra::Matrix3::from_row_slice(&rotation.concat());
+    let camera_in_tracker = -(rotation.transpose() * nalgebra::Vector3::from(translation));
+    for (a, b) in tf.transforms[0].translation_m.iter().zip(camera_in_tracker.iter()) {
+        assert!((a - b).abs() < 1e-9, "{:?} vs {camera_in_tracker:?}", tf.transforms[0].translation_m);
     }
+    let rig: graspdb::calibration::StereoRig = serde_json::from_value(params["stereo"].clone()).unwrap();
+    let right_in_left = -(rig.right_from_left.rotation.transpose() * rig.right_from_left.translation);
+    for (a, b) in tf.transforms[1].translation_m.iter().zip(right_in_left.iter()) {
+        assert!((a - b).abs() < 1e-9, "{:?} vs {right_in_left:?}", tf.transforms[1].translation_m);
+    }
+    assert!(rig.baseline() > 0.01, "a real baseline: {}", rig.baseline());
+    // The images' frame ids are the frames of the tree.
+    let (infos, _) = archive::read_messages(&file, Some(&["/camera_right/camera_info"])).unwrap();
+    let info = graspdb::encoding::CameraInfo::decode(&infos[0].data).unwrap();
+    assert_eq!(info.header.frame_id, "camera_right");
 }
 
 #[test]
@@ -152,23 +167,7 @@ fn degenerate_input_is_a_clear_error_and_stores_nothing() {
 fn a_recorded_wand_session_recovers_the_emulators_transform() {
     use firmware_host::camera::model::default_camera_from_tracker;
     let dir = tempfile::tempdir().unwrap();
-    let rec = common::json_of(&common::graspdb(
-        dir.path(),
-        &[
-            "--json",
-            "record",
-            "--scenario",
-            "calibration",
-            "--subject",
-            "rig",
-            "--label",
-            "scene=wand",
-            "--label",
-            "wand_positions=18",
-            "--duration",
-            "24s",
-        ],
-    ));
+    let rec = common::record_wand(dir.path(), None, 18, 24);
     let session = rec["session"].as_str().unwrap().to_string();
     let input = Input::Session {
         id: session,

@@ -26,7 +26,7 @@ fn record_list_show_and_decode_the_raw_channel() {
     assert_eq!(rec["state"], "complete");
     let id = rec["session"].as_str().unwrap().to_string();
     let streams = rec["streams"].as_array().unwrap();
-    let tf = streams.iter().find(|s| s["topic"] == "/tracker/tf").unwrap();
+    let tf = streams.iter().find(|s| s["topic"] == "/tf").unwrap();
     assert!(tf["messages"].as_u64().unwrap() > 240);
     assert_eq!(tf["drops"], 0);
     assert_eq!(tf["decode_errors"], 0);
@@ -38,20 +38,18 @@ fn record_list_show_and_decode_the_raw_channel() {
     assert_eq!(show["state"], "complete");
     let topics: Vec<&str> =
         show["streams"].as_array().unwrap().iter().map(|s| s["topic"].as_str().unwrap()).collect();
-    for t in
-        ["/events", "/tracker/tf", "/tracker/clock", "/tracker/raw", "/glove/joints", "/camera_left/image"]
-    {
+    for t in ["/events", "/tf", "/tracker/clock", "/tracker/raw", "/glove/joints", "/camera_left/image"] {
         assert!(topics.contains(&t), "{t} missing from {topics:?}");
     }
 
     // Text output says the same for people.
     let text = common::graspdb(dir.path(), &["sessions", "show", &id]);
     let text = String::from_utf8(text.stdout).unwrap();
-    assert!(text.contains("/tracker/tf") && text.contains("complete"), "{text}");
+    assert!(text.contains("/tf") && text.contains("complete"), "{text}");
 
     // The raw channel re-decodes to exactly the recorded frames.
     let file = std::path::PathBuf::from(rec["file"].as_str().unwrap());
-    let (messages, _) = archive::read_messages(&file, Some(&["/tracker/raw", "/tracker/tf"])).unwrap();
+    let (messages, _) = archive::read_messages(&file, Some(&["/tracker/raw", "/tf"])).unwrap();
     let mut dump = Vec::new();
     for m in messages.iter().filter(|m| m.topic == "/tracker/raw") {
         dump.extend(RawBytes::decode(&m.data).unwrap().data);

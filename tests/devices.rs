@@ -18,6 +18,7 @@ const TRACKER: &str = r#"
 name = "tracker"
 kind = "liberty"
 emulated = true
+baud = 921600
 stations = [{ number = 1, role = "index" }, { number = 2, role = "object" }]
 "#;
 
@@ -63,7 +64,7 @@ fn the_default_set_records_every_sensor_and_every_message_decodes() {
     let (_, report, _dir) = record(&config, "s01", |_| std::thread::sleep(Duration::from_secs(3)));
     let secs = report.duration_secs;
     for (topic, nominal) in [
-        ("/tracker/tf", 240.0),
+        ("/tf", 240.0),
         ("/glove/joints", 75.0),
         ("/force/forces", 100.0),
         ("/gaze/gaze", 50.0),
@@ -129,7 +130,7 @@ fn glove_unplug_and_replug_is_a_gap_and_the_session_goes_on() {
     assert!(stream(&report, "/glove/joints").gaps >= 1);
     // Data came back after the replug: the last glove sample is near the end.
     let joints = stream(&report, "/glove/joints");
-    let tf = stream(&report, "/tracker/tf");
+    let tf = stream(&report, "/tf");
     assert!(
         tf.last_log_ns.unwrap().abs_diff(joints.last_log_ns.unwrap()) < 500_000_000,
         "glove did not resume"
@@ -173,7 +174,7 @@ fn garbage_and_corrupt_frames_are_counted_and_valid_frames_survive() {
         }
         std::thread::sleep(Duration::from_millis(500));
     });
-    let tf = stream(&report, "/tracker/tf");
+    let tf = stream(&report, "/tf");
     assert!(tf.decode_errors >= 5, "decode errors {}", tf.decode_errors);
     // Corrupted frames are lost (10 samples at most); everything else arrives.
     let expected = 240.0 * (report.duration_secs - 0.3);
@@ -191,7 +192,7 @@ fn a_slow_writer_drops_counted_samples_with_bounded_memory() {
     let (_, report, _dir) = record(&config, "s05", |_| std::thread::sleep(Duration::from_secs(2)));
     let drops: u64 = report.streams.iter().map(|s| s.drops).sum();
     assert!(drops > 0, "expected counted drops with a one-sample queue");
-    let tf = stream(&report, "/tracker/tf");
+    let tf = stream(&report, "/tf");
     assert!(tf.messages > 0);
 }
 

@@ -59,7 +59,7 @@ async fn a_start_removes_the_spool_of_a_killed_export_and_a_new_export_works() {
         e.read_to_end(&mut data).unwrap();
         assert!(!data.is_empty());
     }
-    assert!(names.iter().any(|n| n.ends_with("_tracksys-tracker_motion.tsv")), "{names:?}");
+    assert!(names.iter().any(|n| n.ends_with("_tracksys-tracker_run-1_motion.tsv")), "{names:?}");
     assert!(names.contains(&"manifest.json".to_string()));
     s.stop().await;
     // The export's writer thread removes its spool once the archive is written.

@@ -80,13 +80,36 @@ fn default_session_is_complete_consistent_and_well_timed() {
     for (role, stamps) in &per_role {
         // Lenient here (tests share two cores with the build); CI checks 98 % on 10 s.
         assert!(stamps.len() as f64 >= 0.9 * 240.0 * (SECONDS - 0.5), "{role}: {} frames", stamps.len());
-        let mut worst = 0.0f64;
-        for w in stamps.windows(2) {
+        // Stamps are the fitted map, except that one the map puts after its receipt minus
+        // the tracker's latency (6.5 ms) is held at that bound: normally within a few
+        // hundred µs, but when a loaded machine delayed the frames a refit was made from
+        // (the early ones at 8, 16, 32, 64 points most of all) the bound moves a stamp by
+        // up to ~2 ms (measured with other builds on the 2 cores: 0.55–1.94 ms, up to 12
+        // of 720 frames, i.e. 1.7 %; the tracker's bounded share is 3–4 %). So: nearly
+        // all on the period, none far off.
+        let mut off_period = 0usize;
+        let mut worst = (0.0f64, 0usize);
+        for (i, w) in stamps.windows(2).enumerate() {
             let dt = (w[1] as f64) - (w[0] as f64);
             let k = (dt / period_ns).round().max(1.0);
-            worst = worst.max((dt - k * period_ns).abs());
+            let off = (dt - k * period_ns).abs();
+            off_period += usize::from(off > 0.5e6);
+            if off > worst.0 {
+                worst = (off, i);
+            }
         }
-        assert!(worst < 0.5e6, "{role}: stamp spacing off the period by {worst} ns");
+        assert!(
+            off_period * 100 <= stamps.len(),
+            "{role}: {off_period} of {} stamps off the period by > 0.5 ms",
+            stamps.len()
+        );
+        assert!(
+            worst.0 < 3e6,
+            "{role}: stamp spacing off the period by {} ns at frame {} of {}",
+            worst.0,
+            worst.1,
+            stamps.len()
+        );
     }
 
     // The clock channel carries a fit close to the emulator's +25 ppm drift.

@@ -68,9 +68,9 @@ fn kill_9_then_any_start_recovers_an_indexed_file_missing_at_most_one_second() {
         &["--json", "sessions", "show", sessions[0]["id"].as_str().unwrap()],
     ));
     assert_eq!(show["sha256"], archive::sha256_file(&file).unwrap());
-    let tf = show["streams"].as_array().unwrap().iter().find(|s| s["topic"] == "/tracker/tf").unwrap();
+    let tf = show["streams"].as_array().unwrap().iter().find(|s| s["topic"] == "/tf").unwrap();
     let scanned = archive::scan(&file).unwrap();
-    let tf_scan = scanned.channels.iter().find(|c| c.topic == "/tracker/tf").unwrap();
+    let tf_scan = scanned.channels.iter().find(|c| c.topic == "/tf").unwrap();
     assert_eq!(tf["messages"].as_u64().unwrap(), tf_scan.messages);
 
     // Recovering again finds nothing to do.
@@ -199,12 +199,14 @@ fn assert_recovered(dir: &Path, file: &Path, expected: &BTreeMap<String, u64>, c
 #[test]
 fn a_recovery_killed_at_any_step_is_finished_by_the_next_start() {
     let crashed = tempfile::tempdir().unwrap();
-    let file = killed_recording(crashed.path(), 1.5);
+    // 2 s after the file appears: more than a second of tracker frames flushed, even when
+    // the devices took a while to start streaming (a tracker configured over its paced line).
+    let file = killed_recording(crashed.path(), 2.0);
     // What an uninterrupted recovery keeps.
     let clean = tempfile::tempdir().unwrap();
     copy_dir(crashed.path(), clean.path());
     let expected = catalog_counts(&only_session(clean.path()));
-    assert!(expected.get("/tracker/tf").is_some_and(|&n| n > 240), "{expected:?}");
+    assert!(expected.get("/tf").is_some_and(|&n| n > 240), "{expected:?}");
 
     for first in RECOVERY_STEPS {
         for second in std::iter::once(None).chain(RECOVERY_STEPS.map(Some)) {

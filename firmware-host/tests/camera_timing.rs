@@ -107,3 +107,49 @@ fn stop_and_drop_never_deadlock() {
     cam.stop();
     assert!(t0.elapsed() < Duration::from_millis(200));
 }
+
+/// A frame is handed over after its exposure and read-out, never before; its truth is its
+/// mid-exposure; a rig's two views share sequence and device time; side by side is one
+/// frame twice as wide.
+#[test]
+fn frames_arrive_after_exposure_and_readout_with_their_truth() {
+    use firmware_host::camera::emulator::{FrameTiming, RigLayout};
+    use firmware_host::camera::TimestampRef;
+    use firmware_host::emu::TruthLog;
+    let truth = TruthLog::new();
+    let timing = FrameTiming {
+        jitter: Duration::from_micros(500),
+        timestamp: TimestampRef::StartOfExposure,
+        ..FrameTiming::default()
+    };
+    let start = Instant::now();
+    let cfg = EmulatedCameraConfig {
+        start: Some(start),
+        timing,
+        truth: Some(truth.clone()),
+        device_clock_offset_ns: 1_000_000_000,
+        ..live_config()
+    };
+    let cam = EmulatedCamera::spawn_rig(cfg.clone(), &StereoRig::default(), RigLayout::Separate).unwrap();
+    let mut late = Vec::new();
+    for _ in 0..20 {
+        let e = cam.recv_exposure(Duration::from_secs(1)).expect("an exposure");
+        let received = Instant::now();
+        let [l, r] = &e.frames[..] else { panic!("two views") };
+        assert_eq!((l.sequence, l.device_time_ns), (r.sequence, r.device_time_ns));
+        let acquired = truth.take(u64::from(l.sequence)).expect("truth of a delivered frame");
+        let mid_ns = l.device_time_ns as f64 + 5e6 - 1e9;
+        let from_start = acquired.duration_since(start).as_nanos() as f64;
+        assert!((mid_ns - from_start).abs() < 1e3, "device time is the start of exposure");
+        late.push(received.duration_since(acquired));
+    }
+    cam.stop();
+    let earliest = late.iter().min().unwrap();
+    eprintln!("hand-over after mid-exposure: {earliest:?} .. {:?}", late.iter().max().unwrap());
+    assert!(*earliest >= Duration::from_millis(35), "a frame came before its read-out ended: {earliest:?}");
+    let sbs = EmulatedCamera::spawn_rig(cfg, &StereoRig::default(), RigLayout::SideBySide).unwrap();
+    let e = sbs.recv_exposure(Duration::from_secs(1)).unwrap();
+    sbs.stop();
+    assert_eq!((e.frames.len(), e.truths.len()), (1, 2));
+    assert_eq!(e.frames[0].width, 2 * StereoRig::default().left.width);
+}

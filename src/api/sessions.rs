@@ -23,6 +23,7 @@ use crate::capture::supervisor::LiveStatus;
 use crate::capture::SessionRequest;
 use crate::catalog::{
     AnnotationRow, Calibration, Catalog, Job, SessionEvent, SessionState, SessionSummary, StreamStats,
+    SyncCheckRow,
 };
 
 pub const DEFAULT_PAGE: u32 = 50;
@@ -171,6 +172,9 @@ pub struct SessionDetail {
     /// Files derived from it by recognition jobs or the CLI (download:
     /// `GET /sessions/{id}/derived/{file_id}`).
     pub derived: Vec<DerivedFileOut>,
+    /// The last sync check of each stream: how late its stamps are against the tracker
+    /// (`graspdb sync check`, job kind `sync_check`).
+    pub sync: Vec<SyncCheckRow>,
     /// Live figures while recording.
     pub live: Option<LiveStatus>,
 }
@@ -342,6 +346,7 @@ pub async fn detail(state: &AppState, id: String) -> Result<SessionDetail, ApiEr
                 annotations: c.annotations(&id)?.into_iter().collect(),
                 jobs: c.jobs_for_session(&id)?.into_iter().collect(),
                 derived: c.derived_files(&id)?.into_iter().map(Into::into).collect(),
+                sync: c.sync_checks(&id)?,
                 live: None,
             })
         })

@@ -10,7 +10,7 @@ use axum::response::IntoResponse;
 
 use super::common::{session_file, SessionPath};
 use super::{validate, ApiError, ApiPath, AppState};
-use crate::archive::read::{for_each_message, is_device_tf};
+use crate::archive::read::{for_each_message, is_device_tf, station_role};
 use crate::encoding::TfMessage;
 
 /// Points kept per frame; beyond it every other point is dropped (the stride doubles).
@@ -68,11 +68,8 @@ pub async fn svg(
             for_each_message(&path, is_device_tf, |m| match TfMessage::decode(m.data) {
                 Ok(tf) => {
                     for t in tf.transforms {
-                        let name = format!(
-                            "{}{}",
-                            m.topic.trim_end_matches("/tf"),
-                            format_args!("/{}", t.child_frame_id)
-                        );
+                        let parent = &t.header.frame_id;
+                        let name = format!("{parent}/{}", station_role(parent, &t.child_frame_id));
                         frames.entry(name).or_default().push(t.translation_m);
                     }
                 }

@@ -23,8 +23,10 @@ use crate::calibration::session::{
 use crate::calibration::{stereo_from_rectified, PinholeCamera, StereoCorrespondence, StereoRig};
 use crate::encoding::{CameraInfo, CompressedImage};
 
-const IMAGE_SCHEMA: &str = "sensor_msgs/msg/CompressedImage";
-const INFO_SCHEMA: &str = "sensor_msgs/msg/CameraInfo";
+/// The MCAP schema name of camera frames.
+pub const IMAGE_SCHEMA: &str = "sensor_msgs/msg/CompressedImage";
+/// The MCAP schema name of camera models.
+pub const INFO_SCHEMA: &str = "sensor_msgs/msg/CameraInfo";
 
 /// Errors of the session procedure; each says what to fix.
 #[derive(Debug, thiserror::Error)]
@@ -263,7 +265,8 @@ pub struct SessionCorrespondences {
     pub damage: Option<String>,
 }
 
-fn grey(img: &CompressedImage) -> Result<(usize, usize, Vec<u8>), String> {
+/// A frame decoded to grey: width, height, pixels.
+pub fn grey(img: &CompressedImage) -> Result<(usize, usize, Vec<u8>), String> {
     let decoded = image::load_from_memory(&img.data)
         .map_err(|e| format!("{} frame does not decode: {e}", img.format))?;
     let g = decoded.to_luma8();

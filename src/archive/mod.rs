@@ -1,10 +1,11 @@
-//! Reading archived sessions (MCAP), recovery of unfinished files.
+//! Reading archived sessions (MCAP), recovery of unfinished files, rosbag2 folders.
 
 pub mod calibration;
 pub mod derived;
 pub mod import;
 pub mod read;
 pub mod recover;
+pub mod rosbag2;
 pub mod trajectory;
 
 use std::io::Read;

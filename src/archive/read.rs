@@ -252,14 +252,36 @@ pub const TF_SCHEMA: &str = "tf2_msgs/msg/TFMessage";
 /// The MCAP schema name of glove joints.
 pub const JOINT_STATE_SCHEMA: &str = "sensor_msgs/msg/JointState";
 
-/// `/<device>/tf` topics (not `/tf_static`).
+/// The trackers' transforms: tf2's `/tf`, or the `/<device>/tf` of files recorded before
+/// the trackers moved to it (never `/tf_static`).
 pub fn is_device_tf(topic: &str, schema: &str) -> bool {
-    schema == TF_SCHEMA && topic.ends_with("/tf") && topic.matches('/').count() == 2
+    schema == TF_SCHEMA
+        && (topic == crate::encoding::rosbag2::TF_TOPIC
+            || (topic.ends_with("/tf") && topic.matches('/').count() == 2))
+}
+
+/// The role of a station's frame of tracker frame `parent`: `tracker2/object` -> `object`
+/// (several trackers share `/tf`), `object` as it is.
+pub fn station_role<'a>(parent: &str, child: &'a str) -> &'a str {
+    child.strip_prefix(parent).and_then(|r| r.strip_prefix('/')).filter(|r| !r.is_empty()).unwrap_or(child)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tracker_topics_old_and_new() {
+        assert!(is_device_tf("/tf", TF_SCHEMA));
+        assert!(is_device_tf("/tracker/tf", TF_SCHEMA), "files before /tf");
+        assert!(!is_device_tf("/tf_static", TF_SCHEMA));
+        assert!(!is_device_tf("/tf", JOINT_STATE_SCHEMA));
+        assert!(!is_device_tf("/a/b/tf", TF_SCHEMA));
+        assert_eq!(station_role("tracker2", "tracker2/object"), "object");
+        assert_eq!(station_role("tracker", "object"), "object");
+        assert_eq!(station_role("tracker", "trackerx/object"), "trackerx/object");
+        assert_eq!(station_role("tracker", "tracker/"), "tracker/");
+    }
 
     /// A small session-like file: two channels, `n` messages, the given compression.
     fn sample_file(compression: Option<mcap::Compression>, n: u32) -> Vec<u8> {

@@ -536,9 +536,12 @@ pub fn recover_session(
     Ok(report)
 }
 
-/// `/tracker/tf` -> `tracker`.
+/// `/tracker/clock` -> `tracker`; a session-wide topic (`/tf`, `/tf_static`, `/events`) -> ``.
 fn device_of(topic: &str) -> String {
-    topic.trim_start_matches('/').split('/').next().unwrap_or("").to_string()
+    match topic.trim_start_matches('/').split_once('/') {
+        Some((device, _)) => device.to_string(),
+        None => String::new(),
+    }
 }
 
 /// Recovers every session left in `recording` whose file no live recorder holds.

@@ -1,7 +1,10 @@
 //! A session's tracker stream as [`Trajectory`] data for the reach-to-grasp recogniser.
 //!
-//! Reads the `/<device>/tf` channel (`tf2_msgs/msg/TFMessage`, one transform per station and
-//! sample, child frames named by role) in one streaming pass. Sample times are the transforms'
+//! Reads the tracker's transforms (`tf2_msgs/msg/TFMessage` on tf2's `/tf`, or on the
+//! `/<device>/tf` of older files; one transform per station and sample, child frames named by
+//! role) in one streaming pass. Several trackers share `/tf` with their own parent frames
+//! (`liberty::TrackerFrames`): the first tracker seen is read, its stations' frames stripped
+//! back to their roles. Sample times are the transforms'
 //! `header.stamp` (acquisition time), in seconds from the first sample. Roles present in fewer
 //! than half the samples are left out; a sample that misses one of the remaining roles, or whose
 //! stamp does not increase, is skipped (and counted). A fixed object position from the `session`
@@ -14,7 +17,7 @@ use std::path::Path;
 use mcap::records::Record;
 use serde::Serialize;
 
-use super::read::{for_each_record, ReadError};
+use super::read::{for_each_record, is_device_tf, station_role, ReadError};
 use crate::encoding::{TfMessage, TransformStamped};
 use crate::recognition::trajectory::Trajectory;
 
@@ -26,7 +29,7 @@ pub const TF_SCHEMA: &str = "tf2_msgs/msg/TFMessage";
 pub enum TrajectoryReadError {
     #[error(transparent)]
     Read(#[from] ReadError),
-    #[error("{path}: no tracker stream (a /<device>/tf channel of {TF_SCHEMA}){}", if .topics.is_empty() { String::new() } else { format!("; channels: {}", .topics.join(", ")) })]
+    #[error("{path}: no tracker stream (a /tf or /<device>/tf channel of {TF_SCHEMA}){}", if .topics.is_empty() { String::new() } else { format!("; channels: {}", .topics.join(", ")) })]
     NoTrackerStream { path: String, topics: Vec<String> },
     #[error("{path}: topic {topic} is not in the file (tracker streams: {})", .found.join(", "))]
     TopicNotFound { path: String, topic: String, found: Vec<String> },
@@ -54,8 +57,8 @@ pub struct SessionTrajectory {
     pub damage: Option<String>,
 }
 
-/// Reads the tracker stream of a session file. `topic`: which `/<device>/tf` to read (the
-/// first one in the file when `None`).
+/// Reads the tracker stream of a session file. `topic`: which tracker topic to read (`/tf`,
+/// or an older file's `/<device>/tf`; the first one in the file when `None`).
 pub fn read_trajectory(path: &Path, topic: Option<&str>) -> Result<SessionTrajectory, TrajectoryReadError> {
     let shown = path.display().to_string();
     let mut samples: Vec<RawSample> = Vec::new();
@@ -173,6 +176,29 @@ pub fn for_each_station_sample(
     })
 }
 
+/// What a streaming read of a whole tracker stream saw ([`for_each_tracker_sample`]).
+#[derive(Debug, Clone)]
+pub struct TrackerRead {
+    /// The topic read.
+    pub topic: String,
+    /// Messages that failed to decode.
+    pub decode_errors: usize,
+    /// Set when the file ended early or was damaged (the samples before were given).
+    pub damage: Option<String>,
+}
+
+/// Every sample of a session's tracker stream (`topic`, or the first tracker topic), all its
+/// stations, one at a time in file order: for readers that need a few stations at once and
+/// keep a few numbers per sample. Stamps as in [`read_trajectory`].
+pub fn for_each_tracker_sample(
+    path: &Path,
+    topic: Option<&str>,
+    f: impl FnMut(u64, Vec<TransformStamped>),
+) -> Result<TrackerRead, TrajectoryReadError> {
+    let scan = scan_tf(path, topic, f)?;
+    Ok(TrackerRead { topic: scan.topic, decode_errors: scan.decode_errors, damage: scan.damage })
+}
+
 /// One sample as read: its stamp and each station's position, stations by their index in
 /// the interned role names (a session has a handful of stations and many samples).
 type RawSample = (u64, Vec<(u16, [f64; 3])>);
@@ -186,8 +212,9 @@ struct TfScan {
 }
 
 /// One streaming pass over a session's tracker stream: `on_sample(stamp, transforms)` for each
-/// message of the chosen `/<device>/tf` (`topic`, or the first one), the stamp being the first
-/// transform's `header.stamp` (the publish time where that is 0).
+/// message of the chosen tracker topic (`topic`, or the first one) from the first tracker
+/// frame seen on it, the stamp being the first transform's `header.stamp` (the publish time
+/// where that is 0), child frames as roles.
 fn scan_tf(
     path: &Path,
     topic: Option<&str>,
@@ -195,8 +222,10 @@ fn scan_tf(
 ) -> Result<TfScan, TrajectoryReadError> {
     let shown = path.display().to_string();
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
-    // channel id -> topic, for TFMessage channels named /<device>/tf
+    // channel id -> topic, for the trackers' TFMessage channels
     let mut tf_channels: BTreeMap<u16, String> = BTreeMap::new();
+    // the tracker frame read (the first one seen on the chosen topic)
+    let mut parent: Option<String> = None;
     let mut all_topics: Vec<String> = Vec::new();
     let mut chosen: Option<String> = topic.map(str::to_string);
     let mut session_meta: BTreeMap<String, String> = BTreeMap::new();
@@ -207,9 +236,7 @@ fn scan_tf(
         }
         Record::Channel(c) => {
             all_topics.push(c.topic.clone());
-            let is_tf = schemas.get(&c.schema_id).is_some_and(|s| s == TF_SCHEMA)
-                && c.topic.ends_with("/tf")
-                && c.topic.matches('/').count() == 2;
+            let is_tf = schemas.get(&c.schema_id).is_some_and(|s| is_device_tf(&c.topic, s));
             if is_tf {
                 if chosen.is_none() {
                     chosen = Some(c.topic.clone());
@@ -224,7 +251,20 @@ fn scan_tf(
                 return;
             }
             match TfMessage::decode(&data) {
-                Ok(msg) => {
+                Ok(mut msg) => {
+                    let Some(frame) = msg.transforms.first().map(|x| x.header.frame_id.clone()) else {
+                        return;
+                    };
+                    let parent = parent.get_or_insert_with(|| frame.clone());
+                    if *parent != frame {
+                        return;
+                    }
+                    for x in &mut msg.transforms {
+                        let role = station_role(parent, &x.child_frame_id);
+                        if role.len() != x.child_frame_id.len() {
+                            x.child_frame_id = role.to_string();
+                        }
+                    }
                     let stamp = msg
                         .transforms
                         .first()

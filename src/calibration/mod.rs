@@ -15,6 +15,7 @@
 //! * [`marker`] — bright round blob detection with sub-pixel centroid.
 //! * [`arun`] — rigid fit (Arun / SVD) and a seeded RANSAC wrapper.
 //! * [`procedure`] — correspondence CSV parsing, the whole calibration, AE-vs-N table.
+//! * [`lag`] — time lag of a camera or a scalar stream against the tracker (the sync check).
 //! * [`session`] — still positions, frame pairing and averaging for a recorded calibration
 //!   session (the file reading is `archive::calibration`).
 //! * [`synthetic`] — seeded ground-truth scenarios and the evaluation report.
@@ -22,6 +23,7 @@
 pub mod arun;
 pub mod camera;
 pub mod import;
+pub mod lag;
 mod lm;
 pub mod marker;
 pub mod procedure;

@@ -8,9 +8,11 @@ use std::sync::Arc;
 use super::gaps::Gap;
 use super::streams::{Payload, Sample, SampleSender, StreamId, WriterGone};
 use crate::clock::{ClockMap, SessionClock};
-use crate::encoding::{ClockModel, Event, Header, MessageType, RawBytes};
+use crate::encoding::{AcquisitionTruth, ClockModel, Event, Header, MessageType, RawBytes};
+use firmware_host::emu::TruthLog;
 
-/// One channel a device writes, as `/<device>/<suffix>`.
+/// One channel a device writes, as `/<device>/<suffix>`, or as `suffix` itself when that
+/// starts with `/` (a topic of tf2's that every device of a kind shares: the trackers' `/tf`).
 #[derive(Debug, Clone, Copy)]
 pub struct StreamDecl {
     pub suffix: &'static str,
@@ -46,7 +48,32 @@ impl DeviceContext {
         publish_ns: u64,
         payload: Payload,
     ) -> Result<(), WriterGone> {
-        self.tx.send(Sample { stream, log_time_ns: log_ns, publish_time_ns: publish_ns, payload })
+        self.tx.send(Sample {
+            stream,
+            log_time_ns: log_ns,
+            publish_time_ns: publish_ns,
+            sequence: None,
+            payload,
+        })
+    }
+
+    /// Like [`DeviceContext::send`], with the device's own sequence number of the message
+    /// (MCAP `sequence`).
+    pub fn send_sequenced(
+        &mut self,
+        stream: StreamId,
+        log_ns: u64,
+        publish_ns: u64,
+        sequence: u32,
+        payload: Payload,
+    ) -> Result<(), WriterGone> {
+        self.tx.send(Sample {
+            stream,
+            log_time_ns: log_ns,
+            publish_time_ns: publish_ns,
+            sequence: Some(sequence),
+            payload,
+        })
     }
 
     /// Raw bytes as read, on the device's raw stream.
@@ -105,6 +132,50 @@ impl DeviceContext {
     }
 }
 
+/// The emulator's true acquisition times and the `/<name>/truth` stream they go to (only
+/// when the device's emulator has `truth = true`).
+pub struct TruthChannel {
+    pub log: TruthLog,
+    pub stream: StreamId,
+}
+
+impl TruthChannel {
+    /// Writes the truth of sample `key`, which the host stamped `stamp_ns` and received at
+    /// `received_ns`; nothing when the emulator has no entry for it.
+    pub fn send(
+        &self,
+        ctx: &mut DeviceContext,
+        key: u64,
+        stamp_ns: u64,
+        received_ns: u64,
+    ) -> Result<(), WriterGone> {
+        let Some(acquired) = self.log.take(key) else { return Ok(()) };
+        let as_i64 = |ns: u64| i64::try_from(ns).unwrap_or(i64::MAX);
+        let truth = AcquisitionTruth {
+            header: Header::new(stamp_ns, ctx.name.clone()),
+            key,
+            acquired_ns: as_i64(ctx.clock.at(acquired)),
+            received_ns: as_i64(received_ns),
+        };
+        ctx.send(self.stream, received_ns, stamp_ns, Payload::Truth(truth))
+    }
+}
+
+/// The truth stream's declaration.
+impl StreamDecl {
+    /// The channel's topic for `device`.
+    pub fn topic(&self, device: &str) -> String {
+        if self.suffix.starts_with('/') {
+            self.suffix.to_string()
+        } else {
+            format!("/{device}/{}", self.suffix)
+        }
+    }
+}
+
+pub const TRUTH_STREAM: StreamDecl =
+    StreamDecl { suffix: "truth", message_type: MessageType::AcquisitionTruth };
+
 /// A device thread's body.
 pub trait Device: Send {
     fn run(self: Box<Self>, ctx: DeviceContext) -> DeviceReport;
@@ -149,6 +220,11 @@ pub fn clock_model(device: &str, source: &str, map: &ClockMap, now_ns: u64) -> C
         latency_floor_ns: map.latency_floor_ns,
         samples: map.samples,
         outliers: map.outliers,
+        uncertainty_ns: map.uncertainty_ns,
+        min_latency_ns: map.latency.min_ns() as f64,
+        latency_model: map.latency.describe(),
+        stamps: map.stamps,
+        bounded: map.bounded,
     }
 }
 
@@ -174,5 +250,11 @@ pub fn clock_metadata(device: &str, source: &str, map: &ClockMap) -> BTreeMap<St
         ("drift_ppm".to_string(), format!("{:.3}", (map.rate - 1.0) * 1e6)),
         ("residual_rms_ns".to_string(), format!("{:.0}", map.residual_rms_ns)),
         ("latency_floor_ns".to_string(), format!("{:.0}", map.latency_floor_ns)),
+        ("uncertainty_ns".to_string(), format!("{:.0}", map.uncertainty_ns)),
+        ("min_latency_ns".to_string(), map.latency.min_ns().to_string()),
+        ("latency_model".to_string(), map.latency.describe()),
+        ("stamps".to_string(), map.stamps.to_string()),
+        ("bounded".to_string(), map.bounded.to_string()),
+        ("bounded_share".to_string(), format!("{:.4}", map.bounded_share())),
     ])
 }

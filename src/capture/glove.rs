@@ -6,17 +6,20 @@
 //! the fit's residuals, not as a gap). The subject's range calibration in force
 //! (`glove_range`) is applied; without one the flexure is raw / 255 and `calibrated` is false.
 
+use firmware_host::emu::TruthLog;
 use firmware_host::glove5dt::calibration::GloveRange;
-use firmware_host::glove5dt::codec::{Decoder, Event, GloveSample as Raw};
+use firmware_host::glove5dt::codec::{Decoder, Event, GloveSample as Raw, SAMPLE_LEN};
 use firmware_host::glove5dt::driver::GloveDriver;
 use firmware_host::glove5dt::emulator::{GloveEmulator, GloveEmulatorConfig};
+use firmware_host::glove5dt::PROCESSING;
 use firmware_host::motion::MotionConfig;
 use serialport::TTYPort;
 
-use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
+use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl, TruthChannel};
 use super::serial::{self, Arrival, CounterClock, Gaps, Handler, IndexClock, Outcome, Protocol, SerialPort};
 use super::streams::{Payload, StreamId, WriterGone};
 use super::{CaptureError, SessionSetup};
+use crate::clock::LatencyModel;
 use crate::config::GloveConfig;
 use crate::encoding::{GloveSample, Header, JointState, MessageType};
 
@@ -31,6 +34,11 @@ const SAMPLE: usize = 1;
 const CLOCK: usize = 2;
 const RAW: usize = 3;
 
+/// The glove's latency: its processing time plus one 9-byte sample on the wire.
+pub fn latency_model(baud: u32) -> LatencyModel {
+    LatencyModel::serial(SAMPLE_LEN, baud, PROCESSING.as_nanos() as u64)
+}
+
 /// The range in force for this glove, from the calibrations of the session.
 pub fn range_in_force(setup: &SessionSetup, device: &str) -> Option<GloveRange> {
     let c = setup.calibration(GLOVE_RANGE, device)?;
@@ -39,16 +47,22 @@ pub fn range_in_force(setup: &SessionSetup, device: &str) -> Option<GloveRange> 
     GloveRange::new(min, max).ok()
 }
 
-/// Starts the emulator when configured and returns the port path to open.
+/// Starts the emulator when configured (its scene starting at `scene_start`, recording
+/// its truth in `truth`) and returns the port path to open.
 pub fn emulator_and_port(
     name: &str,
     cfg: &GloveConfig,
     motion: &MotionConfig,
+    scene_start: Option<std::time::Instant>,
+    truth: Option<TruthLog>,
 ) -> Result<(Option<GloveEmulator>, String), CaptureError> {
     let emulator = if cfg.emulated {
         let config = GloveEmulatorConfig {
             rate_hz: cfg.rate_hz,
             motion: motion.clone(),
+            line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0x5D7_6107E),
+            truth,
+            start: scene_start,
             ..GloveEmulatorConfig::default()
         };
         let emu = GloveEmulator::spawn(config).map_err(|e| CaptureError::Device {
@@ -65,11 +79,14 @@ pub fn emulator_and_port(
 
 pub fn open(name: &str, cfg: &GloveConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
-    let (emulator, port) = emulator_and_port(name, cfg, &setup.motion)?;
+    serial::check_line_rate(name, "samples", SAMPLE_LEN, cfg.rate_hz, cfg.baud)?;
+    let truth = serial::truth_log(cfg.emulated, &cfg.emulator);
+    let (emulator, port) =
+        emulator_and_port(name, cfg, &setup.motion, Some(setup.scene_start), truth.clone())?;
     let port = SerialPort::open(port, cfg.baud, GloveProtocol { info: None }).map_err(device_err)?;
     let info = port.protocol.info.clone().unwrap_or_default();
     let range = range_in_force(setup, name);
-    let streams = serial::streams(
+    let mut streams = serial::streams(
         vec![
             StreamDecl { suffix: "joints", message_type: MessageType::JointState },
             StreamDecl { suffix: "sample", message_type: MessageType::GloveSample },
@@ -77,11 +94,14 @@ pub fn open(name: &str, cfg: &GloveConfig, setup: &SessionSetup) -> Result<OpenD
         ],
         cfg.raw,
     );
+    let truth = serial::declare_truth(&mut streams, truth.as_ref()).zip(truth).map(|(i, log)| (log, i));
+    let latency = latency_model(cfg.baud);
     let spec = serde_json::json!({
         "port": port.path,
         "emulated": cfg.emulated,
         "baud": cfg.baud,
         "rate_hz": cfg.rate_hz,
+        "latency": latency.describe(),
         "info": info,
         "range": range.map(|r| serde_json::json!({"min": r.min, "max": r.max})),
     });
@@ -95,7 +115,15 @@ pub fn open(name: &str, cfg: &GloveConfig, setup: &SessionSetup) -> Result<OpenD
         streams,
         faults: emulator.as_ref().map(|e| e.faults()),
         emulator: emulator.map(|e| Box::new(e) as Box<dyn Send>),
-        body: Box::new(GloveDevice { port, range, has_tilt, period_ns: 1e9 / cfg.rate_hz }),
+        body: Box::new(GloveDevice {
+            port,
+            range,
+            has_tilt,
+            period_ns: 1e9 / cfg.rate_hz,
+            raw: cfg.raw,
+            latency,
+            truth,
+        }),
     })
 }
 
@@ -133,6 +161,10 @@ struct GloveDevice {
     range: Option<GloveRange>,
     has_tilt: bool,
     period_ns: f64,
+    raw: bool,
+    latency: LatencyModel,
+    /// The emulator's truth log and the index of `/<name>/truth`.
+    truth: Option<(TruthLog, usize)>,
 }
 
 /// Tilt byte to degrees: 128 is level, ±127 counts span ±90°.
@@ -146,11 +178,15 @@ impl Device for GloveDevice {
         let mut glove = GloveStream {
             joints,
             sample: ctx.stream(SAMPLE),
-            clock: IndexClock::new(CounterClock::new(ctx.stream(CLOCK), "sample_index"), self.period_ns),
+            clock: IndexClock::new(
+                CounterClock::new(ctx.stream(CLOCK), "sample_index", self.latency),
+                self.period_ns,
+            ),
             range: self.range,
             has_tilt: self.has_tilt,
+            truth: serial::truth_channel(&ctx, self.truth.take()),
         };
-        let (raw, gaps) = (ctx.streams.get(RAW).copied(), Gaps::new(self.period_ns, joints));
+        let (raw, gaps) = (self.raw.then(|| ctx.stream(RAW)), Gaps::new(self.period_ns, joints));
         let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut glove);
         glove.clock.report(done)
     }
@@ -163,6 +199,7 @@ struct GloveStream {
     clock: IndexClock,
     range: Option<GloveRange>,
     has_tilt: bool,
+    truth: Option<TruthChannel>,
 }
 
 impl Handler<Event> for GloveStream {
@@ -177,8 +214,16 @@ impl Handler<Event> for GloveStream {
         let (msg_j, msg_s) = messages(&at.ctx.name, &s, self.range, self.has_tilt, index, stamp);
         at.ctx.send(self.joints, host_ns, stamp, Payload::Joints(msg_j))?;
         at.ctx.send(self.sample, host_ns, stamp, Payload::Glove(msg_s))?;
+        if let Some(truth) = &self.truth {
+            truth.send(at.ctx, index, stamp, host_ns)?;
+        }
         at.data_flows()?;
         Ok(Outcome::Done)
+    }
+
+    /// The glove streams anew from its first sample: the index (its clock) restarts.
+    fn reconnected(&mut self) {
+        self.clock.restart(0);
     }
 }
 

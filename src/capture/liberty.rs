@@ -1,29 +1,71 @@
 //! The Polhemus Liberty device: serial bytes -> raw channel + `/tf` samples.
 //!
 //! The device thread reads the port, keeps every byte on `/<name>/raw`, groups the
-//! decoded station records of one frame count into one `TFMessage`, and stamps it with the
-//! clock fit of the frame counter. Reading, gaps and reconnecting are the shared loop of
+//! decoded station records of one frame count into one `TFMessage` on tf2's `/tf`, and
+//! stamps it with the clock fit of the frame counter (older files
+//! have it on `/<name>/tf`; the readers take both). Reading, gaps and reconnecting are the shared loop of
 //! `capture::serial` (the tracker is configured again after a reconnection).
 
 use std::collections::BTreeMap;
 
+use firmware_host::emu::TruthLog;
 use firmware_host::liberty::codec::{Decoder, Event as CodecEvent, StationRecord, Units, DRIVER_ITEMS};
 use firmware_host::liberty::driver::{LibertyDriver, StationMap};
 use firmware_host::liberty::emulator::{EmulatorConfig, LibertyEmulator, StationSpec as EmuStation};
-use firmware_host::motion::MotionConfig;
+use firmware_host::liberty::{DRIVER_RECORD_LEN, PROCESSING};
 use serialport::TTYPort;
 
-use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
+use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl, TruthChannel};
 use super::serial::{self, Arrival, CounterClock, Gaps, Handler, Outcome, Protocol, SerialPort};
 use super::streams::{Payload, StreamId, WriterGone};
-use super::CaptureError;
+use super::{CaptureError, SessionSetup};
 use crate::catalog::Catalog;
+use crate::clock::LatencyModel;
 use crate::config::LibertyConfig;
+use crate::encoding::rosbag2::TF_TOPIC;
 use crate::encoding::{GraspPosterior, Header, MessageType, TfMessage, TransformStamped};
 use crate::recognition::trajectory::{ClassifyParams, Model, OnlineEvent, OnlineRecogniser, SegmentParams};
 
-/// The parent frame of every station transform.
+/// The parent frame of the stations of a session's only tracker.
 pub const TRACKER_FRAME: &str = "tracker";
+
+/// The tf2 frames of one tracker's transforms on `/tf`. One tracker: parent `tracker`,
+/// each station's frame its role (`thumb`, `object`). Several: parent the device's name,
+/// stations `<device>/<role>` (`tracker2/object`), so every child frame on the shared
+/// `/tf` is unique and each has one parent, as tf2 requires. Readers strip the
+/// `<parent>/` prefix to get the role back.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TrackerFrames {
+    pub parent: String,
+    /// Put before each role: empty, or `<device>/`.
+    pub station_prefix: String,
+}
+
+impl TrackerFrames {
+    /// The frames of tracker `device` among the session's `trackers`.
+    pub fn of(device: &str, trackers: &[String]) -> Self {
+        if trackers.len() > 1 {
+            Self { parent: device.to_string(), station_prefix: format!("{device}/") }
+        } else {
+            Self { parent: TRACKER_FRAME.to_string(), station_prefix: String::new() }
+        }
+    }
+
+    /// A station's frame.
+    pub fn station(&self, role: &str) -> String {
+        format!("{}{role}", self.station_prefix)
+    }
+}
+
+/// The names of the configured Liberty devices, in config order.
+pub fn tracker_names(config: &crate::config::Config) -> Vec<String> {
+    config
+        .devices
+        .iter()
+        .filter(|d| matches!(d.kind, crate::config::DeviceKind::Liberty(_)))
+        .map(|d| d.name.clone())
+        .collect()
+}
 
 const TF: usize = 0;
 const CLOCK: usize = 1;
@@ -34,16 +76,21 @@ const RAW: usize = 2;
 struct LibertyMeta {
     active: Vec<u8>,
     roles: BTreeMap<u8, String>,
+    frames: TrackerFrames,
 }
 
-/// Opens the port (starting the emulator first when configured), detects and configures.
-pub fn open(
-    name: &str,
-    cfg: &LibertyConfig,
-    motion: &MotionConfig,
-    trajectory_model: Option<&Model>,
-) -> Result<OpenDevice, CaptureError> {
+/// The tracker's latency: its stated 3.5 ms plus a whole frame (every active station's
+/// binary record) on the wire, since a frame is stamped when its last record is decoded.
+pub fn latency_model(active_stations: usize, baud: u32) -> LatencyModel {
+    LatencyModel::serial(active_stations * DRIVER_RECORD_LEN, baud, PROCESSING.as_nanos() as u64)
+}
+
+/// Opens the port (starting the emulator first when configured), detects and configures;
+/// refuses a rate whose frames do not fit the baud.
+pub fn open(name: &str, cfg: &LibertyConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
+    let (motion, trajectory_model) = (&setup.motion, setup.trajectory_model.as_ref());
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
+    let truth = serial::truth_log(cfg.emulated, &cfg.emulator);
     let emulator = if cfg.emulated {
         let stations = if cfg.stations.is_empty() {
             EmulatorConfig::default().stations
@@ -55,6 +102,9 @@ pub fn open(
             rate_hz: cfg.rate_hz,
             clock_drift_ppm: cfg.emulator.clock_drift_ppm,
             motion: motion.clone(),
+            line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0x11BE_7770),
+            truth: truth.clone(),
+            start: Some(setup.scene_start),
             ..EmulatorConfig::default()
         };
         Some(LibertyEmulator::spawn(config).map_err(|e| device_err(format!("emulator: {e}")))?)
@@ -65,6 +115,8 @@ pub fn open(
     let port = SerialPort::open(port, cfg.baud, LibertyProtocol::default()).map_err(device_err)?;
     let (who_am_i, map) = (port.protocol.who_am_i.clone(), port.protocol.map);
     let active = map.active_stations();
+    serial::check_line_rate(name, "frames", active.len() * DRIVER_RECORD_LEN, cfg.rate_hz, cfg.baud)?;
+    let latency = latency_model(active.len(), cfg.baud);
     let roles: BTreeMap<u8, String> = active
         .iter()
         .map(|&n| {
@@ -83,11 +135,12 @@ pub fn open(
         "items": DRIVER_ITEMS.iter().map(|i| i.code()).collect::<Vec<_>>(),
         "rate_hz": cfg.rate_hz,
         "baud": cfg.baud,
+        "latency": latency.describe(),
     });
     let (model, serial) = model_and_serial(&who_am_i);
     let mut streams = serial::streams(
         vec![
-            StreamDecl { suffix: "tf", message_type: MessageType::TfMessage },
+            StreamDecl { suffix: TF_TOPIC, message_type: MessageType::TfMessage },
             StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
         ],
         cfg.raw,
@@ -96,12 +149,15 @@ pub fn open(
     if live.is_some() {
         streams.push(StreamDecl { suffix: "grasp_posterior", message_type: MessageType::GraspPosterior });
     }
+    let truth = serial::declare_truth(&mut streams, truth.as_ref()).zip(truth).map(|(i, log)| (log, i));
     let body = LibertyDevice {
         port,
         period_ns: 1e9 / cfg.rate_hz,
-        meta: LibertyMeta { active, roles },
+        meta: LibertyMeta { active, roles, frames: TrackerFrames::of(name, &setup.trackers) },
         raw: cfg.raw,
         live,
+        latency,
+        truth,
     };
     Ok(OpenDevice {
         name: name.to_string(),
@@ -169,11 +225,15 @@ struct LibertyDevice {
     meta: LibertyMeta,
     raw: bool,
     live: Option<LiveRecognition>,
+    latency: LatencyModel,
+    /// The emulator's truth log and the index of `/<name>/truth`.
+    truth: Option<(TruthLog, usize)>,
 }
 
 /// Frames of one sample (same frame count) gathered across stations.
 struct Group {
     frame_count: u32,
+    /// When its last record arrived so far (the frame's receipt once complete).
     host_ns: u64,
     records: Vec<StationRecord>,
 }
@@ -188,6 +248,9 @@ struct Streamer {
     group: Option<Group>,
     samples: u64,
     live: Option<LiveRecognition>,
+    truth: Option<TruthChannel>,
+    /// One station record's time on the wire.
+    record_ns: f64,
 }
 
 impl Device for LibertyDevice {
@@ -197,11 +260,13 @@ impl Device for LibertyDevice {
             tf,
             meta: self.meta.clone(),
             period_ns: self.period_ns,
-            clock: CounterClock::new(ctx.stream(CLOCK), "frame_count"),
+            clock: CounterClock::new(ctx.stream(CLOCK), "frame_count", self.latency),
             last: None,
             group: None,
             samples: 0,
             live: self.live.take(),
+            truth: serial::truth_channel(&ctx, self.truth.take()),
+            record_ns: self.latency.transmission_ns as f64 / self.meta.active.len().max(1) as f64,
         };
         // Not the last stream when live recognition adds `grasp_posterior`.
         let raw = self.raw.then(|| ctx.stream(RAW));
@@ -232,6 +297,7 @@ impl Handler<CodecEvent> for Streamer {
             self.group = Some(Group { frame_count, host_ns: at.host_ns, records: Vec::new() });
         }
         let complete = self.group.as_mut().is_some_and(|g| {
+            g.host_ns = at.host_ns;
             g.records.push(r);
             g.records.len() >= self.meta.active.len()
         });
@@ -264,7 +330,12 @@ impl Handler<CodecEvent> for Streamer {
 impl Streamer {
     fn emit(&mut self, ctx: &mut DeviceContext, gaps: &mut Gaps, g: Group) -> Result<(), WriterGone> {
         let device_ns = (f64::from(g.frame_count) * self.period_ns).round() as i64;
-        let stamp = self.clock.stamp(ctx, device_ns, g.host_ns)?;
+        // A frame cut short (a lost record, the end of the session) ended that many
+        // records sooner than a whole one: its receipt as a whole frame's, for the fit and
+        // the bound (which are about whole frames).
+        let missing = self.meta.active.len().saturating_sub(g.records.len());
+        let whole_ns = g.host_ns + (missing as f64 * self.record_ns).round() as u64;
+        let stamp = self.clock.stamp(ctx, device_ns, whole_ns)?.min(g.host_ns);
         if !gaps.on_data(ctx, g.host_ns)? {
             if let Some((last_count, last_stamp)) = self.last {
                 let missing = u64::from(g.frame_count.wrapping_sub(last_count)).saturating_sub(1);
@@ -274,11 +345,17 @@ impl Streamer {
             }
         }
         self.last = Some((g.frame_count, stamp));
-        let transforms: Vec<TransformStamped> =
-            g.records.iter().map(|r| station_transform(r, &self.meta.roles, stamp)).collect();
+        if let Some(truth) = &self.truth {
+            truth.send(ctx, u64::from(g.frame_count), stamp, g.host_ns)?;
+        }
+        let transforms: Vec<TransformStamped> = g
+            .records
+            .iter()
+            .map(|r| station_transform(r, &self.meta.roles, &self.meta.frames, stamp))
+            .collect();
         self.samples += 1;
         if let Some(live) = self.live.as_mut() {
-            for m in live.push(&transforms, stamp) {
+            for m in live.push(&transforms, &self.meta.frames.station_prefix, stamp) {
                 let stream = ctx.stream(live.stream);
                 ctx.send(stream, g.host_ns, stamp, Payload::GraspPosterior(m))?;
             }
@@ -288,13 +365,21 @@ impl Streamer {
 }
 
 /// One station as a transform of its role frame in the tracker frame, metres, ROS order.
-fn station_transform(r: &StationRecord, roles: &BTreeMap<u8, String>, stamp_ns: u64) -> TransformStamped {
+fn station_transform(
+    r: &StationRecord,
+    roles: &BTreeMap<u8, String>,
+    frames: &TrackerFrames,
+    stamp_ns: u64,
+) -> TransformStamped {
     let metres = Units::Centimetres.metres_per_unit();
     let p = r.position.unwrap_or([0.0; 3]);
     let q = r.quaternion.unwrap_or([1.0, 0.0, 0.0, 0.0]);
-    let child = roles.get(&r.station).cloned().unwrap_or_else(|| format!("station{}", r.station));
+    let child = match roles.get(&r.station) {
+        Some(role) => frames.station(role),
+        None => frames.station(&format!("station{}", r.station)),
+    };
     TransformStamped {
-        header: Header::new(stamp_ns, TRACKER_FRAME),
+        header: Header::new(stamp_ns, frames.parent.as_str()),
         child_frame_id: child,
         translation_m: [f64::from(p[0]) * metres, f64::from(p[1]) * metres, f64::from(p[2]) * metres],
         rotation_xyzw: [f64::from(q[1]), f64::from(q[2]), f64::from(q[3]), f64::from(q[0])],
@@ -348,12 +433,18 @@ impl LiveRecognition {
         }
     }
 
-    /// Feeds one sample; returns the posterior messages of the parts it completed.
-    fn push(&mut self, transforms: &[TransformStamped], stamp_ns: u64) -> Vec<GraspPosterior> {
+    /// Feeds one sample (station frames `<prefix><role>`); returns the posterior messages
+    /// of the parts it completed.
+    fn push(&mut self, transforms: &[TransformStamped], prefix: &str, stamp_ns: u64) -> Vec<GraspPosterior> {
         let t0 = *self.t0_ns.get_or_insert(stamp_ns);
         let t_s = stamp_ns.saturating_sub(t0) as f64 / 1e9;
-        let positions: BTreeMap<String, [f64; 3]> =
-            transforms.iter().map(|t| (t.child_frame_id.clone(), t.translation_m)).collect();
+        let positions: BTreeMap<String, [f64; 3]> = transforms
+            .iter()
+            .map(|t| {
+                let role = t.child_frame_id.strip_prefix(prefix).unwrap_or(&t.child_frame_id);
+                (role.to_string(), t.translation_m)
+            })
+            .collect();
         let events = match self.recogniser.push(t_s, &positions) {
             Ok(ev) => ev,
             Err(e) => {

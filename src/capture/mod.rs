@@ -13,9 +13,11 @@ pub mod gaps;
 pub mod glove;
 pub mod liberty;
 pub mod limits;
+pub mod lsl;
 pub mod serial;
 pub mod streams;
 pub mod supervisor;
+pub mod tap;
 pub mod tobii;
 pub mod writer;
 
@@ -31,12 +33,14 @@ use firmware_host::motion::{Approach, MotionConfig, SubjectParams, WandConfig};
 use serde::Serialize;
 
 use crate::archive;
+use crate::calibration;
 use crate::catalog::{
     Calibration, Catalog, CatalogError, NewSession, SessionEvent, SessionState, StreamStats,
 };
 use crate::clock::SessionClock;
+use crate::config;
 use crate::config::{Config, DeviceConfig, DeviceKind};
-use crate::encoding::{Header, MessageType, TfMessage, TransformStamped};
+use crate::encoding::{rosbag2, Header, MessageType, TfMessage, TransformStamped};
 use crate::paths::DataDir;
 use device::{DeviceContext, DeviceReport, OpenDevice};
 use streams::{SampleSender, StreamCounters, StreamSpec};
@@ -44,6 +48,10 @@ use writer::{SessionWriter, SharedMetadata, WriterReport, WriterTiming};
 
 /// The session-wide event channel (gaps, annotations, faults).
 pub const EVENTS_TOPIC: &str = "/events";
+
+/// Every `/events` event again as an `rcl_interfaces/msg/Log` line, for log viewers
+/// (Foxglove's Log panel, `ros2 topic echo /rosout`); the writer derives them.
+pub const ROSOUT_TOPIC: &str = "/rosout";
 
 /// Errors of the capture boundary.
 #[derive(Debug, thiserror::Error)]
@@ -130,6 +138,16 @@ pub fn start(
     config: &Config,
     request: &SessionRequest,
 ) -> Result<ActiveSession, CaptureError> {
+    start_with_taps(data_dir, config, request, &[])
+}
+
+/// [`start`], with a live tap opened from each source (see [`tap`]).
+pub fn start_with_taps(
+    data_dir: &DataDir,
+    config: &Config,
+    request: &SessionRequest,
+    tap_sources: &[Arc<dyn tap::TapSource>],
+) -> Result<ActiveSession, CaptureError> {
     crate::labels::check(&request.labels)?;
     if config.devices.is_empty() {
         return Err(CaptureError::NoDevices);
@@ -146,6 +164,8 @@ pub fn start(
         scene_start: std::time::Instant::now(),
         calibrations: catalog.calibrations_in_force(known_subject)?,
         trajectory_model: liberty::attached_trajectory_model(&catalog, &request.scenario),
+        rigs: camera::RigLinks::default(),
+        trackers: liberty::tracker_names(config),
     };
     let mut opened = Vec::new();
     for d in &config.devices {
@@ -165,16 +185,29 @@ pub fn start(
         device: String::new(),
         message_type: MessageType::Event,
     }];
+    specs.push(StreamSpec {
+        topic: ROSOUT_TOPIC.to_string(),
+        device: String::new(),
+        message_type: MessageType::Log,
+    });
     let mut stream_ids = Vec::new();
     let mut metadata = vec![("session".to_string(), session_metadata(&id, request, started_ns))];
     for dev in &opened {
         let mut ids = Vec::new();
         for decl in &dev.streams {
-            specs.push(StreamSpec {
-                topic: format!("/{}/{}", dev.name, decl.suffix),
-                device: dev.name.clone(),
-                message_type: decl.message_type,
-            });
+            let topic = decl.topic(&dev.name);
+            // A topic devices share (every tracker's `/tf`) is one channel.
+            if let Some(i) = specs.iter().position(|s| s.topic == topic) {
+                if specs[i].message_type != decl.message_type {
+                    return Err(CaptureError::Device {
+                        device: dev.name.clone(),
+                        message: format!("{topic} is already a {} channel", specs[i].message_type.name()),
+                    });
+                }
+                ids.push(i);
+                continue;
+            }
+            specs.push(StreamSpec { topic, device: dev.name.clone(), message_type: decl.message_type });
             ids.push(specs.len() - 1);
         }
         stream_ids.push(ids);
@@ -183,10 +216,11 @@ pub fn start(
     for c in &setup.calibrations {
         metadata.push((format!("calibration.{}.{}", c.kind, c.device), calibration_metadata(c)));
     }
-    let tf_static = static_transforms(&setup.calibrations, started_ns);
+    let tf_static =
+        static_transforms(&setup.calibrations, &config.devices, &setup.tracker_frame(), started_ns);
     let tf_static_stream = tf_static.as_ref().map(|_| {
         specs.push(StreamSpec {
-            topic: "/tf_static".to_string(),
+            topic: rosbag2::TF_STATIC_TOPIC.to_string(),
             device: String::new(),
             message_type: MessageType::TfMessage,
         });
@@ -235,6 +269,10 @@ pub fn start(
         }
         return Err(e.into());
     }
+    let taps: Vec<Box<dyn tap::Tap>> = {
+        let session = tap::TapSession { id: &id, started_ns, clock, streams: &specs };
+        tap_sources.iter().filter_map(|s| s.open(&session)).collect()
+    };
     let specs = Arc::new(specs);
     let counters: Arc<Vec<StreamCounters>> =
         Arc::new(specs.iter().map(|_| StreamCounters::default()).collect());
@@ -257,6 +295,7 @@ pub fn start(
         },
         final_metadata: final_metadata.clone(),
         failure: failure.clone(),
+        taps,
     };
     let checkpointer = writer::Checkpointer::spawn(
         Catalog::open(&data_dir.catalog())?,
@@ -273,6 +312,7 @@ pub fn start(
             stream,
             log_time_ns: started_ns,
             publish_time_ns: started_ns,
+            sequence: None,
             payload: streams::Payload::Tf(msg),
         };
         // The queue is empty at this point; a full queue here would be a programming error.
@@ -324,6 +364,11 @@ pub struct SessionSetup {
     pub calibrations: Vec<Calibration>,
     /// The scenario's attached reach-to-grasp model: the tracker then publishes the live posterior.
     pub trajectory_model: Option<crate::recognition::trajectory::Model>,
+    /// The two cameras of a synchronised rig meet here when they are opened.
+    pub rigs: camera::RigLinks,
+    /// The session's Liberty devices in config order: they name their tf2 frames apart
+    /// when there are several (see [`liberty::TrackerFrames`]).
+    pub trackers: Vec<String>,
 }
 
 impl SessionSetup {
@@ -334,7 +379,15 @@ impl SessionSetup {
             scene_start: std::time::Instant::now(),
             calibrations: Vec::new(),
             trajectory_model: None,
+            rigs: camera::RigLinks::default(),
+            trackers: Vec::new(),
         }
+    }
+
+    /// The tf2 frame the tracker->camera calibrations are in: the first tracker's.
+    pub fn tracker_frame(&self) -> String {
+        let first = self.trackers.first().map_or(liberty::TRACKER_FRAME, String::as_str);
+        liberty::TrackerFrames::of(first, &self.trackers).parent
     }
 
     /// The calibration in force of a kind for a device, if any.
@@ -364,6 +417,7 @@ pub fn probe(config: &Config) -> Vec<ProbeResult> {
             motion,
             scene_start: std::time::Instant::now(),
             calibrations: Vec::new(),
+            trackers: liberty::tracker_names(config),
             ..SessionSetup::empty()
         },
         Err(_) => SessionSetup::empty(),
@@ -397,25 +451,79 @@ pub fn probe(config: &Config) -> Vec<ProbeResult> {
 /// The catalog kind of a tracker -> stereo camera extrinsic calibration.
 pub const TRACKER_CAMERA: &str = "tracker_camera";
 
-/// `/tf_static` for the session: `camera_from_tracker` of each tracker->camera calibration
-/// (parent frame: the camera rig, i.e. its left camera; child: `tracker`).
-fn static_transforms(calibrations: &[Calibration], stamp_ns: u64) -> Option<TfMessage> {
-    let transforms: Vec<TransformStamped> = calibrations
-        .iter()
-        .filter(|c| c.kind == TRACKER_CAMERA)
-        .filter_map(|c| {
-            let x = c.params.get("camera_from_tracker")?;
-            let t: [f64; 3] = serde_json::from_value(x.get("translation")?.clone()).ok()?;
-            let q: [f64; 4] = serde_json::from_value(x.get("quaternion_wxyz")?.clone()).ok()?;
-            Some(TransformStamped {
-                header: Header::new(stamp_ns, c.device.clone()),
-                child_frame_id: liberty::TRACKER_FRAME.to_string(),
-                translation_m: t,
-                rotation_xyzw: [q[1], q[2], q[3], q[0]],
-            })
+/// `/tf_static` for the session, a tf2 tree rooted at the tracker frame: for each
+/// tracker->camera calibration in force (the newest of each rig), `tracker -> <left camera>`
+/// (the inverse of its `camera_from_tracker`: the camera's pose in the tracker frame) and
+/// `<left camera> -> <right camera>` from the rig's stereo extrinsics. Camera frames are the
+/// camera devices' names (the `frame_id` of their images); a calibrated rig with no camera
+/// of that rig in the config keeps the rig's name as its (left camera's) frame.
+fn static_transforms(
+    calibrations: &[Calibration],
+    devices: &[DeviceConfig],
+    tracker_frame: &str,
+    stamp_ns: u64,
+) -> Option<TfMessage> {
+    let mut newest: BTreeMap<&str, &Calibration> = BTreeMap::new();
+    for c in calibrations.iter().filter(|c| c.kind == TRACKER_CAMERA) {
+        let entry = newest.entry(c.device.as_str()).or_insert(c);
+        if c.id > entry.id {
+            *entry = c;
+        }
+    }
+    let camera_of = |rig: &str, side: config::CameraSide| {
+        devices.iter().find_map(|d| match &d.kind {
+            DeviceKind::Camera(cfg) if cfg.rig.as_deref() == Some(rig) && cfg.side == side => {
+                Some(d.name.clone())
+            }
+            _ => None,
         })
-        .collect();
+    };
+    let transform = |parent: &str, child: String, x: &calibration::rigid::RigidTransform| {
+        let [w, i, j, k] = x.quaternion_wxyz();
+        TransformStamped {
+            header: Header::new(stamp_ns, parent),
+            child_frame_id: child,
+            translation_m: [x.translation.x, x.translation.y, x.translation.z],
+            rotation_xyzw: [i, j, k, w],
+        }
+    };
+    let mut transforms = Vec::new();
+    for (rig, c) in newest {
+        let Some(camera_from_tracker) = calibration_camera_from_tracker(c) else {
+            tracing::error!(
+                calibration = c.id,
+                "tracker_camera calibration without a usable camera_from_tracker; not in /tf_static"
+            );
+            continue;
+        };
+        let left = camera_of(rig, config::CameraSide::Left).unwrap_or_else(|| rig.to_string());
+        transforms.push(transform(tracker_frame, left.clone(), &camera_from_tracker.inverse()));
+        let Some(right) = camera_of(rig, config::CameraSide::Right) else { continue };
+        let stereo = c.params.get("stereo").cloned().map(serde_json::from_value::<calibration::StereoRig>);
+        match stereo {
+            Some(Ok(s)) => transforms.push(transform(&left, right, &s.right_from_left.inverse())),
+            _ => tracing::error!(
+                calibration = c.id,
+                "no usable stereo extrinsics: {right} is not in /tf_static"
+            ),
+        }
+    }
     (!transforms.is_empty()).then_some(TfMessage { transforms })
+}
+
+/// A tracker->camera calibration's `camera_from_tracker` (from its quaternion and translation).
+fn calibration_camera_from_tracker(c: &Calibration) -> Option<calibration::rigid::RigidTransform> {
+    let x = c.params.get("camera_from_tracker")?;
+    let t: [f64; 3] = serde_json::from_value(x.get("translation")?.clone()).ok()?;
+    let q: [f64; 4] = serde_json::from_value(x.get("quaternion_wxyz")?.clone()).ok()?;
+    if !t.iter().chain(&q).all(|v| v.is_finite()) {
+        return None;
+    }
+    let q = nalgebra::UnitQuaternion::try_new(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]), 1e-9)?;
+    Some(calibration::rigid::RigidTransform::new(
+        *q.to_rotation_matrix().matrix(),
+        nalgebra::Vector3::new(t[0], t[1], t[2]),
+    ))
 }
 
 /// A calibration as an MCAP metadata record: full parameters and figures as JSON text.
@@ -485,13 +593,12 @@ fn motion_seed(base: u64, subject: &str) -> u64 {
 /// Opens one configured device (starting its emulator where configured).
 fn open_device(d: &DeviceConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     match &d.kind {
-        DeviceKind::Liberty(cfg) => {
-            liberty::open(&d.name, cfg, &setup.motion, setup.trajectory_model.as_ref())
-        }
+        DeviceKind::Liberty(cfg) => liberty::open(&d.name, cfg, setup),
         DeviceKind::Glove5dt(cfg) => glove::open(&d.name, cfg, setup),
         DeviceKind::Forceboard(cfg) => force::open(&d.name, cfg, setup),
         DeviceKind::Tobii(cfg) => tobii::open(&d.name, cfg, setup),
         DeviceKind::Camera(cfg) => camera::open(&d.name, cfg, setup),
+        DeviceKind::Lsl(cfg) => lsl::open(&d.name, cfg, setup),
     }
 }
 
@@ -569,6 +676,7 @@ impl ActiveSession {
             stream: 0,
             log_time_ns: now,
             publish_time_ns: time_ns,
+            sequence: None,
             payload: streams::Payload::Event(event),
         };
         // Annotations are rare and precious: wait for room rather than drop.

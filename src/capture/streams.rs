@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Sender, TrySendError};
 
 use crate::encoding::{
-    CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample, GraspPosterior,
-    JointState, MessageType, RawBytes, TfMessage,
+    AcquisitionTruth, CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample,
+    GraspPosterior, JointState, Log, LslSample, MessageType, RawBytes, TfMessage,
 };
 
 /// Index of a stream in the session's stream table.
@@ -30,6 +30,10 @@ pub struct Sample {
     pub log_time_ns: u64,
     /// Estimated acquisition time (MCAP `publish_time`, `header.stamp`).
     pub publish_time_ns: u64,
+    /// The device's own sequence number of the message (a camera frame's, shared by the two
+    /// views of one exposure in a synchronised rig), written as MCAP `sequence`; `None`: the
+    /// writer counts the channel's messages instead.
+    pub sequence: Option<u32>,
     pub payload: Payload,
 }
 
@@ -46,6 +50,9 @@ pub enum Payload {
     Force(ForceSample),
     Gaze(Gaze),
     GraspPosterior(GraspPosterior),
+    Truth(AcquisitionTruth),
+    Log(Log),
+    Lsl(LslSample),
 }
 
 /// Counters a device thread owns; the writer owns messages and bytes.

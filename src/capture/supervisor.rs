@@ -147,6 +147,8 @@ pub struct Supervisor {
     ended: Mutex<VecDeque<(String, Result<SessionReport, String>)>>,
     /// Sessions whose writer failed (a full disk, a file-size limit) since this start.
     writer_failures: AtomicU64,
+    /// Live readers every session started from now on is tapped by.
+    tap_sources: Mutex<super::tap::TapSources>,
 }
 
 impl Supervisor {
@@ -160,6 +162,7 @@ impl Supervisor {
             watchdog: Mutex::new(None),
             ended: Mutex::new(VecDeque::new()),
             writer_failures: AtomicU64::new(0),
+            tap_sources: Mutex::new(Vec::new()),
         });
         let weak = Arc::downgrade(&sup);
         let handle = std::thread::Builder::new()
@@ -172,6 +175,12 @@ impl Supervisor {
 
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// Taps every session started from now on with `source` (the Foxglove server, LSL
+    /// outlets).
+    pub fn add_tap_source(&self, source: std::sync::Arc<dyn super::tap::TapSource>) {
+        lock(&self.tap_sources).push(source);
     }
 
     pub fn data_dir(&self) -> &DataDir {
@@ -223,7 +232,8 @@ impl Supervisor {
         };
         let mut config = self.config.clone();
         config.devices.retain(|d| devices.contains(&d.name));
-        let result = super::start(&self.data, &config, request);
+        let sources = lock(&self.tap_sources).clone();
+        let result = super::start_with_taps(&self.data, &config, request, &sources);
         let mut inner = lock(&self.inner);
         let session = match result {
             Ok(s) => s,

@@ -8,27 +8,50 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use firmware_host::emu::TruthLog;
 use firmware_host::tobii::codec::Packet;
 use firmware_host::tobii::driver::TobiiDriver;
-use firmware_host::tobii::emulator::{TobiiEmulator, TobiiEmulatorConfig};
+use firmware_host::tobii::emulator::{NetworkTiming, TobiiEmulator, TobiiEmulatorConfig};
+use firmware_host::tobii::TRANSPORT_MIN;
 
-use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl};
+use super::device::{
+    Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl, TruthChannel, TRUTH_STREAM,
+};
 use super::gaps::GapTracker;
 use super::streams::Payload;
 use super::{CaptureError, SessionSetup};
-use crate::clock::{ClockFit, ClockFitParams};
+use crate::clock::{ClockFit, LatencyModel};
 use crate::config::TobiiConfig;
 use crate::encoding::{Gaze, Header, MessageType};
 
 const GAZE: usize = 0;
 const CLOCK: usize = 1;
+const TRUTH: usize = 2;
+
+/// The glasses' latency as the host models it: `ts` is their own acquisition time, so only
+/// the network's least transfer time remains ([`TRANSPORT_MIN`], 50 µs).
+pub fn latency_model() -> LatencyModel {
+    LatencyModel { transport_ns: TRANSPORT_MIN.as_nanos() as u64, ..LatencyModel::default() }
+}
 
 pub fn open(name: &str, cfg: &TobiiConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
+    let truth = (cfg.emulated && cfg.emulator.truth).then(TruthLog::new);
+    let settings = &cfg.emulator;
+    let network = settings.latency.then(|| NetworkTiming {
+        transport: TRANSPORT_MIN,
+        jitter: Duration::from_secs_f64(settings.jitter_us.max(0.0) / 1e6),
+        extra_delay: Duration::from_secs_f64(settings.extra_delay_ms.max(0.0) / 1e3),
+        seed: 0x70B1,
+    });
     let (emulator, address) = if cfg.emulated {
         let emu = TobiiEmulator::spawn(TobiiEmulatorConfig {
             gaze_rate_hz: cfg.rate_hz,
             motion: setup.motion.clone(),
+            clock_drift_ppm: settings.clock_drift_ppm,
+            network,
+            truth: truth.clone(),
+            start: Some(setup.scene_start),
             ..TobiiEmulatorConfig::default()
         })
         .map_err(|e| device_err(format!("emulator: {e}")))?;
@@ -58,7 +81,19 @@ pub fn open(name: &str, cfg: &TobiiConfig, setup: &SessionSetup) -> Result<OpenD
     }
     // Pause until the device thread runs, so no backlog piles up in the socket buffer.
     driver.stop().map_err(|e| device_err(format!("{address}: {e}")))?;
-    let info = serde_json::json!({ "address": address.to_string(), "emulated": cfg.emulated, "rate_hz": cfg.rate_hz });
+    let info = serde_json::json!({
+        "address": address.to_string(),
+        "emulated": cfg.emulated,
+        "rate_hz": cfg.rate_hz,
+        "latency": latency_model().describe(),
+    });
+    let mut streams = vec![
+        StreamDecl { suffix: "gaze", message_type: MessageType::Gaze },
+        StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
+    ];
+    if truth.is_some() {
+        streams.push(TRUTH_STREAM);
+    }
     let faults = emulator.as_ref().map(|e| e.faults());
     Ok(OpenDevice {
         name: name.to_string(),
@@ -66,27 +101,27 @@ pub fn open(name: &str, cfg: &TobiiConfig, setup: &SessionSetup) -> Result<OpenD
         model: "Tobii Pro Glasses 2".into(),
         serial: String::new(),
         info,
-        streams: vec![
-            StreamDecl { suffix: "gaze", message_type: MessageType::Gaze },
-            StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
-        ],
+        streams,
         emulator: emulator.map(|e| Box::new(e) as Box<dyn Send>),
         faults,
-        body: Box::new(TobiiDevice { driver, period_ns: 1e9 / cfg.rate_hz }),
+        body: Box::new(TobiiDevice { driver, period_ns: 1e9 / cfg.rate_hz, truth }),
     })
 }
 
 struct TobiiDevice {
     driver: TobiiDriver,
     period_ns: f64,
+    /// The emulator's truth log (`/<name>/truth` is then stream [`TRUTH`]).
+    truth: Option<TruthLog>,
 }
 
 impl Device for TobiiDevice {
     fn run(mut self: Box<Self>, mut ctx: DeviceContext) -> DeviceReport {
         let mut report = DeviceReport::default();
-        let mut fit = ClockFit::new(ClockFitParams::default());
+        let mut fit = ClockFit::with_latency(latency_model());
         let mut gaps = GapTracker::new(self.period_ns, 5.0);
         let (gaze, clock) = (ctx.stream(GAZE), ctx.stream(CLOCK));
+        let truth = self.truth.take().map(|log| TruthChannel { log, stream: ctx.stream(TRUTH) });
         // Whatever arrived while paused is older than the session: drop it.
         while let Ok(Some(_)) = self.driver.recv(Duration::ZERO) {}
         if let Err(e) = self.driver.start() {
@@ -116,7 +151,7 @@ impl Device for TobiiDevice {
                                     ctx.send_clock(clock, "ts_us", &map, host_ns)?;
                                 }
                             }
-                            let stamp = fit.stamp(device_ns).unwrap_or(host_ns);
+                            let stamp = fit.stamp_bounded(device_ns, host_ns);
                             let point = g.valid_gp();
                             let msg = Gaze {
                                 header: Header::new(stamp, ctx.name.clone()),
@@ -129,6 +164,9 @@ impl Device for TobiiDevice {
                             };
                             report.samples += 1;
                             ctx.send(gaze, host_ns, stamp, Payload::Gaze(msg))?;
+                            if let Some(truth) = &truth {
+                                truth.send(&mut ctx, u64::try_from(g.ts_us).unwrap_or(0), stamp, host_ns)?;
+                            }
                             if let Some(gap) = gaps.on_data(host_ns) {
                                 ctx.send_gap(gaze, &gap)?;
                                 report.gaps.push(gap);

@@ -24,9 +24,10 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use mcap::records::MessageHeader;
 
 use super::streams::{Payload, Sample, StreamCounters, StreamSpec};
+use super::tap::{Tap, TapMessage};
 use crate::catalog::{Catalog, StreamStats};
 use crate::clock::SessionClock;
-use crate::encoding::{CdrWriter, RawBytes, MESSAGE_ENCODING};
+use crate::encoding::{rosbag2, CdrWriter, Log, RawBytes, MESSAGE_ENCODING};
 
 /// Errors of the writer boundary.
 #[derive(Debug, thiserror::Error)]
@@ -96,7 +97,10 @@ pub fn open_mcap(
     for s in streams {
         let schema_id =
             crate::encoding::schema_id(&mut writer, &mut schema_ids, s.message_type).map_err(mcap_err)?;
-        let meta = BTreeMap::from([("device".to_string(), s.device.clone())]);
+        let meta = BTreeMap::from([
+            ("device".to_string(), s.device.clone()),
+            (rosbag2::QOS_KEY.to_string(), rosbag2::Qos::for_topic(&s.topic).profiles_yaml()),
+        ]);
         channel_ids.push(writer.add_channel(schema_id, &s.topic, MESSAGE_ENCODING, &meta).map_err(mcap_err)?);
     }
     for (name, entries) in metadata {
@@ -126,6 +130,8 @@ pub struct SessionWriter {
     pub final_metadata: SharedMetadata,
     /// Set at the first write error.
     pub failure: WriterFailure,
+    /// Live readers handed each message after it is written (they never block).
+    pub taps: Vec<Box<dyn Tap>>,
 }
 
 struct Tally {
@@ -183,7 +189,7 @@ impl SessionWriter {
             }
         }
         if error.is_none() {
-            error = self.finish().err();
+            error = self.finish(&tally).err();
         }
         // A failed finish (no room for the summary) also leaves a clean prefix behind.
         if let Some(e) = &error {
@@ -195,6 +201,9 @@ impl SessionWriter {
             }
         }
         drop(rx);
+        for tap in &mut self.taps {
+            tap.end();
+        }
         self.publish_live(&tally);
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         WriterReport { streams: self.merged(&tally), bytes, error }
@@ -237,13 +246,16 @@ impl SessionWriter {
             Payload::Glove(m) => m.encode(cdr),
             Payload::Force(m) => m.encode(cdr),
             Payload::Gaze(m) => m.encode(cdr),
+            Payload::Lsl(m) => m.encode(cdr),
             Payload::GraspPosterior(m) => m.encode(cdr),
+            Payload::Truth(m) => m.encode(cdr),
+            Payload::Log(m) => m.encode(cdr),
         }
         let Some(&channel_id) = self.channel_ids.get(sample.stream) else {
             return Ok(());
         };
         let seq = &mut tally.sequences[sample.stream];
-        *seq = seq.wrapping_add(1);
+        *seq = sample.sequence.unwrap_or(seq.wrapping_add(1));
         let header = MessageHeader {
             channel_id,
             sequence: *seq,
@@ -253,6 +265,22 @@ impl SessionWriter {
         self.mcap()?
             .write_to_known_channel(&header, cdr.as_bytes())
             .map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
+        if !self.taps.is_empty() {
+            if let Some(spec) = self.streams.get(sample.stream) {
+                let message = TapMessage {
+                    stream: sample.stream,
+                    spec,
+                    log_time_ns: sample.log_time_ns,
+                    publish_time_ns: sample.publish_time_ns,
+                    sequence: *seq,
+                    payload: &sample.payload,
+                    cdr: cdr.as_bytes(),
+                };
+                for tap in &mut self.taps {
+                    tap.message(&message);
+                }
+            }
+        }
         let st = &mut tally.stats[sample.stream];
         st.messages += 1;
         st.bytes += cdr.as_bytes().len() as u64;
@@ -260,6 +288,19 @@ impl SessionWriter {
         st.last_log_ns = Some(sample.log_time_ns);
         if let Payload::Clock(m) = &sample.payload {
             st.clock = Some(clock_json(m));
+        }
+        if let Payload::Event(event) = &sample.payload {
+            // The same event as a log line on `/rosout`, with the event's times.
+            if let Some(rosout) = self.streams.iter().position(|s| s.topic == super::ROSOUT_TOPIC) {
+                let line = Sample {
+                    stream: rosout,
+                    log_time_ns: sample.log_time_ns,
+                    publish_time_ns: sample.publish_time_ns,
+                    sequence: None,
+                    payload: Payload::Log(Log::from_event(event)),
+                };
+                self.write(tally, cdr, &line)?;
+            }
         }
         Ok(())
     }
@@ -270,8 +311,9 @@ impl SessionWriter {
         self.sync_handle.sync_data().map_err(|source| WriterError::Io { path: self.path.clone(), source })
     }
 
-    fn finish(&mut self) -> Result<(), WriterError> {
-        let metadata = self.final_metadata.lock().map(|m| m.clone()).unwrap_or_default();
+    fn finish(&mut self, tally: &Tally) -> Result<(), WriterError> {
+        let mut metadata = self.final_metadata.lock().map(|m| m.clone()).unwrap_or_default();
+        metadata.push((rosbag2::METADATA_RECORD.to_string(), self.bag_metadata(tally)));
         for (name, entries) in metadata {
             self.mcap()?
                 .write_metadata(&mcap::records::Metadata { name, metadata: entries })
@@ -279,6 +321,22 @@ impl SessionWriter {
         }
         self.mcap()?.finish().map_err(|source| WriterError::Mcap { path: self.path.clone(), source })?;
         self.sync_handle.sync_all().map_err(|source| WriterError::Io { path: self.path.clone(), source })
+    }
+
+    /// The `rosbag2` record: what `ros2 bag info` shows, the bag's `metadata.yaml` inside
+    /// the file (written last, with the counts, as rosbag2 does at close).
+    fn bag_metadata(&self, tally: &Tally) -> BTreeMap<String, String> {
+        let first = tally.stats.iter().filter_map(|s| s.first_log_ns).min().unwrap_or(0);
+        let last = tally.stats.iter().filter_map(|s| s.last_log_ns).max().unwrap_or(first);
+        let file_name = self.path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+        let bag = rosbag2::BagMetadata {
+            file_name: &file_name,
+            starting_time_ns: first,
+            duration_ns: last.saturating_sub(first),
+            topics: bag_topics(&self.streams, &tally.stats),
+            custom_data: BTreeMap::from([("graspdb.session".to_string(), self.session_id.clone())]),
+        };
+        bag.record()
     }
 
     fn mcap(&mut self) -> Result<&mut McapFile, WriterError> {
@@ -303,6 +361,23 @@ impl SessionWriter {
             *live = self.merged(tally);
         }
     }
+}
+
+/// One rosbag2 topic per channel: a topic shared by several streams (every tracker's `/tf`)
+/// is one channel, listed once with their sum.
+pub fn bag_topics<'a>(streams: &'a [StreamSpec], stats: &[StreamStats]) -> Vec<rosbag2::BagTopic<'a>> {
+    let mut topics: Vec<rosbag2::BagTopic<'a>> = Vec::with_capacity(streams.len());
+    for (spec, st) in streams.iter().zip(stats) {
+        match topics.iter_mut().find(|t| t.name == spec.topic) {
+            Some(t) => t.message_count += st.messages,
+            None => topics.push(rosbag2::BagTopic {
+                name: &spec.topic,
+                type_name: spec.message_type.name(),
+                message_count: st.messages,
+            }),
+        }
+    }
+    topics
 }
 
 /// The checkpointer thread of one session: every interval it writes the writer's published
@@ -373,5 +448,11 @@ pub fn clock_json(m: &crate::encoding::ClockModel) -> serde_json::Value {
         "latency_floor_ns": m.latency_floor_ns,
         "samples": m.samples,
         "outliers": m.outliers,
+        "uncertainty_ns": m.uncertainty_ns,
+        "min_latency_ns": m.min_latency_ns,
+        "latency_model": m.latency_model,
+        "stamps": m.stamps,
+        "bounded": m.bounded,
+        "bounded_share": if m.stamps == 0 { 0.0 } else { m.bounded as f64 / m.stamps as f64 },
     })
 }

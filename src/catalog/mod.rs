@@ -1,7 +1,7 @@
 //! The SQLite catalog: every table behind typed functions, one module per table group
 //! (`entities`: scenarios, subjects, devices; `sessions`: sessions and their streams,
 //! devices, events, annotations; `calibrations`; `models`; `scenario_models`; `jobs`;
-//! `derived`), each with one column list and one row mapper per table. Times and counts
+//! `derived`; `sync`: sync-check results), each with one column list and one row mapper per table. Times and counts
 //! are `u64` on both sides of the boundary (`time`).
 //!
 //! Bundled SQLite in WAL mode with `synchronous=NORMAL`, foreign keys on and a busy
@@ -15,6 +15,7 @@ mod jobs;
 mod models;
 mod scenario_models;
 mod sessions;
+mod sync;
 mod time;
 
 use std::path::Path;
@@ -31,6 +32,7 @@ pub use sessions::{
     AnnotationRow, DeviceTotals, NewSession, Session, SessionDevice, SessionEvent, SessionQuery,
     SessionState, SessionSummary, StreamStats,
 };
+pub use sync::{NewSyncCheck, SyncCheckRow};
 pub use time::now_ns;
 
 /// Embedded migrations, in order. Append only.
@@ -40,6 +42,7 @@ const MIGRATIONS: &[(&str, &str)] = &[
     ("0003_scenario_models", include_str!("../../migrations/0003_scenario_models.sql")),
     ("0004_derived_files", include_str!("../../migrations/0004_derived_files.sql")),
     ("0005_sessions_kept_as_written", include_str!("../../migrations/0005_sessions_kept_as_written.sql")),
+    ("0006_sync_checks", include_str!("../../migrations/0006_sync_checks.sql")),
 ];
 
 /// Errors of the catalog boundary.

@@ -595,10 +595,10 @@ fn upsert_streams(tx: &rusqlite::Transaction<'_>, session_id: &str, streams: &[S
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
-    fn new_session(cat: &Catalog, id: &str) {
+    pub(in crate::catalog) fn new_session(cat: &Catalog, id: &str) {
         let sc = cat.ensure_scenario("demo").unwrap();
         let su = cat.ensure_subject("s01").unwrap();
         let labels = BTreeMap::from([("grasp".to_string(), "top".to_string())]);

@@ -10,6 +10,7 @@ mod recognition;
 mod record;
 mod serve;
 mod sessions;
+mod sync;
 mod trajectory;
 
 use std::io::IsTerminal;
@@ -51,6 +52,9 @@ pub enum Command {
     Sessions(sessions::SessionsCommand),
     /// Decode a raw device byte dump (a file or stdin) into JSON lines.
     Decode(decode::DecodeArgs),
+    /// Check the streams' time alignment on a recorded session.
+    #[command(subcommand)]
+    Sync(sync::SyncCommand),
     /// Compute and store a calibration.
     #[command(subcommand)]
     Calibrate(calibrate::CalibrateCommand),
@@ -114,6 +118,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let data = open_data_dir(&cli)?;
             calibrate::run(cmd, &data, cli.config.as_deref(), &out)
         }
+        Command::Sync(cmd) => sync::run(cmd, &open_data_dir(&cli)?, &out),
         Command::Calibrations(cmd) => {
             let data = open_data_dir(&cli)?;
             calibrate::run_calibrations(cmd, &data, &out)
@@ -222,6 +227,35 @@ pub(crate) fn format_bytes(n: u64) -> String {
 }
 
 /// A per-stream table for people.
+/// The timing report: per device clock, its latency model, the fit's drift, spread and
+/// uncertainty, and the share of stamps that had to be bounded by their receipt.
+pub(crate) fn timing_table(streams: &[crate::catalog::StreamStats]) -> String {
+    let clocks: Vec<(&str, &serde_json::Value)> =
+        streams.iter().filter_map(|st| Some((st.topic.as_str(), st.clock.as_ref()?))).collect();
+    if clocks.is_empty() {
+        return String::new();
+    }
+    let num =
+        |c: &serde_json::Value, k: &str| c.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN);
+    let mut s = format!(
+        "timing\n  {:<22} {:<14} {:>9} {:>9} {:>10} {:>8}  {}\n",
+        "clock", "counter", "drift ppm", "rms µs", "± stamp µs", "bounded", "latency model"
+    );
+    for (topic, c) in clocks {
+        s.push_str(&format!(
+            "  {:<22} {:<14} {:>9.1} {:>9.1} {:>10.1} {:>7.2}%  {}\n",
+            topic,
+            c.get("source").and_then(serde_json::Value::as_str).unwrap_or("-"),
+            num(c, "drift_ppm"),
+            num(c, "residual_rms_ns") / 1e3,
+            num(c, "uncertainty_ns") / 1e3,
+            100.0 * num(c, "bounded_share"),
+            c.get("latency_model").and_then(serde_json::Value::as_str).unwrap_or("not recorded"),
+        ));
+    }
+    s
+}
+
 pub(crate) fn streams_table(streams: &[crate::catalog::StreamStats]) -> String {
     let mut s = format!(
         "  {:<26} {:<32} {:>9} {:>9} {:>7} {:>8} {:>6} {:>10}\n",

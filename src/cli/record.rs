@@ -43,7 +43,11 @@ pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow
         // Ctrl-C / SIGTERM end the session cleanly (state `complete`).
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("signal handler")?;
     }
-    let session = capture::start(data, &config, &request)?;
+    let mut taps: crate::capture::tap::TapSources = Vec::new();
+    if config.lsl.outlets {
+        taps.push(Arc::new(crate::lsl::tap::LslOutletSource::new(&config)));
+    }
+    let session = capture::start_with_taps(data, &config, &request, &taps)?;
     if !out.json {
         eprintln!("recording session {} -> {}", session.id, session.mcap_path.display());
     }

@@ -12,6 +12,7 @@ use super::{Cli, Output};
 use crate::api;
 use crate::capture::supervisor::Supervisor;
 use crate::config::Config;
+use crate::foxglove::FoxgloveServer;
 use crate::jobs::{Registry, Runner};
 use crate::paths::DataDir;
 
@@ -26,11 +27,26 @@ pub struct ServeArgs {
     /// An access token (at least 16 characters), accepted besides the config's api.tokens.
     #[arg(long, env = "GRASPDB_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Address and port of the Foxglove WebSocket server [default: the config's
+    /// foxglove.listen, 127.0.0.1:8765]; turns it on even when the config has it off.
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove_listen: Option<SocketAddr>,
+    /// Runs no Foxglove WebSocket server, whatever the config says.
+    #[arg(long, conflicts_with = "foxglove_listen")]
+    pub no_foxglove: bool,
 }
 
 pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let config = Config::load(cli.config.as_deref())?;
     let listen = args.listen.unwrap_or(config.api.listen);
+    let mut foxglove_config = config.foxglove.clone();
+    if let Some(addr) = args.foxglove_listen {
+        foxglove_config.enabled = true;
+        foxglove_config.listen = addr;
+    }
+    if args.no_foxglove {
+        foxglove_config.enabled = false;
+    }
     let mut tokens = config.api.tokens.clone();
     if let Some(t) = &args.token {
         if t.len() < 16 || !t.chars().all(|c| c.is_ascii_graphic()) {
@@ -55,7 +71,30 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
             .await
             .with_context(|| format!("cannot listen on {listen}"))?;
         let addr = listener.local_addr()?;
+        let lsl_outlets =
+            config.lsl.outlets.then(|| Arc::new(crate::lsl::tap::LslOutletSource::new(&config)));
         let supervisor = Supervisor::new(data.clone(), config)?;
+        if let Some(source) = lsl_outlets {
+            supervisor.add_tap_source(source);
+        }
+        // A live view that cannot listen (the port taken) is logged, and the box records
+        // without it: the files are the record.
+        let foxglove = if foxglove_config.enabled {
+            match FoxgloveServer::start(&foxglove_config).await {
+                Ok(server) => {
+                    supervisor.add_tap_source(server.tap_source());
+                    Some(server)
+                }
+                Err(e) => {
+                    tracing::error!("{e}; serving without the live view");
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        let foxglove_url =
+            foxglove.as_ref().map(|f| format!("ws://{}:{}", foxglove_config.listen.ip(), f.port()));
         let registry = Arc::new(Registry::builtin());
         let runner = Runner::start(data.clone(), registry.clone())?;
         let state = api::AppState::new(data.clone(), supervisor, registry, runner.waker(), &tokens);
@@ -68,9 +107,16 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
             "address": format!("http://{addr}/"),
             "token": new_token,
             "token_file": token_file_shown,
+            "foxglove": foxglove_url,
         });
         out.emit(&info, || {
             let mut s = format!("graspdb serving on http://{addr}/  (dashboard at /, API at /api/v1)\n");
+            match &foxglove_url {
+                Some(url) => s.push_str(&format!(
+                    "Foxglove live view on {url}  (Open connection > Foxglove WebSocket)\n"
+                )),
+                None => s.push_str("Foxglove live view: off\n"),
+            }
             match (&from_file, new_token) {
                 (Some(_), Some(t)) => s.push_str(&format!(
                     "access token (new): {t}\n  (kept in {}; shown only this once)\n",
@@ -84,6 +130,9 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
             s
         })?;
         api::launch(listener, state, shutdown_signal()).await.context("HTTP server")?;
+        if let Some(f) = foxglove {
+            f.stop().await;
+        }
         runner.stop();
         tracing::info!("stopped");
         anyhow::Ok(())

@@ -1,4 +1,4 @@
-//! `graspdb sessions list | show | recover`.
+//! `graspdb sessions list | show | recover | export-rosbag2`.
 
 use clap::Subcommand;
 use serde::Serialize;
@@ -33,6 +33,13 @@ pub enum SessionsCommand {
     Show { id: String },
     /// Recover sessions left in `recording` by a killed or crashed recorder.
     Recover,
+    /// Write a session as a rosbag2 folder (its MCAP and a metadata.yaml) for `ros2 bag play`.
+    #[command(name = "export-rosbag2")]
+    ExportRosbag2 {
+        id: String,
+        /// The folder to create (or an empty one).
+        dir: std::path::PathBuf,
+    },
 }
 
 #[derive(Serialize)]
@@ -43,6 +50,8 @@ struct SessionDetail {
     streams: Vec<StreamStats>,
     /// Files derived from the session (e.g. per-frame postures), paths under the data dir.
     derived: Vec<crate::catalog::DerivedFile>,
+    /// The last sync check of each stream (`graspdb sync check`).
+    sync: Vec<crate::catalog::SyncCheckRow>,
 }
 
 /// `recovered_at_start`: what the start of this process recovered (before the command ran).
@@ -76,8 +85,26 @@ pub fn run(
             let streams = catalog.session_streams(id)?;
             let file = data.resolve(&session.mcap_path).display().to_string();
             let derived = catalog.derived_files(id)?;
-            let detail = SessionDetail { session, file, streams, derived };
+            let sync = catalog.sync_checks(&session.id)?;
+            let detail = SessionDetail { session, file, streams, derived, sync };
             out.emit(&detail, || show_text(&detail))
+        }
+        SessionsCommand::ExportRosbag2 { id, dir } => {
+            let session = catalog.session(id)?;
+            if session.state == SessionState::Recording {
+                anyhow::bail!("session {id} is still recording");
+            }
+            let folder = archive::rosbag2::export_folder(&data.resolve(&session.mcap_path), dir)?;
+            out.emit(&folder, || {
+                format!(
+                    "{}: {} messages on {} topics ({}); play with: ros2 bag play {}\n",
+                    folder.folder.display(),
+                    folder.messages,
+                    folder.topics,
+                    if folder.linked { "the session file linked" } else { "the session file copied" },
+                    folder.folder.display()
+                )
+            })
         }
         SessionsCommand::Recover => {
             // Opening the data directory already recovered what could be: that is this
@@ -171,6 +198,7 @@ fn show_text(d: &SessionDetail) -> String {
         t.push_str(&format!("note      {e}\n"));
     }
     t.push_str(&streams_table(&d.streams));
+    t.push_str(&super::timing_table(&d.streams));
     for f in &d.derived {
         let by = f.job_id.map_or_else(|| "the CLI".to_string(), |j| format!("job {j}"));
         t.push_str(&format!(
@@ -180,6 +208,9 @@ fn show_text(d: &SessionDetail) -> String {
             f.messages,
             f.topics.join(", ")
         ));
+    }
+    for c in &d.sync {
+        t.push_str(&format!("sync      {}\n", crate::workflows::sync::describe(c)));
     }
     t
 }

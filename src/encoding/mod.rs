@@ -7,6 +7,7 @@
 
 pub mod cdr;
 pub mod msgs;
+pub mod rosbag2;
 pub mod schema;
 
 pub use cdr::{CdrError, CdrReader, CdrWriter};

@@ -139,6 +139,11 @@ pub struct ClockModel {
     pub latency_floor_ns: f64,
     pub samples: u64,
     pub outliers: u64,
+    pub uncertainty_ns: f64,
+    pub min_latency_ns: f64,
+    pub latency_model: String,
+    pub stamps: u64,
+    pub bounded: u64,
 }
 
 impl ClockModel {
@@ -153,6 +158,11 @@ impl ClockModel {
         w.f64(self.latency_floor_ns);
         w.u64(self.samples);
         w.u64(self.outliers);
+        w.f64(self.uncertainty_ns);
+        w.f64(self.min_latency_ns);
+        w.string(&self.latency_model);
+        w.u64(self.stamps);
+        w.u64(self.bounded);
     }
 
     pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
@@ -168,6 +178,39 @@ impl ClockModel {
             latency_floor_ns: r.f64()?,
             samples: r.u64()?,
             outliers: r.u64()?,
+            uncertainty_ns: r.f64()?,
+            min_latency_ns: r.f64()?,
+            latency_model: r.string()?,
+            stamps: r.u64()?,
+            bounded: r.u64()?,
+        })
+    }
+}
+
+/// `graspdb_msgs/msg/AcquisitionTruth`: an emulator's true acquisition time of a sample.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct AcquisitionTruth {
+    pub header: Header,
+    pub key: u64,
+    pub acquired_ns: i64,
+    pub received_ns: i64,
+}
+
+impl AcquisitionTruth {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u64(self.key);
+        w.i64(self.acquired_ns);
+        w.i64(self.received_ns);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self {
+            header: Header::decode(&mut r)?,
+            key: r.u64()?,
+            acquired_ns: r.i64()?,
+            received_ns: r.i64()?,
         })
     }
 }
@@ -206,6 +249,83 @@ impl Event {
     }
 }
 
+/// `rcl_interfaces/msg/Log`: one line of a node's log, as ROS 2 writes it on `/rosout`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Log {
+    pub stamp: Time,
+    /// One of the `LOG_*` levels.
+    pub level: u8,
+    /// The logger's name.
+    pub name: String,
+    pub msg: String,
+    pub file: String,
+    pub function: String,
+    pub line: u32,
+}
+
+pub const LOG_INFO: u8 = 20;
+pub const LOG_WARN: u8 = 30;
+pub const LOG_ERROR: u8 = 40;
+
+impl Log {
+    /// An `/events` event as a log line: annotations at info, gaps (lost data) at error, the
+    /// rest at warn.
+    /// The message reads `annotation: <label> [<source>]` or `gap: <cause>, <ms> ms <detail>`.
+    pub fn from_event(event: &Event) -> Self {
+        let level = match event.kind.as_str() {
+            "annotation" => LOG_INFO,
+            "gap" => LOG_ERROR,
+            _ => LOG_WARN,
+        };
+        let name =
+            if event.device.is_empty() { "graspdb".to_string() } else { format!("graspdb.{}", event.device) };
+        let detail: serde_json::Value =
+            serde_json::from_str(&event.detail).unwrap_or(serde_json::Value::Null);
+        let text = |key: &str| detail.get(key).and_then(|v| v.as_str()).unwrap_or("");
+        let msg = if event.kind == "annotation" && !text("label").is_empty() {
+            format!("annotation: {} [{}]", text("label"), text("source"))
+        } else if event.kind == "gap" {
+            let ms = event.end_ns.saturating_sub(event.start_ns) as f64 / 1e6;
+            format!("gap: {}, {ms:.1} ms {}", text("cause"), text("detail")).trim_end().to_string()
+        } else if event.detail.is_empty() {
+            event.kind.clone()
+        } else {
+            format!("{}: {}", event.kind, event.detail)
+        };
+        Self {
+            stamp: event.header.stamp,
+            level,
+            name,
+            msg,
+            function: event.kind.clone(),
+            ..Default::default()
+        }
+    }
+
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.stamp.encode(w);
+        w.u8(self.level);
+        w.string(&self.name);
+        w.string(&self.msg);
+        w.string(&self.file);
+        w.string(&self.function);
+        w.u32(self.line);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        Ok(Self {
+            stamp: Time::decode(&mut r)?,
+            level: r.u8()?,
+            name: r.string()?,
+            msg: r.string()?,
+            file: r.string()?,
+            function: r.string()?,
+            line: r.u32()?,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,10 +358,28 @@ mod tests {
         clock.encode(&mut w);
         assert_eq!(ClockModel::decode(w.as_bytes()).unwrap(), clock);
 
+        let truth =
+            AcquisitionTruth { header: Header::new(9, "glove"), key: 3, acquired_ns: 7, received_ns: 8 };
+        let mut w = CdrWriter::new();
+        truth.encode(&mut w);
+        assert_eq!(AcquisitionTruth::decode(w.as_bytes()).unwrap(), truth);
+
         let ev = Event { kind: "gap".into(), start_ns: 1, end_ns: 2, ..Default::default() };
         let mut w = CdrWriter::new();
         ev.encode(&mut w);
         assert_eq!(Event::decode(w.as_bytes()).unwrap(), ev);
+
+        let detail = r#"{"label": "grasp onset", "source": "api"}"#.to_string();
+        let log = Log::from_event(&Event { kind: "annotation".into(), detail, ..ev.clone() });
+        assert_eq!((log.level, log.msg.as_str()), (LOG_INFO, "annotation: grasp onset [api]"));
+        let detail = r#"{"cause": "unplug", "detail": "read error"}"#.to_string();
+        let gap =
+            Log::from_event(&Event { detail, start_ns: 0, end_ns: 1_500_000, device: "glove".into(), ..ev });
+        assert_eq!((gap.level, gap.name.as_str()), (LOG_ERROR, "graspdb.glove"));
+        assert_eq!(gap.msg, "gap: unplug, 1.5 ms read error");
+        let mut w = CdrWriter::new();
+        log.encode(&mut w);
+        assert_eq!(Log::decode(w.as_bytes()).unwrap(), log);
     }
 
     #[test]
@@ -514,6 +652,43 @@ impl Gaze {
     }
 }
 
+/// `graspdb_msgs/msg/LslSample`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LslSample {
+    pub header: Header,
+    pub lsl_timestamp: f64,
+    pub time_correction: f64,
+    pub sample_index: u64,
+    pub values: Vec<f64>,
+}
+
+impl LslSample {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.f64(self.lsl_timestamp);
+        w.f64(self.time_correction);
+        w.u64(self.sample_index);
+        w.sequence_len(self.values.len());
+        for &v in &self.values {
+            w.f64(v);
+        }
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        let header = Header::decode(&mut r)?;
+        let lsl_timestamp = r.f64()?;
+        let time_correction = r.f64()?;
+        let sample_index = r.u64()?;
+        let n = r.sequence_len()?;
+        let mut values = Vec::with_capacity(n.min(4096));
+        for _ in 0..n {
+            values.push(r.f64()?);
+        }
+        Ok(Self { header, lsl_timestamp, time_correction, sample_index, values })
+    }
+}
+
 #[cfg(test)]
 mod sensor_tests {
     use super::*;
@@ -586,6 +761,17 @@ mod sensor_tests {
             },
             ForceSample::encode,
             ForceSample::decode,
+        );
+        round_trip(
+            &LslSample {
+                header: h.clone(),
+                lsl_timestamp: 12.5,
+                time_correction: -0.25,
+                sample_index: 3,
+                values: vec![1.0, -2.5],
+            },
+            LslSample::encode,
+            LslSample::decode,
         );
         round_trip(
             &Gaze { header: h, x: 0.25, valid: true, status: 0, ..Default::default() },

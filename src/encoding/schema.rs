@@ -22,6 +22,9 @@ const COMPRESSED_IMAGE: &str = "std_msgs/Header header\nstring format\nuint8[] d
 const CAMERA_INFO: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\n\
 float64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\n\
 sensor_msgs/RegionOfInterest roi\n";
+// `rcl_interfaces/msg/Log` as ROS 2 defines it (what Foxglove's Log panel reads on `/rosout`).
+const LOG: &str = "byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n\
+builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\nstring file\nstring function\nuint32 line\n";
 const REGION_OF_INTEREST: &str =
     "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
 
@@ -40,10 +43,13 @@ pub enum MessageType {
     Gaze,
     GraspPosterior,
     PostureResult,
+    AcquisitionTruth,
+    Log,
+    LslSample,
 }
 
 impl MessageType {
-    pub const ALL: [MessageType; 12] = [
+    pub const ALL: [MessageType; 15] = [
         Self::TfMessage,
         Self::RawBytes,
         Self::ClockModel,
@@ -56,6 +62,9 @@ impl MessageType {
         Self::Gaze,
         Self::GraspPosterior,
         Self::PostureResult,
+        Self::AcquisitionTruth,
+        Self::Log,
+        Self::LslSample,
     ];
 
     pub fn name(self) -> &'static str {
@@ -72,6 +81,9 @@ impl MessageType {
             Self::Gaze => "graspdb_msgs/msg/Gaze",
             Self::GraspPosterior => "graspdb_msgs/msg/GraspPosterior",
             Self::PostureResult => "graspdb_msgs/msg/PostureResult",
+            Self::AcquisitionTruth => "graspdb_msgs/msg/AcquisitionTruth",
+            Self::Log => "rcl_interfaces/msg/Log",
+            Self::LslSample => "graspdb_msgs/msg/LslSample",
         }
     }
 
@@ -114,6 +126,11 @@ impl MessageType {
             Self::PostureResult => {
                 (include_str!("../../schema/graspdb_msgs/msg/PostureResult.msg"), header.to_vec())
             }
+            Self::AcquisitionTruth => {
+                (include_str!("../../schema/graspdb_msgs/msg/AcquisitionTruth.msg"), header.to_vec())
+            }
+            Self::Log => (LOG, vec![header[1]]),
+            Self::LslSample => (include_str!("../../schema/graspdb_msgs/msg/LslSample.msg"), header.to_vec()),
         }
     }
 
@@ -156,6 +173,67 @@ mod tests {
                 if field_type.contains('/') && !line.starts_with("MSG:") {
                     assert!(defined.contains(&field_type), "{field_type} in {}", ty.name());
                 }
+            }
+        }
+    }
+
+    /// `schema/graspdb_msgs` builds in a ROS 2 workspace: a format 3 package of the
+    /// interface group whose CMakeLists generates every `.msg`, each using only types such a
+    /// build knows and field names rosidl accepts.
+    #[test]
+    fn graspdb_msgs_is_a_buildable_interface_package() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schema/graspdb_msgs");
+        let cmake = std::fs::read_to_string(root.join("CMakeLists.txt")).unwrap();
+        let package = std::fs::read_to_string(root.join("package.xml")).unwrap();
+        for needle in [
+            "<package format=\"3\">",
+            "<name>graspdb_msgs</name>",
+            "<buildtool_depend>rosidl_default_generators</buildtool_depend>",
+            "<exec_depend>rosidl_default_runtime</exec_depend>",
+            "<member_of_group>rosidl_interface_packages</member_of_group>",
+            "<depend>std_msgs</depend>",
+            "<build_type>ament_cmake</build_type>",
+        ] {
+            assert!(package.contains(needle), "package.xml lacks {needle}");
+        }
+        assert!(cmake.contains("project(graspdb_msgs)") && cmake.contains("rosidl_generate_interfaces("));
+        assert!(cmake.contains("DEPENDENCIES std_msgs"));
+        let mut names: Vec<String> = std::fs::read_dir(root.join("msg"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        let mut own: Vec<String> = MessageType::ALL
+            .iter()
+            .filter_map(|t| t.name().strip_prefix("graspdb_msgs/msg/"))
+            .map(|n| format!("{n}.msg"))
+            .collect();
+        own.sort();
+        assert_eq!(names, own, "every own type has a .msg and every .msg a type");
+        let primitives = [
+            "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+            "uint32", "int64", "uint64", "string", "wstring",
+        ];
+        let field_name_ok = |n: &str| {
+            n.starts_with(|c: char| c.is_ascii_lowercase())
+                && n.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+                && !n.contains("__")
+                && !n.ends_with('_')
+        };
+        for name in &names {
+            assert!(cmake.contains(&format!("\"msg/{name}\"")), "CMakeLists.txt does not generate {name}");
+            let text = std::fs::read_to_string(root.join("msg").join(name)).unwrap();
+            for line in text.lines() {
+                let line = line.split('#').next().unwrap_or("").trim();
+                let mut parts = line.split_whitespace();
+                let (Some(ty), Some(field)) = (parts.next(), parts.next()) else { continue };
+                let base = ty.split('[').next().unwrap_or(ty);
+                let known = primitives.contains(&base)
+                    || base == "std_msgs/Header"
+                    || base == "builtin_interfaces/Time"
+                    || names.iter().any(|n| n.strip_suffix(".msg") == Some(base));
+                assert!(known, "{name}: type {ty} is not one a ROS 2 build of graspdb_msgs knows");
+                assert!(field_name_ok(field), "{name}: field name {field} breaks rosidl's rules");
             }
         }
     }

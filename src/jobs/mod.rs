@@ -19,6 +19,7 @@
 //! ```
 
 pub mod posture;
+pub mod sync;
 pub mod trajectory;
 pub mod verify;
 
@@ -163,6 +164,7 @@ impl Registry {
         r.register(Arc::new(verify::Verify));
         r.register(Arc::new(posture::Posture));
         r.register(Arc::new(trajectory::TrajectoryJob));
+        r.register(Arc::new(sync::SyncCheck));
         r
     }
 

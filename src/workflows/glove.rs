@@ -86,7 +86,7 @@ pub fn record_glove_range(
 ) -> Result<GloveRecording, GloveError> {
     let (name, cfg) = glove_device(config, device)?;
     let motion = firmware_host::motion::MotionConfig::default();
-    let (_emulator, port) = emulator_and_port(name, cfg, &motion)
+    let (_emulator, port) = emulator_and_port(name, cfg, &motion, None, None)
         .map_err(|e| GloveError::Device { port: name.to_string(), message: e.to_string() })?;
     let fingers = stream_fingers(&port, cfg.baud, duration, || on_streaming(name))?;
     let samples = fingers.len();

@@ -5,6 +5,8 @@
 //!
 //! - `glove`: a subject's glove range calibration on a configured glove
 //! - `projection`: a session's tracker stations drawn into a camera frame through a calibration
+//! - `sync`: the sync check, each camera's and glove's lag against the tracker, measured on a
+//!   session and stored with it
 //! - `tracker_camera`: tracker-to-camera calibration from a CSV or a recorded session
 //! - `posture`: hand postures over the camera frames of an archived session; the stored model
 //!   format (`posture::model`), training and evaluation on labelled images (`posture::training`)
@@ -13,6 +15,7 @@
 pub mod glove;
 pub mod posture;
 pub mod projection;
+pub mod sync;
 pub mod tracker_camera;
 pub mod trajectory;
 

@@ -13,9 +13,9 @@ use crate::archive::read::ReadError;
 use crate::archive::trajectory::{read_trajectory, TrajectoryReadError};
 use crate::calibration::serde_mat::mat3_from_rows;
 use crate::calibration::session::nearest_sample;
-use crate::calibration::{detect_marker, GrayImage, MarkerParams, RigidTransform, StereoRig};
+use crate::calibration::{detect_marker, GrayImage, MarkerParams, PinholeCamera, RigidTransform, StereoRig};
 use crate::capture::TRACKER_CAMERA;
-use crate::catalog::{Catalog, CatalogError};
+use crate::catalog::{Calibration, Catalog, CatalogError};
 use crate::paths::DataDir;
 use crate::public_data::DatasetError;
 use crate::recognition::posture::draw::{draw_polygon, draw_text};
@@ -104,6 +104,60 @@ const STATION_COLOURS: [[u8; 3]; 7] = [
     [255, 255, 255],
 ];
 
+/// The newest tracker_camera calibration that was in force when session `session_id` was
+/// recorded, if any.
+pub fn calibration_in_force(
+    catalog: &Catalog,
+    session_id: &str,
+) -> Result<Option<Calibration>, CatalogError> {
+    Ok(catalog
+        .session_calibrations(session_id)?
+        .into_iter()
+        .filter(|c| c.kind == TRACKER_CAMERA)
+        .max_by_key(|c| c.id))
+}
+
+/// What a tracker_camera calibration says about the cameras: the stereo rig and where the
+/// left camera is in the tracker frame.
+#[derive(Debug, Clone)]
+pub struct CameraGeometry {
+    pub calibration: i64,
+    pub rig: StereoRig,
+    pub left_from_tracker: RigidTransform,
+}
+
+impl CameraGeometry {
+    /// The geometry of a stored calibration; the message says what is wrong with it.
+    pub fn of(calibration: &Calibration) -> Result<Self, String> {
+        if calibration.kind != TRACKER_CAMERA {
+            return Err(format!(
+                "calibration {} is a {}, not a {TRACKER_CAMERA}",
+                calibration.id, calibration.kind
+            ));
+        }
+        let bad = |what: &str| format!("calibration {}: {what} missing or malformed", calibration.id);
+        let x = calibration.params.get("camera_from_tracker").ok_or_else(|| bad("camera_from_tracker"))?;
+        let rows: [[f64; 3]; 3] = serde_json::from_value(x.get("rotation").cloned().unwrap_or_default())
+            .map_err(|_| bad("rotation"))?;
+        let t: [f64; 3] = serde_json::from_value(x.get("translation").cloned().unwrap_or_default())
+            .map_err(|_| bad("translation"))?;
+        let rig: StereoRig =
+            serde_json::from_value(calibration.params.get("stereo").cloned().unwrap_or_default())
+                .map_err(|_| bad("stereo"))?;
+        let left_from_tracker = RigidTransform::new(mat3_from_rows(&rows), Vector3::from(t));
+        Ok(CameraGeometry { calibration: calibration.id, rig, left_from_tracker })
+    }
+
+    /// The model of the left (or right) camera and the transform into its frame.
+    pub fn camera(&self, right: bool) -> (PinholeCamera, RigidTransform) {
+        if right {
+            (self.rig.right.clone(), self.rig.right_from_left.compose(&self.left_from_tracker))
+        } else {
+            (self.rig.left.clone(), self.left_from_tracker)
+        }
+    }
+}
+
 /// Draws the stations of `req.session` into a frame of its camera and writes the PNG.
 pub fn project(
     data: &DataDir,
@@ -113,29 +167,10 @@ pub fn project(
     let session = catalog.session(&req.session)?;
     let calibration = match req.calibration {
         Some(id) => catalog.calibration(id)?,
-        None => catalog
-            .session_calibrations(&session.id)?
-            .into_iter()
-            .filter(|c| c.kind == TRACKER_CAMERA)
-            .max_by_key(|c| c.id)
+        None => calibration_in_force(catalog, &session.id)?
             .ok_or_else(|| ProjectionError::NoCalibration { session: session.id.clone() })?,
     };
-    if calibration.kind != TRACKER_CAMERA {
-        return Err(input(format!(
-            "calibration {} is a {}, not a {TRACKER_CAMERA}",
-            calibration.id, calibration.kind
-        )));
-    }
-    let bad = |what: &str| input(format!("calibration {}: {what} missing or malformed", calibration.id));
-    let x = calibration.params.get("camera_from_tracker").ok_or_else(|| bad("camera_from_tracker"))?;
-    let rows: [[f64; 3]; 3] = serde_json::from_value(x.get("rotation").cloned().unwrap_or_default())
-        .map_err(|_| bad("rotation"))?;
-    let t: [f64; 3] = serde_json::from_value(x.get("translation").cloned().unwrap_or_default())
-        .map_err(|_| bad("translation"))?;
-    let rig: StereoRig =
-        serde_json::from_value(calibration.params.get("stereo").cloned().unwrap_or_default())
-            .map_err(|_| bad("stereo"))?;
-    let left_from_tracker = RigidTransform::new(mat3_from_rows(&rows), Vector3::from(t));
+    let geometry = CameraGeometry::of(&calibration).map_err(input)?;
 
     let path = data.resolve(&session.mcap_path);
     let (cams, _) = read_cameras(&path)?;
@@ -148,11 +183,7 @@ pub fn project(
             }
         },
     };
-    let (pinhole, cam_from_tracker) = if cam.is_right_of_pair() {
-        (rig.right.clone(), rig.right_from_left.compose(&left_from_tracker))
-    } else {
-        (rig.left.clone(), left_from_tracker)
-    };
+    let (pinhole, cam_from_tracker) = geometry.camera(cam.is_right_of_pair());
     let t0 = cam.frames.first().map(|f| f.stamp_ns).unwrap_or(0);
     let stamps: Vec<u64> = cam.frames.iter().map(|f| f.stamp_ns).collect();
     let k = match req.time_s {

@@ -17,6 +17,32 @@ pub fn graspdb(dir: &Path, args: &[&str]) -> Output {
     Command::new(bin()).arg("--data-dir").arg(dir).args(args).output().expect("run graspdb")
 }
 
+/// Records an emulated wand session (the taped `object` station moving between still
+/// positions: `record --scenario calibration --subject rig --label scene=wand`); its JSON.
+pub fn record_wand(dir: &Path, config: Option<&Path>, positions: usize, secs: u32) -> serde_json::Value {
+    let positions = format!("wand_positions={positions}");
+    let duration = format!("{secs}s");
+    let mut args: Vec<&str> = Vec::new();
+    if let Some(c) = config {
+        args.extend(["--config", c.to_str().unwrap()]);
+    }
+    args.extend([
+        "--json",
+        "record",
+        "--scenario",
+        "calibration",
+        "--subject",
+        "rig",
+        "--label",
+        "scene=wand",
+        "--label",
+        &positions,
+        "--duration",
+        &duration,
+    ]);
+    json_of(&graspdb(dir, &args))
+}
+
 /// Parses stdout of a successful `--json` run.
 pub fn json_of(out: &Output) -> serde_json::Value {
     assert!(

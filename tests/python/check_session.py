@@ -6,7 +6,8 @@ decoded through its ros2msg schema, in indexed mode (make_reader + iter_decoded_
 which needs the summary and message indexes of a finalised file).
 
     python3 tests/python/check_session.py FILE.mcap [--seconds S] [--min-rate-fraction 0.98]
-        [--stamp-tolerance-ms 0.5] [--expect-interrupted] [--json]
+        [--stamp-tolerance-ms 0.5] [--max-off-period-fraction 0.01] [--stamp-step-ms 3]
+        [--expect-interrupted] [--json]
 
 Exits non-zero with a message when a check fails; prints a JSON report with --json.
 """
@@ -27,6 +28,10 @@ def main():
     ap.add_argument("--seconds", type=float, help="nominal recording length; enables the rate check")
     ap.add_argument("--min-rate-fraction", type=float, default=0.98)
     ap.add_argument("--stamp-tolerance-ms", type=float, default=0.5)
+    ap.add_argument("--max-off-period-fraction", type=float, default=0.01,
+                    help="share of stamp steps allowed beyond --stamp-tolerance-ms")
+    ap.add_argument("--stamp-step-ms", type=float, default=3.0,
+                    help="no stamp step may deviate from the period by more")
     ap.add_argument("--expect-interrupted", action="store_true")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--nominal", action="append", default=[], metavar="TOPIC=HZ",
@@ -73,6 +78,13 @@ def main():
             final_log = message.log_time if final_log is None else max(final_log, message.log_time)
             if schema.name == "tf2_msgs/msg/TFMessage":
                 for t in decoded.transforms:
+                    # tf2 frame names carry no leading slash
+                    for frame in (t.header.frame_id, t.child_frame_id):
+                        if not frame or frame.startswith("/"):
+                            failures.append(f"{topic}: frame id {frame!r} is not a valid tf2 frame")
+                if topic == "/tf_static":
+                    continue
+                for t in decoded.transforms:
                     role = t.child_frame_id
                     station_counts[role] += 1
                     stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
@@ -114,14 +126,24 @@ def main():
         log_periods = [(b - a) / 1e6 for a, b in zip(logs, logs[1:])]
         nominal = 1000.0 / RATE_HZ
         # a lost sample shows as a double period: compare each step to its nearest multiple
-        worst = max((abs(p - nominal * max(1, round(p / nominal))) for p in periods), default=0.0)
+        deviations = [abs(p - nominal * max(1, round(p / nominal))) for p in periods]
+        worst = max(deviations, default=0.0)
+        # Stamps are the fitted map, except where a receipt proves the map too late: then the
+        # stamp is held at receipt minus the latency model and the map moves down to it, a
+        # step (graspdb ARCHITECTURE.md, "Time"). Nearly every step is on the period; a few
+        # may be off by up to --stamp-step-ms.
+        off = sum(1 for d in deviations if d > args.stamp_tolerance_ms)
         log_jitter = max((abs(p - nominal) for p in log_periods), default=0.0)
         stations[role] = {
             "frames": station_counts[role],
             "stamp_worst_deviation_ms": round(worst, 4),
+            "stamps_off_period": off,
             "log_time_worst_deviation_ms": round(log_jitter, 4),
         }
-        if worst > args.stamp_tolerance_ms:
+        if off > args.max_off_period_fraction * max(1, len(periods)):
+            failures.append(f"{role}: {off} of {len(periods)} stamp steps deviate from 1/240 s by more than "
+                            f"{args.stamp_tolerance_ms} ms")
+        if worst > args.stamp_step_ms:
             failures.append(f"{role}: header stamps deviate from 1/240 s by {worst:.3f} ms")
         if args.seconds:
             need = args.min_rate_fraction * RATE_HZ * args.seconds
@@ -150,7 +172,7 @@ def main():
         if args.jpeg:
             print(f"  {jpegs} JPEG images decoded")
         for role, s in sorted(stations.items()):
-            print(f"  {role:<8} frames {s['frames']:>6}  stamp dev {s['stamp_worst_deviation_ms']:.4f} ms  log dev {s['log_time_worst_deviation_ms']:.3f} ms")
+            print(f"  {role:<8} frames {s['frames']:>6}  stamp dev {s['stamp_worst_deviation_ms']:.4f} ms ({s['stamps_off_period']} steps off > {args.stamp_tolerance_ms} ms)  log dev {s['log_time_worst_deviation_ms']:.3f} ms")
     for f_ in failures:
         print("FAIL:", f_, file=sys.stderr)
     return 1 if failures else 0

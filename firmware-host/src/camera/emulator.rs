@@ -22,6 +22,20 @@
 //! scene, so the camera runs the model with its noise set to zero (the trial plans do
 //! not depend on the noise, so the trajectories are identical).
 //!
+//! Latency ([`FrameTiming`]): a frame whose exposure is centred on `t` (the instant its
+//! scene is rendered at) is handed over at `t + exposure/2 + readout + jitter +
+//! extra_delay`, like a real sensor that must finish exposing and reading out before a
+//! frame exists; the renderer works ahead but never hands a frame over earlier. The frame's
+//! `device_time_ns` marks the instant [`FrameTiming::timestamp`] says (mid-exposure by
+//! default; start of exposure or end of frame like V4L2). With a [`TruthLog`] the true
+//! mid-exposure instant of every delivered frame is recorded under its sequence.
+//!
+//! A stereo rig in one thread ([`EmulatedCamera::spawn_rig`]): both views of one exposure
+//! are rendered together and delivered together, with one sequence and one device time,
+//! either as two frames ([`RigLayout::Separate`], cameras on a shared trigger) or as one
+//! double-width frame ([`RigLayout::SideBySide`], a USB stereo camera). [`EmulatedStereo`]
+//! is the free-running kind: two threads, two queues.
+//!
 //! Occlusion is not modelled: markers are drawn on top of the hand, so the taped sensor
 //! is always visible (what a calibration recording wants). Besides [`Frame`]s the queue
 //! carries a [`FrameTruth`] per frame (motion time, every station's position and pixel),
@@ -31,7 +45,9 @@
 use super::frame::{encode_jpeg_rgb, rgb_to_yuyv, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
 use super::model::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
 use super::render::{copy_with_noise, fill_disc, fill_rounded_hull, synthetic_background, NoiseRng};
+use super::TimestampRef;
 use super::{frame_queue, CameraError, CameraStats, FrameReceiver, FrameSender, Offer, SharedStats, Worker};
+use crate::emu::TruthLog;
 use crate::motion::geom::{add, rotate, scale, sub};
 use crate::motion::{MotionConfig, MotionModel, StationPose, ROLES};
 use std::io;
@@ -98,8 +114,85 @@ pub struct EmulatedCameraConfig {
     pub device_clock_offset_ns: u64,
     /// Frames the queue holds before new ones are dropped (1..=64).
     pub queue_capacity: usize,
-    /// Seed of the sensor noise.
+    /// Seed of the sensor noise (and of the delivery jitter).
     pub seed: u64,
+    /// Exposure, read-out and when frames are handed over.
+    pub timing: FrameTiming,
+    /// Records every delivered frame's true mid-exposure instant by sequence.
+    pub truth: Option<TruthLog>,
+}
+
+/// Default exposure: 10 ms, an assumption: a fixed (manual) exposure short enough that a
+/// reaching hand (~1 m/s) blurs by about a centimetre, which lab lighting allows.
+pub const DEFAULT_EXPOSURE: Duration = Duration::from_millis(10);
+/// Default read-out: 30 ms, an assumption for a rolling-shutter VGA sensor at 30 fps,
+/// which reads its 480 lines in the frame time less the vertical blanking (e.g. an
+/// OV7725-class sensor: 480 of about 510 line times of 65 µs).
+pub const DEFAULT_READOUT: Duration = Duration::from_millis(30);
+
+/// When an emulated camera's frames exist and what their device time marks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameTiming {
+    /// Exposure time (at most the frame period).
+    pub exposure: Duration,
+    /// Read-out after the exposure.
+    pub readout: Duration,
+    /// Hand a frame over after its exposure and read-out (`false`: at its mid-exposure,
+    /// as if the camera had no latency).
+    pub latency: bool,
+    /// At most this much more, uniform, per frame (seeded).
+    pub jitter: Duration,
+    /// A further delay nothing on the host side knows about (fault injection).
+    pub extra_delay: Duration,
+    /// The instant `device_time_ns` marks.
+    pub timestamp: TimestampRef,
+}
+
+impl Default for FrameTiming {
+    fn default() -> Self {
+        FrameTiming {
+            exposure: DEFAULT_EXPOSURE,
+            readout: DEFAULT_READOUT,
+            latency: true,
+            jitter: Duration::ZERO,
+            extra_delay: Duration::ZERO,
+            timestamp: TimestampRef::MidExposure,
+        }
+    }
+}
+
+impl FrameTiming {
+    /// From mid-exposure to hand-over, before jitter: half the exposure and the read-out
+    /// (when `latency`), plus the extra delay.
+    pub fn delay(&self) -> Duration {
+        let physical = if self.latency { self.exposure / 2 + self.readout } else { Duration::ZERO };
+        physical + self.extra_delay
+    }
+
+    /// The jitter of frame `n`: uniform in `0..=jitter`, the same for the same seed.
+    fn jitter_of(&self, seed: u64, n: u64) -> Duration {
+        if self.jitter.is_zero() {
+            return Duration::ZERO;
+        }
+        let mut x = seed ^ n.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        x ^= x >> 30;
+        x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        x ^= x >> 27;
+        x = x.wrapping_mul(0x94D0_49BB_1331_11EB);
+        x ^= x >> 31;
+        let unit = (x >> 11) as f64 / (1u64 << 53) as f64;
+        self.jitter.mul_f64(unit)
+    }
+
+    /// Device nanoseconds from mid-exposure to the instant the timestamp marks.
+    fn stamp_offset_ns(&self) -> i64 {
+        let ns = |d: Duration| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX);
+        match self.timestamp {
+            TimestampRef::MidExposure => 0,
+            TimestampRef::StartOfExposure => -(ns(self.exposure) / 2),
+            TimestampRef::EndOfFrame => ns(self.exposure) - ns(self.exposure) / 2 + ns(self.readout),
+        }
+    }
 }
 
 impl Default for EmulatedCameraConfig {
@@ -122,6 +215,8 @@ impl Default for EmulatedCameraConfig {
             device_clock_offset_ns: 0,
             queue_capacity: DEFAULT_QUEUE_FRAMES,
             seed: 1,
+            timing: FrameTiming::default(),
+            truth: None,
         }
     }
 }
@@ -149,6 +244,19 @@ impl EmulatedCameraConfig {
         }
         if !self.clock_drift_ppm.is_finite() || self.clock_drift_ppm.abs() > 10_000.0 {
             return bad(format!("clock drift {} ppm outside ±10000", self.clock_drift_ppm));
+        }
+        let period = Duration::from_secs_f64(1.0 / self.fps);
+        if self.timing.exposure.is_zero() || self.timing.exposure > period {
+            return bad(format!(
+                "exposure {:?} must be positive and at most the frame period {period:?}",
+                self.timing.exposure
+            ));
+        }
+        if self.timing.readout > Duration::from_secs(1) || self.timing.jitter > Duration::from_secs(1) {
+            return bad(format!(
+                "read-out {:?} and jitter {:?} must be at most 1 s",
+                self.timing.readout, self.timing.jitter
+            ));
         }
         if self.camera_from_tracker.orthonormality_error() > 1e-6 {
             return bad("camera_from_tracker rotation is not orthonormal".to_string());
@@ -245,6 +353,13 @@ impl SceneRenderer {
         Ok((frame, truth))
     }
 
+    /// Draws into the internal RGB buffer (`width × height × 3`) and returns it with what
+    /// was drawn.
+    fn render_view(&mut self, sequence: u32, motion_time_s: f64) -> (&[u8], FrameTruth) {
+        let truth = self.render_rgb(sequence, motion_time_s);
+        (&self.rgb, truth)
+    }
+
     /// Draws into the internal RGB buffer and returns what was drawn.
     fn render_rgb(&mut self, sequence: u32, motion_time_s: f64) -> FrameTruth {
         let (w, h) = (self.cfg.pinhole.width as usize, self.cfg.pinhole.height as usize);
@@ -324,7 +439,27 @@ fn hand_outline(
     Some((outline, pinhole.fx * HAND_RADIUS_M * hand_scale / mean_depth))
 }
 
-type Item = (Frame, FrameTruth);
+/// What one exposure of an emulated camera or rig yields: one frame per view (or one
+/// side-by-side frame), with what each view shows, left first.
+#[derive(Clone, Debug)]
+pub struct Exposure {
+    /// The frames handed over (all with the same sequence and device time).
+    pub frames: Vec<Frame>,
+    /// What each view shows.
+    pub truths: Vec<FrameTruth>,
+}
+
+/// How a rig in one thread hands over its two views.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RigLayout {
+    /// Two frames, left then right (two cameras on a shared trigger).
+    #[default]
+    Separate,
+    /// One frame twice as wide, left view in the left half (a USB stereo camera).
+    SideBySide,
+}
+
+type Item = Exposure;
 
 /// A running emulated camera; stops its thread on [`EmulatedCamera::stop`] or drop.
 #[derive(Debug)]
@@ -335,6 +470,7 @@ pub struct EmulatedCamera {
     pinhole: Pinhole,
     camera_from_tracker: Isometry,
     start: Instant,
+    timing: FrameTiming,
 }
 
 impl EmulatedCamera {
@@ -343,14 +479,58 @@ impl EmulatedCamera {
     /// Errors: `InvalidInput` for a bad config (message from [`EmulatedCameraConfig::validate`]),
     /// or the OS error of spawning the thread.
     pub fn spawn(config: EmulatedCameraConfig) -> io::Result<EmulatedCamera> {
-        let renderer =
-            SceneRenderer::new(&config).map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
+        Self::spawn_views(config, Vec::new(), RigLayout::Separate)
+    }
+
+    /// A stereo rig in one thread: both views of every exposure rendered and handed over
+    /// together (see [`RigLayout`]). `config` is the left camera's (its pinhole is replaced
+    /// by the rig's left one); the right is at `rig.right_from_left ∘ camera_from_tracker`.
+    pub fn spawn_rig(
+        config: EmulatedCameraConfig,
+        rig: &StereoRig,
+        layout: RigLayout,
+    ) -> io::Result<EmulatedCamera> {
+        let left = EmulatedCameraConfig { pinhole: rig.left.clone(), ..config };
+        let right = EmulatedCameraConfig {
+            pinhole: rig.right.clone(),
+            camera_from_tracker: rig.right_from_left.compose(&left.camera_from_tracker),
+            seed: left.seed ^ 0x5DEE_CE66,
+            ..left.clone()
+        };
+        if layout == RigLayout::SideBySide
+            && (left.pinhole.width, left.pinhole.height) != (right.pinhole.width, right.pinhole.height)
+        {
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, "side-by-side views must have one size"));
+        }
+        Self::spawn_views(left, vec![right], layout)
+    }
+
+    fn spawn_views(
+        config: EmulatedCameraConfig,
+        more: Vec<EmulatedCameraConfig>,
+        layout: RigLayout,
+    ) -> io::Result<EmulatedCamera> {
+        let invalid = |e| io::Error::new(io::ErrorKind::InvalidInput, e);
+        let mut renderers = vec![SceneRenderer::new(&config).map_err(invalid)?];
+        for c in &more {
+            renderers.push(SceneRenderer::new(c).map_err(invalid)?);
+        }
         let start = config.start.unwrap_or_else(Instant::now);
         let (tx, rx) = frame_queue(config.queue_capacity);
         let stats = Arc::new(SharedStats::default());
         let stop = Arc::new(AtomicBool::new(false));
         let clock = Clock::new(start, config.fps, config.clock_drift_ppm, config.device_clock_offset_ns);
-        let producer = Producer { renderer, tx, stats: stats.clone(), stop: stop.clone(), clock };
+        let producer = Producer {
+            renderers,
+            layout,
+            timing: config.timing,
+            truth: config.truth.clone(),
+            seed: config.seed,
+            tx,
+            stats: stats.clone(),
+            stop: stop.clone(),
+            clock,
+        };
         let worker = Worker::spawn(format!("camemu-{}", config.name), stop, move || producer.run())?;
         Ok(EmulatedCamera {
             rx,
@@ -359,22 +539,30 @@ impl EmulatedCamera {
             pinhole: config.pinhole,
             camera_from_tracker: config.camera_from_tracker,
             start,
+            timing: config.timing,
         })
     }
 
     /// Next frame, waiting up to `timeout`; `None` on timeout or after the thread ended.
+    /// (A rig's: its first frame.)
     pub fn recv_timeout(&self, timeout: Duration) -> Option<Frame> {
-        self.rx.recv_timeout(timeout).map(|(f, _)| f)
+        self.rx.recv_timeout(timeout).and_then(|e| e.frames.into_iter().next())
     }
 
-    /// Next frame with what was drawn in it.
+    /// Next frame with what was drawn in it (a rig's: the first).
     pub fn recv_timeout_with_truth(&self, timeout: Duration) -> Option<(Frame, FrameTruth)> {
+        let e = self.rx.recv_timeout(timeout)?;
+        e.frames.into_iter().zip(e.truths).next()
+    }
+
+    /// Next exposure: every view's frame (a rig's two, or its side-by-side one).
+    pub fn recv_exposure(&self, timeout: Duration) -> Option<Exposure> {
         self.rx.recv_timeout(timeout)
     }
 
     /// A queued frame, without waiting.
     pub fn try_recv(&self) -> Option<Frame> {
-        self.rx.try_recv().map(|(f, _)| f)
+        self.rx.try_recv().and_then(|e| e.frames.into_iter().next())
     }
 
     /// Counters so far.
@@ -390,6 +578,11 @@ impl EmulatedCamera {
     /// The camera's pose.
     pub fn camera_from_tracker(&self) -> &Isometry {
         &self.camera_from_tracker
+    }
+
+    /// Exposure, read-out, hand-over and what the device times mark.
+    pub fn timing(&self) -> FrameTiming {
+        self.timing
     }
 
     /// The epoch of the motion model and the device clock.
@@ -492,65 +685,142 @@ impl Clock {
 
 /// The rendering thread's state.
 struct Producer {
-    renderer: SceneRenderer,
+    /// One per view, left first.
+    renderers: Vec<SceneRenderer>,
+    layout: RigLayout,
+    timing: FrameTiming,
+    truth: Option<TruthLog>,
+    seed: u64,
     tx: FrameSender<Item>,
     stats: Arc<SharedStats>,
     stop: Arc<AtomicBool>,
     clock: Clock,
 }
 
+/// A rendered exposure waiting for its hand-over instant.
+struct Ready {
+    item: Item,
+    hand_over: Instant,
+    busy: Duration,
+}
+
+/// Exposures rendered ahead of their hand-over at most: a render that takes longer than
+/// a frame period now and then (a loaded host) then does not make frames late, as it
+/// would not make a real camera's.
+const RENDER_AHEAD: usize = 3;
+
 impl Producer {
-    /// Renders frame `n` as soon as the previous one is out, then hands it over at its
-    /// exposure instant: like a real camera, a frame is available right after it is
-    /// exposed. (Rendering at the due time and delivering after it would make every frame
-    /// arrive a render-and-encode time late, and the host's clock fit, which can only see
-    /// arrival times, would stamp the frames that much after the scene they show.)
+    /// Renders exposures ahead (up to [`RENDER_AHEAD`]) and hands each over once its
+    /// exposure and read-out are over (`due(n) + timing.delay() + jitter`): like a real
+    /// camera, a frame is not available before it exists, and it shows the scene at its
+    /// mid-exposure `due(n)`. (Rendering at the due time and delivering after the render
+    /// instead would add the render-and-encode time, which no camera model knows.)
     fn run(mut self) {
         let period = self.clock.period();
         // A frame later than this is skipped, not rendered: a burst of stale frames
         // helps nobody and a real sensor does not wait for the host either.
         let max_lag = (period * 2).max(Duration::from_millis(50));
-        let mut n = self.clock.first_index(Instant::now());
-        let mut ready: Option<(Item, Duration)> = None;
+        let mut next = self.clock.first_index(Instant::now());
+        let mut ready: std::collections::VecDeque<(u64, Ready)> = std::collections::VecDeque::new();
         while !self.stop.load(Ordering::SeqCst) {
-            let due = self.clock.due(n);
             let now = Instant::now();
-            if now > due && now - due > max_lag {
-                let late = now - due;
-                let behind = (late.as_nanos() as f64 / self.clock.host_period_ns).floor().max(1.0) as u64;
-                self.stats.skipped(behind);
-                n += behind;
-                ready = None;
-                continue;
-            }
-            if ready.is_none() {
-                let began = Instant::now();
-                let motion_t = due.saturating_duration_since(self.clock.start).as_secs_f64();
-                let sequence = (n % (1u64 << 32)) as u32;
-                match self.renderer.render(sequence, self.clock.device_ns(n), motion_t) {
-                    Ok(item) => ready = Some((item, began.elapsed())),
-                    Err(_) => {
-                        self.stats.error();
-                        n += 1;
+            if let Some((n, r)) = ready.front() {
+                if r.hand_over <= now {
+                    let n = *n;
+                    let Some((_, r)) = ready.pop_front() else { continue };
+                    if !self.deliver(n, r) {
+                        break;
                     }
+                    continue;
                 }
+            }
+            if ready.len() < RENDER_AHEAD {
+                let due = self.clock.due(next);
+                let hand_over = due + self.timing.delay() + self.timing.jitter_of(self.seed, next);
+                if now > hand_over && now - hand_over > max_lag {
+                    let late = now - hand_over;
+                    let behind = (late.as_nanos() as f64 / self.clock.host_period_ns).floor().max(1.0) as u64;
+                    self.stats.skipped(behind);
+                    next += behind;
+                    continue;
+                }
+                let began = Instant::now();
+                match self.render(next, due) {
+                    Ok(item) => ready.push_back((next, Ready { item, hand_over, busy: began.elapsed() })),
+                    Err(_) => self.stats.error(),
+                }
+                next += 1;
                 continue;
             }
-            if due > now {
-                std::thread::park_timeout((due - now).min(IDLE_WAIT));
-                continue;
+            if let Some((_, r)) = ready.front() {
+                std::thread::park_timeout(r.hand_over.saturating_duration_since(now).min(IDLE_WAIT));
             }
-            let Some((item, busy)) = ready.take() else { continue };
-            n += 1;
-            if !self.tx.has_room() {
-                self.stats.dropped();
-                continue;
+        }
+    }
+
+    /// Hands exposure `n` over (or counts it dropped); false once the consumer is gone.
+    fn deliver(&mut self, n: u64, r: Ready) -> bool {
+        if !self.tx.has_room() {
+            self.stats.dropped();
+            return true;
+        }
+        let bytes = r.item.frames.iter().map(|f| f.data.len()).sum();
+        if let (Some(log), Some(f)) = (&self.truth, r.item.frames.first()) {
+            log.record(u64::from(f.sequence), self.clock.due(n));
+        }
+        match self.tx.offer(r.item) {
+            Offer::Sent => self.stats.delivered(bytes, r.busy),
+            Offer::Full => self.stats.dropped(),
+            Offer::Closed => return false,
+        }
+        true
+    }
+
+    /// Renders every view of exposure `n`, centred on `due`.
+    fn render(&mut self, n: u64, due: Instant) -> Result<Item, CameraError> {
+        let motion_t = due.saturating_duration_since(self.clock.start).as_secs_f64();
+        let sequence = (n % (1u64 << 32)) as u32;
+        let mid = i64::try_from(self.clock.device_ns(n)).unwrap_or(i64::MAX);
+        let device_time_ns =
+            u64::try_from(mid.saturating_add(self.timing.stamp_offset_ns()).max(0)).unwrap_or(0);
+        match self.layout {
+            RigLayout::Separate => {
+                let mut frames = Vec::with_capacity(self.renderers.len());
+                let mut truths = Vec::with_capacity(self.renderers.len());
+                for r in &mut self.renderers {
+                    let (frame, truth) = r.render(sequence, device_time_ns, motion_t)?;
+                    frames.push(frame);
+                    truths.push(truth);
+                }
+                Ok(Exposure { frames, truths })
             }
-            let bytes = item.0.data.len();
-            match self.tx.offer(item) {
-                Offer::Sent => self.stats.delivered(bytes, busy),
-                Offer::Full => self.stats.dropped(),
-                Offer::Closed => break,
+            RigLayout::SideBySide => {
+                let Some(first) = self.renderers.first() else {
+                    return Err(CameraError::InvalidConfig("a rig without views".into()));
+                };
+                let cfg = first.config();
+                let (w, h, views) =
+                    (cfg.pinhole.width as usize, cfg.pinhole.height as usize, self.renderers.len());
+                let (format, quality) = (cfg.format, cfg.jpeg_quality);
+                let row = w * 3;
+                let mut rgb = vec![0u8; row * views * h];
+                let mut truths = Vec::with_capacity(views);
+                for (k, r) in self.renderers.iter_mut().enumerate() {
+                    let (view, truth) = r.render_view(sequence, motion_t);
+                    for (y, line) in view.chunks_exact(row).enumerate() {
+                        let at = y * row * views + k * row;
+                        rgb[at..at + row].copy_from_slice(line);
+                    }
+                    truths.push(truth);
+                }
+                let (width, height) = ((w * views) as u32, h as u32);
+                let data = match format {
+                    PixelFormat::Mjpeg => encode_jpeg_rgb(&rgb, width, height, quality)?,
+                    PixelFormat::Rgb8 => rgb,
+                    PixelFormat::Yuyv => rgb_to_yuyv(&rgb, width, height)?,
+                };
+                let frame = Frame { width, height, format, data, sequence, device_time_ns };
+                Ok(Exposure { frames: vec![frame], truths })
             }
         }
     }
@@ -619,5 +889,34 @@ mod tests {
         let off = EmulatedCameraConfig { draw_hand: false, ..cfg };
         let (plain, _) = SceneRenderer::new(&off).unwrap().render(0, 0, 0.5).unwrap();
         assert_ne!(plain.data, frame.data);
+    }
+
+    #[test]
+    fn hand_over_delay_jitter_and_stamp_offsets() {
+        let t = FrameTiming { jitter: Duration::from_micros(500), ..FrameTiming::default() };
+        assert_eq!(t.delay(), Duration::from_millis(35));
+        let jitters: Vec<Duration> = (0..1000).map(|n| t.jitter_of(1, n)).collect();
+        assert!(jitters.iter().all(|j| *j <= Duration::from_micros(500)));
+        let mean = jitters.iter().sum::<Duration>() / 1000;
+        assert!((200..300).contains(&mean.as_micros()), "mean jitter {mean:?}");
+        assert_eq!(t.jitter_of(1, 5), t.jitter_of(1, 5));
+        let extra = FrameTiming { latency: false, extra_delay: Duration::from_millis(12), ..t };
+        assert_eq!(extra.delay(), Duration::from_millis(12));
+        // The offsets invert what the host's TimestampRef::mid_exposure_ns does.
+        for timestamp in [TimestampRef::MidExposure, TimestampRef::StartOfExposure, TimestampRef::EndOfFrame]
+        {
+            let t = FrameTiming { timestamp, ..t };
+            let stamped = 1_000_000_000 + t.stamp_offset_ns();
+            assert_eq!(
+                timestamp.mid_exposure_ns(stamped, 10_000_000, 30_000_000),
+                1_000_000_000,
+                "{timestamp:?}"
+            );
+        }
+        let long = EmulatedCameraConfig {
+            timing: FrameTiming { exposure: Duration::from_millis(40), ..FrameTiming::default() },
+            ..EmulatedCameraConfig::default()
+        };
+        assert!(long.validate().unwrap_err().to_string().contains("frame period"));
     }
 }

@@ -142,6 +142,63 @@ impl Frame {
         Ok(Frame { data, format: PixelFormat::Mjpeg, ..self.header() })
     }
 
+    /// The left and right halves of a side-by-side stereo frame, each half as wide, with
+    /// the frame's sequence and device time. Raw formats are split as they are (YUYV needs
+    /// a width divisible by 4); a JPEG is decoded, split and each half encoded again at
+    /// `jpeg_quality`.
+    pub fn split_side_by_side(&self, jpeg_quality: u8) -> Result<(Frame, Frame), CameraError> {
+        self.validate()?;
+        let half = self.width / 2;
+        let bad = || CameraError::Unsupported {
+            what: format!("splitting a {}x{} {} frame into two halves", self.width, self.height, self.format),
+        };
+        if half == 0
+            || !self.width.is_multiple_of(2)
+            || (self.format == PixelFormat::Yuyv && !half.is_multiple_of(2))
+        {
+            return Err(bad());
+        }
+        let (rgb, format);
+        let packed: &[u8] = match self.format {
+            PixelFormat::Mjpeg => {
+                rgb = image::load_from_memory_with_format(&self.data, image::ImageFormat::Jpeg)
+                    .map_err(|e| CameraError::Jpeg {
+                        width: self.width,
+                        height: self.height,
+                        message: e.to_string(),
+                    })?
+                    .to_rgb8();
+                if (rgb.width(), rgb.height()) != (self.width, self.height) {
+                    return Err(bad());
+                }
+                format = PixelFormat::Rgb8;
+                rgb.as_raw()
+            }
+            other => {
+                format = other;
+                &self.data
+            }
+        };
+        let bytes_per_px = if format == PixelFormat::Rgb8 { 3 } else { 2 };
+        let (row, half_row) = (self.width as usize * bytes_per_px, half as usize * bytes_per_px);
+        let mut left = Vec::with_capacity(half_row * self.height as usize);
+        let mut right = Vec::with_capacity(half_row * self.height as usize);
+        for line in packed.chunks_exact(row) {
+            left.extend_from_slice(&line[..half_row]);
+            right.extend_from_slice(&line[half_row..]);
+        }
+        let view = |data: Vec<u8>| -> Result<Frame, CameraError> {
+            let f = Frame { width: half, data, format, ..self.header() };
+            if self.format == PixelFormat::Mjpeg {
+                let jpeg = encode_jpeg_rgb(&f.data, half, self.height, jpeg_quality)?;
+                Ok(Frame { data: jpeg, format: PixelFormat::Mjpeg, ..f })
+            } else {
+                Ok(f)
+            }
+        };
+        Ok((view(left)?, view(right)?))
+    }
+
     /// A copy of the metadata with empty data.
     fn header(&self) -> Frame {
         Frame {
@@ -367,5 +424,37 @@ mod tests {
         let j = Frame { format: PixelFormat::Mjpeg, data: vec![1, 2, 3], ..f.clone() };
         assert!(matches!(j.validate(), Err(CameraError::NotJpeg { len: 3 })));
         assert!(format!("{f:?}").contains("data_len: 5"));
+    }
+
+    #[test]
+    fn side_by_side_frames_split_into_their_halves() {
+        let (w, h) = (8u32, 2u32);
+        let rgb: Vec<u8> =
+            (0..w * h).flat_map(|p| if p % w < w / 2 { [10, 20, 30] } else { [200, 100, 50] }).collect();
+        let frame = Frame {
+            width: w,
+            height: h,
+            format: PixelFormat::Rgb8,
+            data: rgb,
+            sequence: 7,
+            device_time_ns: 99,
+        };
+        let (l, r) = frame.split_side_by_side(90).unwrap();
+        assert_eq!((l.width, l.height, l.sequence, l.device_time_ns), (4, 2, 7, 99));
+        assert!(l.data.chunks(3).all(|p| p == [10, 20, 30]));
+        assert!(r.data.chunks(3).all(|p| p == [200, 100, 50]));
+        let yuyv = Frame {
+            format: PixelFormat::Yuyv,
+            data: rgb_to_yuyv(&frame.data, w, h).unwrap(),
+            ..frame.clone()
+        };
+        let (ly, ry) = yuyv.split_side_by_side(90).unwrap();
+        assert_eq!((ly.format, ly.data.len(), ry.data.len()), (PixelFormat::Yuyv, 16, 16));
+        let jpeg = frame.to_jpeg(95).unwrap();
+        let (lj, rj) = jpeg.split_side_by_side(95).unwrap();
+        assert_eq!((lj.format, lj.width, rj.width), (PixelFormat::Mjpeg, 4, 4));
+        lj.validate().unwrap();
+        let odd = Frame { width: 6, data: vec![0; 6 * 2 * 2], format: PixelFormat::Yuyv, ..frame };
+        assert!(odd.split_side_by_side(90).is_err(), "YUYV halves need an even width");
     }
 }

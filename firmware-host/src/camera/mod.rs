@@ -49,6 +49,45 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// Which instant of a frame [`Frame::device_time_ns`] marks. V4L2 says it in the buffer
+/// flags (`V4L2_BUF_FLAG_TSTAMP_SRC_SOE` / `_EOF`); the emulator can stamp any of them.
+/// The recorder converts every one to the middle of the exposure, the instant the image
+/// shows, with the exposure and read-out times it knows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimestampRef {
+    /// The middle of the exposure.
+    #[default]
+    MidExposure,
+    /// The start of the exposure (`TSTAMP_SRC_SOE`, what uvcvideo reports).
+    StartOfExposure,
+    /// The end of the frame: the last line read out (`TSTAMP_SRC_EOF`).
+    EndOfFrame,
+}
+
+impl TimestampRef {
+    /// The mid-exposure instant of a frame stamped `ns` at this reference, for an exposure
+    /// of `exposure_ns` followed by a read-out of `readout_ns` (all on the same clock).
+    pub fn mid_exposure_ns(self, ns: i64, exposure_ns: i64, readout_ns: i64) -> i64 {
+        match self {
+            TimestampRef::MidExposure => ns,
+            TimestampRef::StartOfExposure => ns.saturating_add(exposure_ns / 2),
+            TimestampRef::EndOfFrame => {
+                ns.saturating_sub(readout_ns).saturating_sub(exposure_ns - exposure_ns / 2)
+            }
+        }
+    }
+
+    /// `mid_exposure`, `start_of_exposure` or `end_of_frame`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TimestampRef::MidExposure => "mid_exposure",
+            TimestampRef::StartOfExposure => "start_of_exposure",
+            TimestampRef::EndOfFrame => "end_of_frame",
+        }
+    }
+}
+
 /// Errors from frame conversion, the emulator setup and the V4L2 driver.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
@@ -486,5 +525,17 @@ mod tests {
             offered: vec!["GREY".into(), "Y16 ".into()],
         };
         assert!(nf.to_string().contains("GREY, Y16"), "{nf}");
+    }
+
+    #[test]
+    fn every_timestamp_reference_maps_to_mid_exposure() {
+        let (exposure, readout) = (10_000_000, 30_000_000);
+        let mid = 1_000_000_000i64;
+        assert_eq!(TimestampRef::MidExposure.mid_exposure_ns(mid, exposure, readout), mid);
+        assert_eq!(TimestampRef::StartOfExposure.mid_exposure_ns(mid - 5_000_000, exposure, readout), mid);
+        assert_eq!(TimestampRef::EndOfFrame.mid_exposure_ns(mid + 35_000_000, exposure, readout), mid);
+        // An odd exposure: start + half rounded down, end - the other half.
+        assert_eq!(TimestampRef::StartOfExposure.mid_exposure_ns(0, 3, 0), 1);
+        assert_eq!(TimestampRef::EndOfFrame.mid_exposure_ns(3, 3, 0), 1);
     }
 }

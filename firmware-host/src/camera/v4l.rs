@@ -11,7 +11,9 @@
 //! driver may pick the nearest it supports, and [`Negotiated`] reports what it chose.
 //!
 //! Streaming uses mmap buffers. `Frame::device_time_ns` is the driver's buffer timestamp
-//! (uvcvideo: CLOCK_MONOTONIC at the start of the frame), and `Frame::sequence` is the
+//! (uvcvideo: CLOCK_MONOTONIC at the start of exposure, `TSTAMP_SRC_SOE`), and
+//! [`V4lCamera::timestamps`] says which clock and which instant of the frame the buffers
+//! carry (`TIMESTAMP_MONOTONIC`, `TSTAMP_SRC_SOE` / `_EOF` of the buffer flags); and `Frame::sequence` is the
 //! driver's frame counter, whose gaps are frames the driver dropped because no buffer was
 //! queued; those gaps are counted in [`CameraStats::frames_skipped`]. On the consumer side
 //! [`V4lCamera`] follows the same bounded-queue drop policy as the emulator: the capture
@@ -23,7 +25,7 @@
 //! (e.g. the metadata node UVC cameras also create), no MJPEG/YUYV, unplugged.
 
 use super::frame::{encode_jpeg_rgb, yuyv_to_rgb, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
-use super::{frame_queue, CameraError, CameraStats, FrameReceiver, Offer, SharedStats, Worker};
+use super::{frame_queue, CameraError, CameraStats, FrameReceiver, Offer, SharedStats, TimestampRef, Worker};
 use ::v4l::buffer::{Flags as BufferFlags, Metadata, Type};
 use ::v4l::capability::Flags as CapFlags;
 use ::v4l::format::description::Flags as FormatFlags;
@@ -37,7 +39,7 @@ use ::v4l::{Device, Format, FourCC, Fraction};
 use std::io;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::mpsc::sync_channel;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -286,7 +288,49 @@ pub struct V4lDevice {
     negotiated: Negotiated,
     config: V4lConfig,
     last_monotonic: Option<bool>,
+    last_reference: Option<TimestampRef>,
     last_sequence: Option<u32>,
+}
+
+/// What a device's buffer timestamps are: the clock and the instant of the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BufferTimestamps {
+    /// `V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC`: on CLOCK_MONOTONIC, the clock of `Instant`.
+    pub monotonic: bool,
+    /// `TSTAMP_SRC_SOE` (start of exposure) or `TSTAMP_SRC_EOF` (end of frame).
+    pub reference: TimestampRef,
+}
+
+impl BufferTimestamps {
+    /// From a buffer's flags.
+    pub fn of_flags(flags: BufferFlags) -> BufferTimestamps {
+        let monotonic = flags & BufferFlags::TIMESTAMP_MASK == BufferFlags::TIMESTAMP_MONOTONIC;
+        let reference = if flags & BufferFlags::TSTAMP_SRC_MASK == BufferFlags::TSTAMP_SRC_SOE {
+            TimestampRef::StartOfExposure
+        } else {
+            TimestampRef::EndOfFrame
+        };
+        BufferTimestamps { monotonic, reference }
+    }
+
+    fn encode(self) -> u8 {
+        let r = match self.reference {
+            TimestampRef::StartOfExposure => 2,
+            TimestampRef::EndOfFrame => 4,
+            TimestampRef::MidExposure => 6,
+        };
+        1 | r | if self.monotonic { 8 } else { 0 }
+    }
+
+    fn decode(v: u8) -> Option<BufferTimestamps> {
+        let reference = match v & 6 {
+            2 => TimestampRef::StartOfExposure,
+            4 => TimestampRef::EndOfFrame,
+            6 => TimestampRef::MidExposure,
+            _ => return None,
+        };
+        (v & 1 == 1).then_some(BufferTimestamps { monotonic: v & 8 != 0, reference })
+    }
 }
 
 impl std::fmt::Debug for V4lDevice {
@@ -368,6 +412,7 @@ impl V4lDevice {
             },
             config: config.clone(),
             last_monotonic: None,
+            last_reference: None,
             last_sequence: None,
         })
     }
@@ -380,6 +425,11 @@ impl V4lDevice {
     /// Whether the last buffer's timestamp was CLOCK_MONOTONIC (`None` before the first).
     pub fn last_timestamp_monotonic(&self) -> Option<bool> {
         self.last_monotonic
+    }
+
+    /// The last buffer's clock and timestamp instant (`None` before the first).
+    pub fn last_timestamps(&self) -> Option<BufferTimestamps> {
+        Some(BufferTimestamps { monotonic: self.last_monotonic?, reference: self.last_reference? })
     }
 
     /// Waits up to the configured timeout for the next good frame (JPEG unless
@@ -442,8 +492,9 @@ impl V4lDevice {
             }
         };
         Ok(outcome.map(|(d, meta)| {
-            let kind = meta.flags & BufferFlags::TIMESTAMP_MASK;
-            self.last_monotonic = Some(kind == BufferFlags::TIMESTAMP_MONOTONIC);
+            let ts = BufferTimestamps::of_flags(meta.flags);
+            self.last_monotonic = Some(ts.monotonic);
+            self.last_reference = Some(ts.reference);
             self.last_sequence = Some(meta.sequence);
             d
         }))
@@ -513,6 +564,8 @@ pub struct V4lCamera {
     last_error: Arc<Mutex<Option<String>>>,
     worker: Worker,
     negotiated: Negotiated,
+    /// [`BufferTimestamps::encode`] of the last buffer (0 before the first).
+    timestamps: Arc<AtomicU8>,
 }
 
 impl V4lCamera {
@@ -530,6 +583,8 @@ impl V4lCamera {
         let thread_error = last_error.clone();
         let thread_stop = stop.clone();
         let thread_path = path.clone();
+        let timestamps = Arc::new(AtomicU8::new(0));
+        let thread_timestamps = timestamps.clone();
         let worker = Worker::spawn(name, stop, move || {
             let mut dev = match V4lDevice::open(&thread_path, &config) {
                 Ok(d) => d,
@@ -551,7 +606,7 @@ impl V4lCamera {
             };
             let mut consecutive_errors = 0u32;
             let mut last_frame = Instant::now();
-            while !thread_stop.load(std::sync::atomic::Ordering::SeqCst) {
+            while !thread_stop.load(Ordering::SeqCst) {
                 let previous = dev.last_sequence;
                 let result = dev.dequeue(POLL_SLICE, |data, meta| {
                     if !tx.has_room() {
@@ -570,6 +625,9 @@ impl V4lCamera {
                     }
                     Ok(Some(d)) => {
                         last_frame = Instant::now();
+                        if let Some(ts) = dev.last_timestamps() {
+                            thread_timestamps.store(ts.encode(), Ordering::Relaxed);
+                        }
                         if let (Some(prev), Some(now)) = (previous, dev.last_sequence) {
                             let gap = now.wrapping_sub(prev);
                             if gap > 1 && gap < u32::MAX / 2 {
@@ -614,7 +672,7 @@ impl V4lCamera {
             Ok(Err(e)) => return Err(e),
             Err(_) => return Err(CameraError::Timeout { path, timeout: SETUP_TIMEOUT }),
         };
-        Ok(V4lCamera { rx, stats, last_error, worker, negotiated })
+        Ok(V4lCamera { rx, stats, last_error, worker, negotiated, timestamps })
     }
 
     /// What the driver agreed to.
@@ -625,6 +683,12 @@ impl V4lCamera {
     /// Next frame, waiting up to `timeout`.
     pub fn recv_timeout(&self, timeout: Duration) -> Option<Frame> {
         self.rx.recv_timeout(timeout)
+    }
+
+    /// The clock and frame instant of the buffer timestamps (`None` before the first
+    /// buffer; the same for every buffer of a device in practice).
+    pub fn timestamps(&self) -> Option<BufferTimestamps> {
+        BufferTimestamps::decode(self.timestamps.load(Ordering::Relaxed))
     }
 
     /// A queued frame, without waiting.
@@ -650,5 +714,23 @@ impl V4lCamera {
     /// Stops streaming and joins the thread.
     pub fn stop(mut self) {
         self.worker.shutdown();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn buffer_flags_say_the_clock_and_the_instant() {
+        let soe = BufferFlags::TIMESTAMP_MONOTONIC | BufferFlags::TSTAMP_SRC_SOE | BufferFlags::DONE;
+        let t = BufferTimestamps::of_flags(soe);
+        assert_eq!(t, BufferTimestamps { monotonic: true, reference: TimestampRef::StartOfExposure });
+        let eof = BufferTimestamps::of_flags(BufferFlags::TIMESTAMP_COPY);
+        assert_eq!(eof, BufferTimestamps { monotonic: false, reference: TimestampRef::EndOfFrame });
+        for ts in [t, eof] {
+            assert_eq!(BufferTimestamps::decode(ts.encode()), Some(ts));
+        }
+        assert_eq!(BufferTimestamps::decode(0), None, "nothing before the first buffer");
     }
 }

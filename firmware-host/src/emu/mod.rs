@@ -1,5 +1,5 @@
-//! Machinery shared by the device emulators: stable device paths, fault injection and
-//! the pseudo-terminal run loop.
+//! Machinery shared by the device emulators: stable device paths, fault injection, the
+//! pseudo-terminal run loop and the log of true acquisition times ([`TruthLog`]).
 //!
 //! # Stable paths
 //!
@@ -47,8 +47,10 @@ mod fault;
 pub(crate) mod grip;
 mod link;
 pub(crate) mod serial;
+mod truth;
 
 pub use fault::{Endpoint, FaultError, FaultHandle, FaultStats, PLUG_TIMEOUT};
 pub(crate) use fault::{FaultShared, PlugOp, StoppedOnDrop};
 pub use link::StableLink;
-pub use serial::SerialEmulator;
+pub use serial::{LineTiming, SerialEmulator, WIRE_STEP};
+pub use truth::TruthLog;

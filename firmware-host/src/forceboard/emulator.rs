@@ -8,7 +8,8 @@
 //! from [`ForceEmulatorConfig::sensor_seed`]); readings are
 //! `offset + F / newtons_per_count + noise`, rounded and clamped to 0..=1023.
 //!
-//! Lines are written whole, at a fixed rate ([`ForceEmulatorConfig::rate_hz`], default
+//! Lines are written whole (or, with [`ForceEmulatorConfig::line`], byte by byte at the
+//! line's baud after [`super::PROCESSING`]), at a fixed rate ([`ForceEmulatorConfig::rate_hz`], default
 //! [`DEFAULT_RATE_HZ`]). A new `N` takes effect from the next line.
 //! [`crate::emu::FaultHandle::corrupt_next`] replaces the first digit of the next
 //! lines with `x`; injected garbage that does not end in `\n` merges with the next
@@ -22,7 +23,8 @@ use super::calibration::ChannelCalibration;
 use super::codec::{encode_reading, CommandParser, HostCommand};
 use super::{MAX_CHANNELS, MAX_COUNT};
 use crate::emu::grip::GripTracker;
-use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator, Ticker};
+use crate::emu::serial::{LineTiming, Outbox, SerialDevice, SerialEmulator, Ticker};
+use crate::emu::TruthLog;
 use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -52,6 +54,15 @@ pub struct ForceEmulatorConfig {
     pub noise_counts: f64,
     /// Motion model driving the hand.
     pub motion: MotionConfig,
+    /// The serial line's timing ([`crate::emu::LineTiming`]; `processing` is typically
+    /// [`super::PROCESSING`]); `None`: bytes at once.
+    pub line: Option<LineTiming>,
+    /// Where to record each streamed line's acquisition instant, by its index since
+    /// streaming started (what the host counts).
+    pub truth: Option<TruthLog>,
+    /// When the scene's motion starts (shared with the other emulators of a session);
+    /// `None`: at spawn. A power cycle restarts the device, not the scene.
+    pub start: Option<Instant>,
 }
 
 impl Default for ForceEmulatorConfig {
@@ -62,6 +73,9 @@ impl Default for ForceEmulatorConfig {
             sensor_seed: 11,
             noise_counts: 1.5,
             motion: MotionConfig::default(),
+            line: None,
+            truth: None,
+            start: None,
         }
     }
 }
@@ -116,8 +130,9 @@ impl ForceEmulator {
     pub fn spawn(config: ForceEmulatorConfig) -> io::Result<ForceEmulator> {
         let stats = Arc::new(SharedStats::default());
         let calibration = config.calibration();
+        let line = config.line.clone();
         let device = Device::new(config, stats.clone());
-        let inner = SerialEmulator::spawn(device, "forceboard-emu", "forceboard")?;
+        let inner = SerialEmulator::spawn(device, "forceboard-emu", "forceboard", line)?;
         Ok(ForceEmulator { inner, stats, calibration })
     }
 
@@ -150,7 +165,9 @@ struct Device {
     noise: ChaCha8Rng,
     channels: u8,
     stream: Option<Ticker>,
-    power_on: Instant,
+    /// Lines sent since streaming started (the host's index of the next one).
+    index: u64,
+    scene_start: Instant,
     rate: f64,
 }
 
@@ -158,6 +175,7 @@ impl Device {
     fn new(cfg: ForceEmulatorConfig, stats: Arc<SharedStats>) -> Device {
         let rate =
             if cfg.rate_hz.is_finite() { cfg.rate_hz.clamp(1.0, MAX_RATE_HZ) } else { DEFAULT_RATE_HZ };
+        let scene_start = cfg.start.unwrap_or_else(Instant::now);
         Device {
             calibration: cfg.calibration(),
             motion: MotionModel::new(cfg.motion.clone()),
@@ -168,14 +186,15 @@ impl Device {
             stats,
             channels: 0,
             stream: None,
-            power_on: Instant::now(),
+            index: 0,
+            scene_start,
             rate,
         }
     }
 
     /// The counts the board reads at `at`.
     fn measure(&mut self, at: Instant) -> Vec<u16> {
-        let t = at.saturating_duration_since(self.power_on).as_secs_f64();
+        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
         let poses = self.motion.sample(t);
         let grip = self.grip.update(t, &poses, &self.cfg.motion.subject);
         let noise = Normal::new(0.0, self.cfg.noise_counts.max(0.0)).ok();
@@ -197,8 +216,12 @@ impl Device {
             return;
         }
         let counts = self.measure(at);
-        out.data(encode_reading(&counts));
+        out.data(encode_reading(&counts), at);
         self.stats.lines.fetch_add(1, Ordering::Relaxed);
+        if let Some(truth) = &self.cfg.truth {
+            truth.record(self.index, at);
+        }
+        self.index += 1;
     }
 }
 
@@ -212,6 +235,10 @@ impl SerialDevice for Device {
                     self.channels = n;
                     if self.stream.is_none() {
                         self.stream = Some(Ticker::new(now, self.rate));
+                        self.index = 0;
+                        if let Some(truth) = &self.cfg.truth {
+                            truth.clear();
+                        }
                     }
                 }
                 Some(HostCommand::Stop) => self.stream = None,
@@ -240,13 +267,12 @@ impl SerialDevice for Device {
         self.stream.map(|t| t.due())
     }
 
-    fn power_cycle(&mut self, now: Instant) {
+    fn power_cycle(&mut self, _now: Instant) {
         self.parser = CommandParser::new();
         self.motion = MotionModel::new(self.cfg.motion.clone());
         self.grip.reset();
         self.channels = 0;
         self.stream = None;
-        self.power_on = now;
     }
 
     fn corrupt(&mut self, packet: &mut Vec<u8>) {

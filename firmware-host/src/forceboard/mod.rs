@@ -30,3 +30,20 @@ pub const BAUD: u32 = 115_200;
 pub const MAX_CHANNELS: u8 = 8;
 /// Largest reading (10-bit ADC).
 pub const MAX_COUNT: u16 = 1023;
+
+/// Time from a line's acquisition to the start of its sending: an assumption (a
+/// microcontroller converting up to 8 ADC channels and formatting the line), 0.5 ms. The
+/// emulator waits this long; the host's latency model adds the shortest line's time on
+/// the wire.
+pub const PROCESSING: std::time::Duration = std::time::Duration::from_micros(500);
+
+/// The shortest line of `channels` readings: one digit each, the commas and `\n`.
+pub fn shortest_line_len(channels: usize) -> usize {
+    2 * channels.max(1)
+}
+
+/// The longest line of `channels` readings: four digits each (up to [`MAX_COUNT`]), the
+/// commas and `\n`.
+pub fn longest_line_len(channels: usize) -> usize {
+    5 * channels.max(1)
+}

@@ -21,7 +21,8 @@
 use super::calibration::GloveRange;
 use super::codec::{encode_info, encode_sample, GloveInfo, GloveSample, HostCommand, ACK};
 use crate::emu::grip::GripTracker;
-use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator, Ticker};
+use crate::emu::serial::{LineTiming, Outbox, SerialDevice, SerialEmulator, Ticker};
+use crate::emu::TruthLog;
 use crate::motion::geom::quat_to_euler_deg;
 use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
@@ -58,6 +59,15 @@ pub struct GloveEmulatorConfig {
     pub noise_counts: f64,
     /// Motion model driving the hand.
     pub motion: MotionConfig,
+    /// The serial line's timing ([`crate::emu::LineTiming`]; `processing` is typically
+    /// [`super::PROCESSING`]); `None`: bytes at once.
+    pub line: Option<LineTiming>,
+    /// Where to record each streamed sample's acquisition instant, by its index since
+    /// streaming started (what the host counts).
+    pub truth: Option<TruthLog>,
+    /// When the scene's motion starts (shared with the other emulators of a session);
+    /// `None`: at spawn. A power cycle restarts the device, not the scene.
+    pub start: Option<Instant>,
 }
 
 impl Default for GloveEmulatorConfig {
@@ -70,6 +80,9 @@ impl Default for GloveEmulatorConfig {
             sensor_seed: 5,
             noise_counts: 1.0,
             motion: MotionConfig::default(),
+            line: None,
+            truth: None,
+            start: None,
         }
     }
 }
@@ -133,8 +146,9 @@ impl GloveEmulator {
     pub fn spawn(config: GloveEmulatorConfig) -> io::Result<GloveEmulator> {
         let stats = Arc::new(SharedStats::default());
         let range = config.raw_range();
+        let line = config.line.clone();
         let device = Device::new(config, stats.clone());
-        let inner = SerialEmulator::spawn(device, "glove5dt-emu", "glove5dt")?;
+        let inner = SerialEmulator::spawn(device, "glove5dt-emu", "glove5dt", line)?;
         Ok(GloveEmulator { inner, stats, range })
     }
 
@@ -164,7 +178,9 @@ struct Device {
     grip: GripTracker,
     noise: ChaCha8Rng,
     stream: Option<Ticker>,
-    power_on: Instant,
+    /// Samples sent since streaming started (the host's index of the next one).
+    index: u64,
+    scene_start: Instant,
     rate: f64,
 }
 
@@ -172,6 +188,7 @@ impl Device {
     fn new(cfg: GloveEmulatorConfig, stats: Arc<SharedStats>) -> Device {
         let rate =
             if cfg.rate_hz.is_finite() { cfg.rate_hz.clamp(1.0, MAX_RATE_HZ) } else { DEFAULT_RATE_HZ };
+        let cfg_start = cfg.start;
         Device {
             range: cfg.raw_range(),
             motion: MotionModel::new(cfg.motion.clone()),
@@ -180,14 +197,15 @@ impl Device {
             cfg,
             stats,
             stream: None,
-            power_on: Instant::now(),
+            index: 0,
+            scene_start: cfg_start.unwrap_or_else(Instant::now),
             rate,
         }
     }
 
     /// The sample the glove measures at `at`.
     fn measure(&mut self, at: Instant) -> GloveSample {
-        let t = at.saturating_duration_since(self.power_on).as_secs_f64();
+        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
         let poses = self.motion.sample(t);
         let grip = self.grip.update(t, &poses, &self.cfg.motion.subject);
         let noise = Normal::new(0.0, self.cfg.noise_counts.max(0.0)).ok();
@@ -209,14 +227,25 @@ impl Device {
         GloveSample { fingers, pitch, roll }
     }
 
-    fn emit(&mut self, at: Instant, out: &mut Outbox) {
+    /// Queues the sample measured at `at`; returns whether it was sent.
+    fn emit(&mut self, at: Instant, out: &mut Outbox) -> bool {
         if out.backlog() > MAX_QUEUE {
             self.stats.dropped.fetch_add(1, Ordering::Relaxed);
-            return;
+            return false;
         }
         let s = self.measure(at);
-        out.data(encode_sample(&s).to_vec());
+        out.data(encode_sample(&s).to_vec(), at);
         self.stats.samples.fetch_add(1, Ordering::Relaxed);
+        true
+    }
+
+    /// Streaming (re)starts: sample indices count from 0 again.
+    fn start_stream(&mut self, now: Instant) {
+        self.stream = Some(Ticker::new(now, self.rate));
+        self.index = 0;
+        if let Some(truth) = &self.cfg.truth {
+            truth.clear();
+        }
     }
 }
 
@@ -233,8 +262,10 @@ impl SerialDevice for Device {
             match HostCommand::from_byte(b) {
                 HostCommand::Ping => out.reply(vec![ACK]),
                 HostCommand::GetInfo => out.reply(encode_info(&self.cfg.info()).to_vec()),
-                HostCommand::Single => self.emit(now, out),
-                HostCommand::Stream => self.stream = Some(Ticker::new(now, self.rate)),
+                HostCommand::Single => {
+                    self.emit(now, out);
+                }
+                HostCommand::Stream => self.start_stream(now),
                 HostCommand::Other(_) => {}
             }
         }
@@ -247,8 +278,11 @@ impl SerialDevice for Device {
         ticker.run_due(now, |due, late| {
             if late {
                 self.stats.dropped.fetch_add(1, Ordering::Relaxed);
-            } else {
-                self.emit(due, out);
+            } else if self.emit(due, out) {
+                if let Some(truth) = &self.cfg.truth {
+                    truth.record(self.index, due);
+                }
+                self.index += 1;
             }
         });
         self.stream = Some(ticker);
@@ -258,11 +292,10 @@ impl SerialDevice for Device {
         self.stream.map(|t| t.due())
     }
 
-    fn power_cycle(&mut self, now: Instant) {
+    fn power_cycle(&mut self, _now: Instant) {
         self.motion = MotionModel::new(self.cfg.motion.clone());
         self.grip.reset();
         self.stream = None;
-        self.power_on = now;
     }
 
     fn corrupt(&mut self, packet: &mut Vec<u8>) {

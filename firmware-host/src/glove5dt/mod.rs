@@ -37,3 +37,9 @@ pub mod emulator;
 
 /// Line speed of the glove.
 pub const BAUD: u32 = 19_200;
+
+/// Time from a sample's acquisition to the start of its sending: an assumption (the 5DT
+/// manual states the sampling rate, not a latency), 1 ms for the microcontroller's
+/// conversion of five sensors and two tilt axes. The emulator waits this long; the host's
+/// latency model adds the 9-byte sample's time on the wire.
+pub const PROCESSING: std::time::Duration = std::time::Duration::from_millis(1);

@@ -12,6 +12,12 @@
 //! output list `2,4,1`. Station map and who-am-I replies are binary frames in either
 //! format (see [`super::codec`]).
 //!
+//! With [`EmulatorConfig::line`] the pty is paced like the RS-232 line (see
+//! [`crate::emu::LineTiming`]): each record leaves [`super::PROCESSING`] (3.5 ms) after its
+//! sample, at the configured baud. The motion is sampled at seconds since
+//! [`EmulatorConfig::start`] (the session's scene start), the device clock at seconds since
+//! power-on; with [`EmulatorConfig::truth`] each sample's instant is logged by frame count.
+//!
 //! Output goes through a bounded queue and is written only as far as the slave's
 //! input buffer has room, so a host that stops reading never blocks the thread: the
 //! queue absorbs a few seconds, then whole samples are dropped (counted in
@@ -33,7 +39,8 @@ use super::codec::{
     HostCommand, Item, OutputFormat, StationMap, StationRecord, Tag, Units, CMD_CONTINUOUS, CMD_SINGLE,
     DEFAULT_ITEMS, HEADER_LEN,
 };
-use crate::emu::serial::{Outbox, SerialDevice, SerialEmulator};
+use crate::emu::serial::{LineTiming, Outbox, SerialDevice, SerialEmulator};
+use crate::emu::TruthLog;
 use crate::motion::geom::{quat_to_dcm, quat_to_euler_deg};
 use crate::motion::{MotionConfig, MotionModel, StationPose};
 use std::io;
@@ -70,6 +77,14 @@ pub struct EmulatorConfig {
     pub tag: Tag,
     /// Motion model driving the poses.
     pub motion: MotionConfig,
+    /// The serial line's timing ([`crate::emu::LineTiming`]; `processing` is typically
+    /// [`super::PROCESSING`]); `None`: bytes at once.
+    pub line: Option<LineTiming>,
+    /// Where to record each sample's acquisition instant, by frame count.
+    pub truth: Option<TruthLog>,
+    /// When the scene's motion starts (shared with the other emulators of a session);
+    /// `None`: at spawn. A power cycle restarts the device, not the scene.
+    pub start: Option<Instant>,
 }
 
 impl Default for EmulatorConfig {
@@ -86,6 +101,9 @@ impl Default for EmulatorConfig {
             clock_drift_ppm: 25.0,
             tag: Tag::Liberty,
             motion: MotionConfig::default(),
+            line: None,
+            truth: None,
+            start: None,
         }
     }
 }
@@ -156,8 +174,9 @@ impl LibertyEmulator {
     /// Opens a pty pair, creates the stable link and starts the emulator thread.
     pub fn spawn(config: EmulatorConfig) -> io::Result<LibertyEmulator> {
         let stats = Arc::new(SharedStats::default());
+        let line = config.line.clone();
         let device = Device::new(config, stats.clone());
-        let inner = SerialEmulator::spawn(device, "liberty-emu", "liberty")?;
+        let inner = SerialEmulator::spawn(device, "liberty-emu", "liberty", line)?;
         Ok(LibertyEmulator { inner, stats })
     }
 
@@ -188,6 +207,8 @@ struct Device {
     stream: Option<Schedule>,
     frame_count: u32,
     power_on: Instant,
+    /// The scene's start: motion is sampled at seconds since it.
+    scene_start: Instant,
     period: Duration,
 }
 
@@ -197,7 +218,9 @@ impl Device {
         let rate = if cfg.rate_hz.is_finite() { cfg.rate_hz.clamp(1.0, 2000.0) } else { 240.0 };
         let speed = (1.0 + cfg.clock_drift_ppm * 1e-6).max(0.5);
         let items = vec![DEFAULT_ITEMS.to_vec(); cfg.stations.len()];
+        let now = Instant::now();
         Device {
+            scene_start: cfg.start.unwrap_or(now),
             motion: MotionModel::new(cfg.motion.clone()),
             period: Duration::from_secs_f64(1.0 / (rate * speed)),
             cfg,
@@ -208,7 +231,7 @@ impl Device {
             items,
             stream: None,
             frame_count: 0,
-            power_on: Instant::now(),
+            power_on: now,
         }
     }
 
@@ -263,9 +286,12 @@ impl Device {
             self.frame_count = self.frame_count.wrapping_add(1);
             return;
         }
-        let t = at.saturating_duration_since(self.power_on).as_secs_f64();
+        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
         let poses = self.motion.sample(t);
         let timestamp = self.device_ms(at);
+        if let Some(truth) = &self.cfg.truth {
+            truth.record(u64::from(self.frame_count), at);
+        }
         for (spec, items) in self.cfg.stations.iter().zip(&self.items) {
             let pose = poses.iter().find(|p| p.role == spec.role);
             let mut rec = record_for(spec.number, pose, self.units);
@@ -278,7 +304,7 @@ impl Device {
                 OutputFormat::Binary => encode_binary_into(&mut frame, &rec, items),
                 OutputFormat::Ascii => encode_ascii_into(&mut frame, &rec, items),
             }
-            out.data(frame);
+            out.data(frame, at);
         }
         self.frame_count = self.frame_count.wrapping_add(1);
         bump(&self.stats.ticks, 1);
@@ -326,6 +352,9 @@ impl SerialDevice for Device {
         self.stream = None;
         self.frame_count = 0;
         self.power_on = now;
+        if let Some(truth) = &self.cfg.truth {
+            truth.clear();
+        }
     }
 
     /// Binary frames: payload length + 1; ASCII lines: station `99`.

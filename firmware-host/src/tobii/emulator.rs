@@ -34,12 +34,13 @@ use super::codec::{
 };
 use crate::emu::grip::GripTracker;
 use crate::emu::serial::Ticker;
-use crate::emu::{Endpoint, FaultHandle, FaultShared, PlugOp, StoppedOnDrop};
+use crate::emu::{Endpoint, FaultHandle, FaultShared, PlugOp, StoppedOnDrop, TruthLog};
 use crate::motion::geom::{cross, dot, norm, normalize, sub, Vec3};
 use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use std::collections::VecDeque;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -60,6 +61,8 @@ pub const FOV_DEG: [f64; 2] = [82.0, 52.0];
 /// Longest wait between checks of the stop flag and the faults.
 const IDLE_WAIT: Duration = Duration::from_millis(20);
 const BLINK_S: f64 = 0.15;
+/// Waits shorter than this sleep rather than block in the socket (see [`Device::run`]).
+const COARSE_WAIT: Duration = Duration::from_millis(5);
 
 /// Emulator settings.
 #[derive(Clone, Debug, PartialEq)]
@@ -78,6 +81,27 @@ pub struct TobiiEmulatorConfig {
     pub seed: u64,
     /// Motion model driving hand and object.
     pub motion: MotionConfig,
+    /// How fast the glasses' clock (`ts`) runs against the host, parts per million (the
+    /// gaze rate follows it).
+    pub clock_drift_ppm: f64,
+    /// The network's timing; `None`: each datagram is sent at its sample's instant.
+    pub network: Option<NetworkTiming>,
+    /// Where to record each sent gaze sample's acquisition instant, by `ts` (µs).
+    pub truth: Option<TruthLog>,
+    /// When the scene's motion starts (shared with the other emulators of a session);
+    /// `None`: at spawn. A replug restarts the glasses' clock, not the scene.
+    pub start: Option<Instant>,
+}
+
+/// When the datagrams of a sample reach the network: `transport` (typically
+/// [`super::TRANSPORT_MIN`]) plus a seeded uniform jitter of at most `jitter` plus
+/// `extra_delay` (one the host's model does not know) after its acquisition; in order.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NetworkTiming {
+    pub transport: Duration,
+    pub jitter: Duration,
+    pub extra_delay: Duration,
+    pub seed: u64,
 }
 
 impl Default for TobiiEmulatorConfig {
@@ -90,6 +114,10 @@ impl Default for TobiiEmulatorConfig {
             blink_rate_hz: 0.3,
             seed: 3,
             motion: MotionConfig::default(),
+            clock_drift_ppm: 0.0,
+            network: None,
+            truth: None,
+            start: None,
         }
     }
 }
@@ -233,6 +261,10 @@ struct Device {
     rng: ChaCha8Rng,
     ticker: Ticker,
     power_on: Instant,
+    scene_start: Instant,
+    /// Datagrams waiting for their release (in order), and the jitter's generator.
+    outgoing: VecDeque<(Instant, Vec<u8>)>,
+    network_rng: ChaCha8Rng,
     gidx: u64,
     fixation: Option<Fixation>,
     blink_until_s: f64,
@@ -251,7 +283,12 @@ impl Device {
     ) -> Device {
         let rate = if cfg.gaze_rate_hz.is_finite() { cfg.gaze_rate_hz.clamp(1.0, 200.0) } else { 50.0 };
         let now = Instant::now();
+        let seed = cfg.network.as_ref().map_or(0, |n| n.seed);
+        let cfg_drift = cfg.clock_drift_ppm;
         Device {
+            scene_start: cfg.start.unwrap_or(now),
+            outgoing: VecDeque::new(),
+            network_rng: ChaCha8Rng::seed_from_u64(seed),
             motion: MotionModel::new(cfg.motion.clone()),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             cfg,
@@ -262,7 +299,7 @@ impl Device {
             stop,
             peers: Vec::new(),
             grip: GripTracker::default(),
-            ticker: Ticker::new(now, rate),
+            ticker: Ticker::new(now, rate * speed(&cfg_drift)),
             power_on: now,
             gidx: 0,
             fixation: None,
@@ -286,22 +323,41 @@ impl Device {
             };
             let now = Instant::now();
             let stalled = self.faults.stalled_until(now);
-            let wait = IDLE_WAIT.min(self.ticker.due().saturating_duration_since(now));
+            let mut wait = IDLE_WAIT.min(self.ticker.due().saturating_duration_since(now));
+            if let Some((release, _)) = self.outgoing.front() {
+                wait = wait.min(release.saturating_duration_since(now));
+            }
             if let Some(until) = stalled {
                 std::thread::sleep(wait.min(until.saturating_duration_since(now)));
             } else {
-                let _ = socket.set_read_timeout(Some(wait.max(Duration::from_micros(500))));
-                if let Ok((n, from)) = socket.recv_from(&mut buf) {
+                // A socket timeout is counted in kernel ticks (4 ms at 250 Hz) and can
+                // overshoot by one: it ends a coarse step early, and the last few
+                // milliseconds before a tick or a release are slept, then the socket looked at.
+                let received = if wait >= 2 * COARSE_WAIT {
+                    let _ = socket.set_read_timeout(Some(wait - COARSE_WAIT));
+                    socket.recv_from(&mut buf)
+                } else {
+                    std::thread::sleep(wait);
+                    let _ = socket.set_nonblocking(true);
+                    let received = socket.recv_from(&mut buf);
+                    let _ = socket.set_nonblocking(false);
+                    received
+                };
+                if let Ok((n, from)) = received {
                     self.on_datagram(&buf[..n], from);
                 }
             }
             self.tick(stalled.is_some());
+            if stalled.is_none() {
+                self.send_released(Instant::now());
+            }
         }
     }
 
     fn plug(&mut self, op: PlugOp) -> Result<Option<Endpoint>, String> {
         self.socket = None;
         self.peers.clear();
+        self.outgoing.clear();
         let _ = self.faults.take_garbage();
         if op == PlugOp::Unplug {
             return Ok(None);
@@ -320,7 +376,7 @@ impl Device {
         let now = Instant::now();
         self.motion = MotionModel::new(self.cfg.motion.clone());
         self.grip.reset();
-        self.ticker = Ticker::new(now, self.rate);
+        self.ticker = Ticker::new(now, self.rate * speed(&self.cfg.clock_drift_ppm));
         self.power_on = now;
         self.gidx = 0;
         self.fixation = None;
@@ -365,7 +421,7 @@ impl Device {
         });
         self.ticker = ticker;
         for at in due {
-            let (datagrams, invalid) = self.sample(at);
+            let (datagrams, invalid, ts_us) = self.sample(at);
             if self.peers.is_empty() {
                 continue;
             }
@@ -374,6 +430,10 @@ impl Device {
                 continue;
             }
             bump(&self.stats.ticks, 1);
+            if let Some(truth) = &self.cfg.truth {
+                truth.record(u64::try_from(ts_us).unwrap_or(0), at);
+            }
+            let release = self.release(at, now);
             for garbage in self.faults.take_garbage() {
                 self.faults.count_garbage(garbage.len());
                 self.send_all(&garbage);
@@ -391,6 +451,25 @@ impl Device {
                         self.faults.count_corrupted();
                     }
                 }
+                self.outgoing.push_back((release, d));
+            }
+        }
+    }
+
+    /// When the datagrams of the sample acquired at `at` go out (never before `now`, nor
+    /// before those of an earlier sample).
+    fn release(&mut self, at: Instant, now: Instant) -> Instant {
+        let Some(n) = &self.cfg.network else { return now };
+        let max = n.jitter.as_nanos() as u64;
+        let jitter = Duration::from_nanos(if max == 0 { 0 } else { self.network_rng.gen_range(0..=max) });
+        let release = (at + n.transport + jitter + n.extra_delay).max(now);
+        self.outgoing.back().map_or(release, |(last, _)| release.max(*last))
+    }
+
+    /// Sends every datagram whose release has come.
+    fn send_released(&mut self, now: Instant) {
+        while self.outgoing.front().is_some_and(|(release, _)| *release <= now) {
+            if let Some((_, d)) = self.outgoing.pop_front() {
                 self.send_all(&d);
             }
         }
@@ -407,10 +486,12 @@ impl Device {
         }
     }
 
-    /// The datagrams of one gaze tick (the gaze position last) and whether it is invalid.
-    fn sample(&mut self, at: Instant) -> (Vec<Vec<u8>>, bool) {
-        let t = at.saturating_duration_since(self.power_on).as_secs_f64();
-        let ts_us = (t * 1e6).round() as i64;
+    /// The datagrams of one gaze tick (the gaze position last), whether it is invalid,
+    /// and its `ts`.
+    fn sample(&mut self, at: Instant) -> (Vec<Vec<u8>>, bool, i64) {
+        let device_s = at.saturating_duration_since(self.power_on).as_secs_f64();
+        let ts_us = (device_s * speed(&self.cfg.clock_drift_ppm) * 1e6).round() as i64;
+        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
         self.gidx += 1;
         let gidx = Some(self.gidx);
         let poses = self.motion.sample(t);
@@ -455,8 +536,13 @@ impl Device {
         }
         let gp = (!blinking).then_some(gp);
         out.push(encode_gaze(&GazeSample { ts_us, status, gidx, latency: Some(2.0), gp }));
-        (out, blinking)
+        (out, blinking, ts_us)
     }
+}
+
+/// How fast a clock `drift_ppm` off runs against the host's.
+fn speed(drift_ppm: &f64) -> f64 {
+    (1.0 + drift_ppm * 1e-6).max(0.5)
 }
 
 /// The scene camera's axes: (forward, right, down).

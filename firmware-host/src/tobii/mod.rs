@@ -22,3 +22,9 @@
 pub mod codec;
 pub mod driver;
 pub mod emulator;
+
+/// The least time a gaze datagram takes from the glasses to the host: an assumption, 50 µs
+/// (a few hundred bytes over 100 Mbit/s Ethernet through one switch: about 25 µs on each
+/// of two links, plus the switch). `ts` is the glasses' own acquisition time, so the
+/// host's latency model is this alone; the emulator never delivers sooner.
+pub const TRANSPORT_MIN: std::time::Duration = std::time::Duration::from_micros(50);

@@ -209,6 +209,11 @@ async function loadSession(id) {
   };
   list("s-annotations", s.annotations, (a) => `${((a.time_ns - s.started_ns) / 1e9).toFixed(3)} s  ${a.label}`);
   list("s-events", s.events, (e) => `${e.kind} ${e.device} ${((e.start_ns - s.started_ns) / 1e9).toFixed(3)} s, ${((e.end_ns - e.start_ns) / 1e6).toFixed(1)} ms`);
+  // one line per stream: its lag against the tracker (positive: stamps late)
+  list("s-sync-checks", s.sync, (c) => c.lag_ns === null
+    ? `${c.stream}: ${c.status.replace(/_/g, " ")} (${c.samples} samples, against ${c.reference})`
+    : `${c.stream}: ${c.lag_ns >= 0 ? "+" : ""}${(c.lag_ns / 1e6).toFixed(2)} ± ${(c.uncertainty_ns / 1e6).toFixed(2)} ms late, ${c.status} (${c.used} of ${c.samples} used, against ${c.reference})`);
+  if (s.sync.length === 0) list("s-sync-checks", [null], () => "not checked (Sync check runs it as a job)");
   list("s-jobs", s.jobs, (j) => `#${j.id} ${j.kind}: ${j.state} ${(j.progress * 100).toFixed(0)} %${j.error ? " – " + j.error : ""}`);
   return s;
 }
@@ -251,6 +256,7 @@ async function route() {
     $("s-stop").onclick = () => api("/sessions/" + id + "/stop", { method: "POST" }).then(() => loadSession(id)).catch((e) => showError(e.message));
     $("s-download").onclick = () => download(id).catch((e) => showError(e.message));
     $("s-verify").onclick = () => api("/jobs", { method: "POST", body: { kind: "verify", session_ids: [id] } }).then(() => loadSession(id)).catch((e) => showError(e.message));
+    $("s-sync").onclick = () => api("/jobs", { method: "POST", body: { kind: "sync_check", session_ids: [id] } }).then(() => loadSession(id)).catch((e) => showError(e.message));
     $("s-annotate").onsubmit = (ev) => {
       ev.preventDefault();
       api("/sessions/" + id + "/annotations", { method: "POST", body: { label: $("s-label").value } })

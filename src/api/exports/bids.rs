@@ -1,8 +1,14 @@
 //! Conversion of a session's tracker (and glove) streams to BIDS-Motion files: per
-//! tracking system a headerless `*_motion.tsv`, its `*_channels.tsv` and `*_motion.json`
-//! sidecar, under `sub-<subject>/ses-<session>/motion/`, plus `*_events.tsv` of the
-//! annotations. Files are written to a spool directory while being hashed; nothing is held
-//! in memory beyond one row.
+//! tracking system a headerless `*_motion.tsv`, its `*_channels.tsv`, `*_channels.json`
+//! (the reference frame) and `*_motion.json` sidecar, under
+//! `sub-<subject>/ses-<label>/motion/` with `task-`, `tracksys-` and `run-` entities, plus
+//! `*_events.tsv` of the annotations (one per run, for all its systems). Files are written to a spool directory while being
+//! hashed; nothing is held in memory beyond one row.
+//!
+//! One time origin per run: the first sample of any of its systems. Every system's
+//! `LATENCY` column and the events' onsets count from it, and every motion file's
+//! `acq_time` in `*_scans.tsv` is that instant, so systems and events align as recorded
+//! (BIDS: the acquisition times of all files of one recording must be identical).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -12,7 +18,7 @@ use std::path::{Path, PathBuf};
 use serde_json::json;
 use sha2::{Digest, Sha256};
 
-use crate::archive::read::{for_each_message, is_device_tf, JOINT_STATE_SCHEMA};
+use crate::archive::read::{for_each_message, is_device_tf, station_role, JOINT_STATE_SCHEMA};
 use crate::catalog::SessionDevice;
 use crate::encoding::{CdrError, JointState, TfMessage};
 
@@ -35,6 +41,30 @@ pub struct SessionInfo<'a> {
     pub devices: &'a [SessionDevice],
     /// (time_ns, label)
     pub annotations: &'a [(u64, String)],
+    /// The BIDS session label ([`session_label`]).
+    pub ses: &'a str,
+    /// The run's index among the sessions of one subject, BIDS session and task (from 1).
+    pub run: u32,
+    /// The export's `[dataset]` config (institution).
+    pub dataset: &'a crate::config::DatasetConfig,
+}
+
+/// One row of a `*_scans.tsv`: a motion file (relative to its session directory), when its
+/// run's first sample was acquired, and the graspdb session it came from.
+#[derive(Debug, Clone)]
+pub struct ScanRow {
+    pub filename: String,
+    pub acq_time: String,
+    pub graspdb_session: String,
+}
+
+/// What a session became.
+#[derive(Debug, Default)]
+pub struct Converted {
+    pub files: Vec<SpooledFile>,
+    /// What was skipped or damaged.
+    pub notes: Vec<String>,
+    pub scans: Vec<ScanRow>,
 }
 
 /// A BIDS label: letters and digits only.
@@ -47,10 +77,36 @@ pub fn label(s: &str) -> String {
     }
 }
 
-/// Entity prefix of every file of a session: `sub-X_ses-Y_task-Z`.
+/// The BIDS session of a graspdb session: its `bids_session` label when it has one (a lab
+/// that numbers its visits), else the UTC day it was recorded (`20261221`). Several
+/// sessions of one subject, day and task are then runs of one BIDS session.
+pub fn session_label(labels: &BTreeMap<String, String>, started_ns: u64) -> String {
+    if let Some(l) = labels.get("bids_session").map(|v| label(v)).filter(|l| l != "x") {
+        return l;
+    }
+    let (y, m, d) = crate::paths::civil_from_unix_days((started_ns / 1_000_000_000 / 86_400) as i64);
+    format!("{y:04}{m:02}{d:02}")
+}
+
+/// A BIDS datetime (UTC, microseconds): `2026-12-21T04:30:00.123456Z`.
+pub fn datetime(ns: u64) -> String {
+    let secs = ns / 1_000_000_000;
+    let (y, mo, d) = crate::paths::civil_from_unix_days((secs / 86_400) as i64);
+    let rem = secs % 86_400;
+    format!(
+        "{y:04}-{mo:02}-{d:02}T{:02}:{:02}:{:02}.{:06}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60,
+        ns % 1_000_000_000 / 1_000
+    )
+}
+
+/// The session directory and the entity prefix of every file of a session:
+/// (`sub-X/ses-Y`, `sub-X_ses-Y_task-Z`).
 pub fn prefix(info: &SessionInfo<'_>) -> (String, String) {
-    let (sub, ses, task) = (label(info.subject), label(info.id), label(info.scenario));
-    (format!("sub-{sub}/ses-{ses}/motion"), format!("sub-{sub}_ses-{ses}_task-{task}"))
+    let (sub, ses, task) = (label(info.subject), label(info.ses), label(info.scenario));
+    (format!("sub-{sub}/ses-{ses}"), format!("sub-{sub}_ses-{ses}_task-{task}"))
 }
 
 fn decode_joints(data: &[u8]) -> Result<JointState, CdrError> {
@@ -64,6 +120,8 @@ struct System {
     joints: bool,
     /// Tracked points (tf child frames) or joint names, in first-seen order.
     points: Vec<String>,
+    /// The tf parent frame the points are given in (tracker systems).
+    frame: Option<String>,
     samples: u64,
     first_ns: Option<u64>,
     last_ns: Option<u64>,
@@ -121,6 +179,29 @@ fn device_of(topic: &str) -> String {
     topic.trim_start_matches('/').split('/').next().unwrap_or_default().to_string()
 }
 
+/// The system a message belongs to: its topic, or on tf2's `/tf` (which every tracker shares)
+/// `/tf:<tracker frame>`; with that tracker frame for `/tf`.
+fn system_of(topic: &str, data: &[u8]) -> (String, Option<String>) {
+    if topic != crate::encoding::rosbag2::TF_TOPIC {
+        return (topic.to_string(), None);
+    }
+    let parent = TfMessage::decode(data)
+        .ok()
+        .and_then(|t| t.transforms.into_iter().next())
+        .map(|t| t.header.frame_id)
+        .unwrap_or_default();
+    (format!("{topic}:{parent}"), Some(parent))
+}
+
+/// The device of tracker frame `parent` on `/tf`: the device of that name (several trackers),
+/// else the session's tracker (one tracker's frame is `tracker` whatever its name).
+fn tracker_device(parent: &str, devices: &[SessionDevice]) -> String {
+    if devices.iter().any(|d| d.name == parent) {
+        return parent.to_string();
+    }
+    devices.iter().find(|d| d.kind == "liberty").map_or_else(|| parent.to_string(), |d| d.name.clone())
+}
+
 fn num(v: f64) -> String {
     if v.is_finite() {
         format!("{v:.6}")
@@ -129,28 +210,34 @@ fn num(v: f64) -> String {
     }
 }
 
-/// Converts one session file; returns the spooled files and notes (what was skipped).
-pub fn convert_session(
-    src: &Path,
-    spool: &Path,
-    info: &SessionInfo<'_>,
-) -> Result<(Vec<SpooledFile>, Vec<String>), String> {
+/// Converts one session file into spooled files, notes (what was skipped) and the rows of
+/// its motion files in the session's `*_scans.tsv`.
+pub fn convert_session(src: &Path, spool: &Path, info: &SessionInfo<'_>) -> Result<Converted, String> {
     let read_err = |e: crate::archive::read::ReadError| e.to_string();
     // Pass 1: which systems, which points, how many samples, over what time.
     let mut systems: BTreeMap<String, System> = BTreeMap::new();
     let mut notes = Vec::new();
     let damage = for_each_message(src, wanted, |m| {
-        let sys = systems.entry(m.topic.to_string()).or_insert_with(|| System {
-            device: device_of(m.topic),
+        let (key, parent) = system_of(m.topic, m.data);
+        let sys = systems.entry(key).or_insert_with(|| System {
+            device: parent.as_deref().map_or_else(|| device_of(m.topic), |p| tracker_device(p, info.devices)),
             joints: m.schema == JOINT_STATE_SCHEMA,
             ..Default::default()
         });
         let names: Vec<String> = if sys.joints {
             decode_joints(m.data).map(|j| j.name).unwrap_or_default()
         } else {
-            TfMessage::decode(m.data)
-                .map(|t| t.transforms.into_iter().map(|t| t.child_frame_id).collect())
-                .unwrap_or_default()
+            let tf = TfMessage::decode(m.data).ok();
+            if sys.frame.is_none() {
+                sys.frame = tf.as_ref().and_then(|t| t.transforms.first()).map(|t| t.header.frame_id.clone());
+            }
+            tf.map(|t| {
+                let role = |t: &crate::encoding::TransformStamped| {
+                    station_role(&t.header.frame_id, &t.child_frame_id).to_string()
+                };
+                t.transforms.iter().map(role).collect()
+            })
+            .unwrap_or_default()
         };
         for n in names {
             if !sys.points.contains(&n) {
@@ -174,9 +261,13 @@ pub fn convert_session(
     });
     if systems.is_empty() {
         notes.push("no tracker or glove stream: nothing to convert".into());
-        return Ok((Vec::new(), notes));
+        return Ok(Converted { notes, ..Converted::default() });
     }
-    let (dir, stem) = prefix(info);
+    // The run's one time origin: its earliest first sample.
+    let origin = systems.values().filter_map(|s| s.first_ns).min().unwrap_or(0);
+    let (ses_dir, stem) = prefix(info);
+    let dir = format!("{ses_dir}/motion");
+    let run = info.run.max(1);
     let mut files = Vec::new();
     // Pass 2: one motion.tsv per system, written as the messages stream by.
     let mut writers: BTreeMap<String, (Hashing, PathBuf, u64)> = BTreeMap::new();
@@ -186,18 +277,20 @@ pub fn convert_session(
         writers.insert(topic.clone(), (w, path, 0));
     }
     let mut write_error: Option<String> = None;
+    let topics: std::collections::BTreeSet<&str> =
+        systems.keys().map(|k| k.split_once(':').map_or(k.as_str(), |(topic, _)| topic)).collect();
     for_each_message(
         src,
-        |t, s| wanted(t, s) && systems.contains_key(t),
+        |t, s| wanted(t, s) && topics.contains(t),
         |m| {
             if write_error.is_some() {
                 return;
             }
-            let (Some(sys), Some((w, _, rows))) = (systems.get(m.topic), writers.get_mut(m.topic)) else {
+            let (key, _) = system_of(m.topic, m.data);
+            let (Some(sys), Some((w, _, rows))) = (systems.get(&key), writers.get_mut(&key)) else {
                 return;
             };
-            let t0 = sys.first_ns.unwrap_or(m.publish_time_ns);
-            let mut row = vec![format!("{:.6}", m.publish_time_ns.saturating_sub(t0) as f64 / 1e9)];
+            let mut row = vec![format!("{:.6}", m.publish_time_ns.saturating_sub(origin) as f64 / 1e9)];
             if sys.joints {
                 let j = decode_joints(m.data).ok();
                 for p in &sys.points {
@@ -209,7 +302,11 @@ pub fn convert_session(
             } else {
                 let tf = TfMessage::decode(m.data).ok();
                 for p in &sys.points {
-                    match tf.as_ref().and_then(|tf| tf.transforms.iter().find(|t| &t.child_frame_id == p)) {
+                    match tf.as_ref().and_then(|tf| {
+                        tf.transforms
+                            .iter()
+                            .find(|t| station_role(&t.header.frame_id, &t.child_frame_id) == p)
+                    }) {
                         Some(t) => {
                             row.extend(t.translation_m.iter().map(|v| num(*v)));
                             row.extend(t.rotation_xyzw.iter().map(|v| num(*v)));
@@ -229,49 +326,92 @@ pub fn convert_session(
     if let Some(e) = write_error {
         return Err(e);
     }
+    let spool_err = |e: std::io::Error| format!("spool: {e}");
+    let mut scans = Vec::new();
     for (topic, (w, path, rows)) in writers {
         let Some(sys) = systems.get(&topic) else { continue };
         let (bytes, sha256) = w.finish().map_err(|e| format!("spool: {e}"))?;
-        let sys_label = label(&sys.device);
-        let base = format!("{dir}/{stem}_tracksys-{sys_label}");
-        files.push(SpooledFile { name: format!("{base}_motion.tsv"), path, bytes, sha256 });
-        let channels = channels_tsv(sys);
-        let spool_err = |e: std::io::Error| format!("spool: {e}");
-        files.push(spool_text(spool, format!("{base}_channels.tsv"), &channels).map_err(spool_err)?);
+        let base = format!("{dir}/{stem}_tracksys-{}_run-{run}", label(&sys.device));
+        let motion = format!("{base}_motion.tsv");
+        scans.push(ScanRow {
+            filename: motion.trim_start_matches(&format!("{ses_dir}/")).to_string(),
+            acq_time: datetime(origin),
+            graspdb_session: info.id.to_string(),
+        });
+        files.push(SpooledFile { name: motion, path, bytes, sha256 });
+        files.push(spool_text(spool, format!("{base}_channels.tsv"), &channels_tsv(sys)).map_err(spool_err)?);
+        if let Some(frames) = channels_json(sys) {
+            files.push(spool_text(spool, format!("{base}_channels.json"), &frames).map_err(spool_err)?);
+        }
         let sidecar = motion_json(sys, rows, info);
         files.push(spool_text(spool, format!("{base}_motion.json"), &sidecar).map_err(spool_err)?);
     }
-    if !info.annotations.is_empty() {
-        let t0 = systems.values().filter_map(|s| s.first_ns).min().unwrap_or(0);
-        let mut tsv = String::from("onset\tduration\ttrial_type\n");
-        for (t, l) in info.annotations {
-            let onset = (*t as f64 - t0 as f64) / 1e9;
-            let clean: String = l.chars().map(|c| if c == '\t' || c == '\n' { ' ' } else { c }).collect();
-            tsv.push_str(&format!("{onset:.6}\t0\t{clean}\n"));
-        }
-        files.push(
-            spool_text(spool, format!("{dir}/{stem}_events.tsv"), &tsv).map_err(|e| format!("spool: {e}"))?,
-        );
+    // Events count from the run's origin like every system's LATENCY, so one events file
+    // without a `tracksys` entity applies to all systems of the run (written also when the
+    // run has no annotations: it then says so, with its header only).
+    let mut tsv = String::from("onset\tduration\ttrial_type\n");
+    for (t, l) in info.annotations {
+        let onset = (*t as f64 - origin as f64) / 1e9;
+        let clean: String = l.chars().map(|c| if c == '\t' || c == '\n' { ' ' } else { c }).collect();
+        tsv.push_str(&format!("{onset:.6}\t0\t{clean}\n"));
     }
-    Ok((files, notes))
+    files.push(spool_text(spool, format!("{dir}/{stem}_run-{run}_events.tsv"), &tsv).map_err(spool_err)?);
+    Ok(Converted { files, notes, scans })
 }
 
+/// The reference frame tracker channels are given in (a level of `reference_frame`).
+const TRACKER_FRAME: &str = "tracker";
+
 fn channels_tsv(sys: &System) -> String {
-    let mut s = String::from("name\tcomponent\ttype\ttracked_point\tunits\n");
-    s.push_str("latency\tn/a\tLATENCY\tn/a\ts\n");
+    let mut s = String::from("name\tcomponent\ttype\ttracked_point\tunits\treference_frame\tdescription\n");
+    s.push_str(
+        "latency\tn/a\tLATENCY\tn/a\ts\tn/a\tacquisition time from the run's first sample (of any system)\n",
+    );
     for p in &sys.points {
         if sys.joints {
-            s.push_str(&format!("{p}\tn/a\tJNTANG\t{p}\trad\n"));
+            // The glove's flexure is normalised to its range (0 open, 1 fully flexed), not
+            // a joint angle: MISC, without unit.
+            s.push_str(&format!(
+                "{p}\tn/a\tMISC\t{p}\tn/a\tn/a\tflexure of the {p} finger normalised to the glove's range: 0 extended, 1 fully flexed\n"
+            ));
         } else {
             for c in ["x", "y", "z"] {
-                s.push_str(&format!("{p}_{c}\t{c}\tPOS\t{p}\tm\n"));
+                s.push_str(&format!("{p}_{c}\t{c}\tPOS\t{p}\tm\t{TRACKER_FRAME}\tposition of station {p}\n"));
             }
             for c in ["quat_x", "quat_y", "quat_z", "quat_w"] {
-                s.push_str(&format!("{p}_{c}\t{c}\tORNT\t{p}\tn/a\n"));
+                s.push_str(&format!(
+                    "{p}_{c}\t{c}\tORNT\t{p}\tn/a\t{TRACKER_FRAME}\torientation of station {p}, unit quaternion\n"
+                ));
             }
         }
     }
     s
+}
+
+/// The `*_channels.json` describing the `reference_frame` of a tracker system (none for a
+/// glove: its channels have no frame).
+fn channels_json(sys: &System) -> Option<String> {
+    if sys.joints {
+        return None;
+    }
+    let frame = sys.frame.clone().unwrap_or_else(|| "n/a".into());
+    let m = json!({
+        "reference_frame": {
+            "Description": "The frame positions and orientations are given in.",
+            "Levels": {
+                TRACKER_FRAME: {
+                    "RotationRule": "right-hand",
+                    "Description": format!(
+                        "The tracker's source (transmitter) frame, tf frame `{frame}`: positions in metres, \
+                         orientations as unit quaternions (x, y, z, w) rotating station axes into it. \
+                         Quaternions, so no Euler rotation order applies."
+                    ),
+                },
+            },
+        },
+        "description": { "Description": "What the channel holds." },
+    });
+    serde_json::to_string_pretty(&m).ok()
 }
 
 fn motion_json(sys: &System, rows: u64, info: &SessionInfo<'_>) -> String {
@@ -289,7 +429,7 @@ fn motion_json(sys: &System, rows: u64, info: &SessionInfo<'_>) -> String {
         _ => "n/a",
     };
     let points = sys.points.len();
-    let (pos, ornt, jntang) = if sys.joints { (0, 0, points) } else { (3 * points, 4 * points, 0) };
+    let (pos, ornt, misc) = if sys.joints { (0, 0, points) } else { (3 * points, 4 * points, 0) };
     let mut m = json!({
         "TaskName": info.scenario,
         "TaskDescription": info.task_description,
@@ -300,21 +440,32 @@ fn motion_json(sys: &System, rows: u64, info: &SessionInfo<'_>) -> String {
         "ManufacturersModelName": model.unwrap_or_else(|| "n/a".into()),
         "DeviceSerialNumber": device.map(|d| d.serial.clone()).filter(|s| !s.is_empty()).unwrap_or_else(|| "n/a".into()),
         "SoftwareVersions": format!("graspdb {}", env!("CARGO_PKG_VERSION")),
-        "RecordingDuration": span_secs,
-        "MotionChannelCount": 1 + pos + ornt + jntang,
+        "MotionChannelCount": 1 + pos + ornt + misc,
         "LATENCYChannelCount": 1,
         "TrackedPointsCount": points,
         "MissingValues": "n/a",
-        "RecordingType": "continuous",
+        "SubjectArtefactDescription": "n/a",
+        "POSChannelCount": pos,
+        "ORNTChannelCount": ornt,
+        "MiscChannelCount": misc,
+        // The name validators of BIDS 1.10 and older still ask for.
+        "MISCChannelCount": misc,
+        "ACCELChannelCount": 0,
+        "ANGACCELChannelCount": 0,
+        "GYROChannelCount": 0,
+        "JNTANGChannelCount": 0,
+        "MAGNChannelCount": 0,
+        "VELChannelCount": 0,
     });
-    if pos > 0 {
-        m["POSChannelCount"] = json!(pos);
-        m["ORNTChannelCount"] = json!(ornt);
-        m["RotationRule"] = json!("right-hand");
-        m["RotationOrder"] = json!("n/a");
-    }
-    if jntang > 0 {
-        m["JNTANGChannelCount"] = json!(jntang);
+    let institution = [
+        ("InstitutionName", &info.dataset.institution_name),
+        ("InstitutionAddress", &info.dataset.institution_address),
+        ("InstitutionalDepartmentName", &info.dataset.institution_department),
+    ];
+    for (key, value) in institution {
+        if let Some(v) = value {
+            m[key] = json!(v);
+        }
     }
     serde_json::to_string_pretty(&m).unwrap_or_default()
 }
@@ -335,6 +486,28 @@ mod tests {
         let sys = System { points: vec!["thumb".into(), "object".into()], ..Default::default() };
         let tsv = channels_tsv(&sys);
         assert_eq!(tsv.lines().count(), 1 + 1 + 14);
-        assert!(tsv.contains("thumb_quat_w\tquat_w\tORNT\tthumb\tn/a"));
+        assert!(tsv.contains("thumb_quat_w\tquat_w\tORNT\tthumb\tn/a\ttracker\t"));
+        let frames: serde_json::Value = serde_json::from_str(&channels_json(&sys).unwrap()).unwrap();
+        assert_eq!(frames["reference_frame"]["Levels"]["tracker"]["RotationRule"], "right-hand");
+        assert!(frames["reference_frame"]["Levels"]["tracker"].get("RotationOrder").is_none());
+    }
+
+    #[test]
+    fn glove_flexure_is_misc_without_unit_not_a_joint_angle() {
+        let sys = System { joints: true, points: vec!["thumb".into()], ..Default::default() };
+        let tsv = channels_tsv(&sys);
+        assert!(tsv.contains("thumb\tn/a\tMISC\tthumb\tn/a\tn/a\t"), "{tsv}");
+        assert!(!tsv.contains("JNTANG") && !tsv.contains("rad"));
+        assert!(channels_json(&sys).is_none());
+    }
+
+    #[test]
+    fn sessions_are_days_or_their_label_and_times_are_bids_datetimes() {
+        let day = 1_797_823_400_000_000_000; // 2026-12-21T03:23:20Z
+        let mut labels = BTreeMap::new();
+        assert_eq!(session_label(&labels, day), "20261221");
+        labels.insert("bids_session".into(), "visit-2".into());
+        assert_eq!(session_label(&labels, day), "visit2");
+        assert_eq!(datetime(day + 123_456_789), "2026-12-21T03:23:20.123456Z");
     }
 }

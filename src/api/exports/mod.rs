@@ -2,10 +2,13 @@
 //! matches, streamed.
 //!
 //! The archive holds `manifest.json` (sessions, subjects, scenarios, labels, devices,
-//! calibrations and the SHA-256 of every file), `sessions.csv`, and either each session's
+//! calibrations, each stream's timing — its clock model and its last sync check — and the
+//! SHA-256 of every file), `sessions.csv`, and either each session's
 //! `.mcap` (`format=mcap`, under `mcap/`) or its tracker and glove streams as BIDS-Motion
-//! (`format=bids-motion`: `dataset_description.json`, `participants.tsv`,
-//! `sub-*/ses-*/motion/*`). A writer thread produces the tar into a bounded channel the
+//! (`format=bids-motion`: `dataset_description.json` and `README` from the config's
+//! `[dataset]`, `participants.tsv`, per subject `sub-*_sessions.tsv`, per session
+//! `sub-*_ses-*_scans.tsv` with each motion file's `acq_time`, and
+//! `sub-*/ses-*/motion/*`; see [`bids`]). A writer thread produces the tar into a bounded channel the
 //! response body drains; MCAP files are copied from disk in 64 KiB pieces, BIDS files are
 //! spooled to `<data>/exports/spool-*` first (so their checksums can open the archive) and
 //! removed afterwards; a start removes the spools a killed export left ([`spool`]). Nothing
@@ -31,7 +34,8 @@ use utoipa::{IntoParams, ToSchema};
 
 use crate::api::common::{session_file, session_query};
 use crate::api::{ApiError, ApiQuery, AppState};
-use crate::catalog::{Calibration, SessionDevice, SessionState, SessionSummary, StreamStats};
+use crate::catalog::{Calibration, SessionDevice, SessionState, SessionSummary, StreamStats, SyncCheckRow};
+use crate::config::DatasetConfig;
 
 const MAX_SESSIONS: u32 = 10_000;
 const CHUNK: usize = 64 * 1024;
@@ -85,6 +89,8 @@ struct Item {
     streams: Vec<StreamStats>,
     devices: Vec<SessionDevice>,
     calibrations: Vec<Calibration>,
+    /// The last sync check of each stream.
+    sync: Vec<SyncCheckRow>,
     annotations: Vec<(u64, String)>,
     path: PathBuf,
     bytes: u64,
@@ -144,6 +150,7 @@ pub async fn download(
                     streams: c.session_streams(&id)?,
                     devices: c.session_devices(&id)?,
                     calibrations: c.session_calibrations(&id)?,
+                    sync: c.sync_checks(&id)?,
                     annotations: c.annotations(&id)?.into_iter().map(|a| (a.time_ns, a.label)).collect(),
                     summary: s,
                     path,
@@ -155,13 +162,14 @@ pub async fn download(
         .await?;
     let (tx, mut rx) = mpsc::channel::<Result<Bytes, std::io::Error>>(8);
     let exports = state.data().root().join("exports");
+    let dataset = state.supervisor().config().dataset.clone();
     let name =
         format!("graspdb-dataset-{}.tar", if format == DatasetFormat::Mcap { "mcap" } else { "bids-motion" });
     std::thread::Builder::new()
         .name("dataset".into())
         .spawn(move || {
             let out = ChannelWriter { tx: tx.clone(), buf: Vec::with_capacity(CHUNK) };
-            if let Err(e) = write_archive(out, format, &items, &scenarios, &subjects, &exports) {
+            if let Err(e) = write_archive(out, format, &items, &scenarios, &subjects, &exports, &dataset) {
                 if e.kind() == std::io::ErrorKind::BrokenPipe {
                     tracing::info!("dataset download abandoned by the client");
                 } else {
@@ -281,9 +289,14 @@ fn write_archive<W: Write>(
     scenarios: &BTreeMap<String, crate::catalog::Scenario>,
     subjects: &BTreeMap<String, crate::catalog::Subject>,
     exports: &Path,
+    dataset: &DatasetConfig,
 ) -> std::io::Result<()> {
     let mut files: Vec<Value> = Vec::new();
     let mut spooled: Vec<bids::SpooledFile> = Vec::new();
+    // (subject label, BIDS session label) -> its scans rows; (subject, session) -> first start.
+    let mut scans: BTreeMap<(String, String), Vec<bids::ScanRow>> = BTreeMap::new();
+    let mut visits: BTreeMap<(String, String), u64> = BTreeMap::new();
+    let mut runs_of: BTreeMap<String, Vec<String>> = BTreeMap::new();
     let mut notes: BTreeMap<String, Vec<String>> = BTreeMap::new();
     let _spool;
     match format {
@@ -297,9 +310,17 @@ fn write_archive<W: Write>(
             let spool = spool::Spool::create(exports)?;
             let dir = spool.path().to_path_buf();
             _spool = spool;
+            // Items are oldest first: runs count up in recording order within one subject,
+            // BIDS session and task.
+            let mut next_run: BTreeMap<(String, String, String), u32> = BTreeMap::new();
             for it in items {
                 let x = &it.summary.session;
                 let task = scenarios.get(&x.scenario).map_or("", |s| s.task.as_str());
+                let ses = bids::session_label(&x.labels, x.started_ns);
+                let sub = bids::label(&x.subject);
+                let counter =
+                    next_run.entry((sub.clone(), ses.clone(), bids::label(&x.scenario))).or_insert(0);
+                *counter += 1;
                 let info = bids::SessionInfo {
                     id: &x.id,
                     subject: &x.subject,
@@ -307,11 +328,24 @@ fn write_archive<W: Write>(
                     task_description: task,
                     devices: &it.devices,
                     annotations: &it.annotations,
+                    ses: &ses,
+                    run: *counter,
+                    dataset,
                 };
-                let (made, n) =
+                let converted =
                     bids::convert_session(&it.path, &dir, &info).map_err(std::io::Error::other)?;
-                if !n.is_empty() {
-                    notes.insert(x.id.clone(), n);
+                let made = converted.files;
+                if !converted.notes.is_empty() {
+                    notes.insert(x.id.clone(), converted.notes);
+                }
+                if !converted.scans.is_empty() {
+                    runs_of
+                        .entry(x.id.clone())
+                        .or_default()
+                        .push(format!("sub-{sub} ses-{ses} run-{}", *counter));
+                    let first = visits.entry((sub.clone(), ses.clone())).or_insert(u64::MAX);
+                    *first = (*first).min(x.started_ns);
+                    scans.entry((sub, ses)).or_default().extend(converted.scans);
                 }
                 for f in &made {
                     files.push(
@@ -334,17 +368,28 @@ fn write_archive<W: Write>(
             }
         }
         DatasetFormat::BidsMotion => {
-            let description = json!({
-                "Name": "graspdb export",
-                "BIDSVersion": "1.10.0",
-                "DatasetType": "raw",
-                "GeneratedBy": [{ "Name": "graspdb", "Version": env!("CARGO_PKG_VERSION") }],
-            });
-            append_bytes(
-                &mut b,
-                "dataset_description.json",
-                serde_json::to_string_pretty(&description)?.as_bytes(),
-            )?;
+            append_bytes(&mut b, "dataset_description.json", dataset_description(dataset).as_bytes())?;
+            append_bytes(&mut b, "README.md", readme(dataset, items, scenarios, &runs_of).as_bytes())?;
+            for ((sub, ses), rows) in &scans {
+                let mut tsv = String::from("filename\tacq_time\tgraspdb_session\n");
+                for r in rows {
+                    tsv.push_str(&format!("{}\t{}\t{}\n", r.filename, r.acq_time, r.graspdb_session));
+                }
+                let stem = format!("sub-{sub}/ses-{ses}/sub-{sub}_ses-{ses}_scans");
+                append_bytes(&mut b, &format!("{stem}.tsv"), tsv.as_bytes())?;
+                append_bytes(&mut b, &format!("{stem}.json"), SCANS_JSON.as_bytes())?;
+            }
+            let mut by_subject: BTreeMap<&str, Vec<(&str, u64)>> = BTreeMap::new();
+            for ((sub, ses), first) in &visits {
+                by_subject.entry(sub).or_default().push((ses, *first));
+            }
+            for (sub, sessions) in by_subject {
+                let mut tsv = String::from("session_id\tacq_time\n");
+                for (ses, first) in sessions {
+                    tsv.push_str(&format!("ses-{ses}\t{}\n", bids::datetime(first)));
+                }
+                append_bytes(&mut b, &format!("sub-{sub}/sub-{sub}_sessions.tsv"), tsv.as_bytes())?;
+            }
             let mut participants = String::from("participant_id\n");
             let codes: BTreeSet<String> =
                 items.iter().map(|i| bids::label(&i.summary.session.subject)).collect();
@@ -360,6 +405,130 @@ fn write_archive<W: Write>(
     }
     let mut out = b.into_inner()?;
     out.flush()
+}
+
+/// The sidecar of every `*_scans.tsv`: its column beyond BIDS's own.
+const SCANS_JSON: &str = r#"{
+  "graspdb_session": {
+    "Description": "The graspdb session (UUID) the file was converted from; manifest.json describes it."
+  }
+}
+"#;
+
+/// `dataset_description.json` from the config's `[dataset]`.
+fn dataset_description(dataset: &DatasetConfig) -> String {
+    let mut d = json!({
+        "Name": dataset.name.clone().unwrap_or_else(|| "graspdb export".into()),
+        "BIDSVersion": "1.10.0",
+        "DatasetType": "raw",
+        "GeneratedBy": [{ "Name": "graspdb", "Version": env!("CARGO_PKG_VERSION") }],
+    });
+    if !dataset.authors.is_empty() {
+        d["Authors"] = json!(dataset.authors);
+    }
+    if let Some(l) = &dataset.license {
+        d["License"] = json!(l);
+    }
+    if let Some(h) = &dataset.how_to_acknowledge {
+        d["HowToAcknowledge"] = json!(h);
+    }
+    serde_json::to_string_pretty(&d).unwrap_or_default()
+}
+
+/// The export's README: the config's description, then what was recorded and how the
+/// files relate to the sessions and to each other in time.
+fn readme(
+    dataset: &DatasetConfig,
+    items: &[Item],
+    scenarios: &BTreeMap<String, crate::catalog::Scenario>,
+    runs_of: &BTreeMap<String, Vec<String>>,
+) -> String {
+    let name = dataset.name.clone().unwrap_or_else(|| "graspdb export".into());
+    let mut s = format!("# {name}\n\n");
+    if let Some(d) = &dataset.description {
+        s.push_str(&format!("{}\n\n", d.trim()));
+    }
+    if !dataset.authors.is_empty() {
+        s.push_str(&format!("Authors: {}.\n\n", dataset.authors.join(", ")));
+    }
+    if let Some(l) = &dataset.license {
+        s.push_str(&format!("Licence: {l}.\n\n"));
+    }
+    let subjects: BTreeSet<&str> = items.iter().map(|i| i.summary.session.subject.as_str()).collect();
+    s.push_str(&format!(
+        "Reach-to-grasp recordings exported by graspdb {}: {} session(s) of {} participant(s). \
+         Each graspdb session is one run (`run-<index>`) of a BIDS session: its `bids_session` \
+         label when it has one, else the UTC day it was recorded; runs are numbered in \
+         recording order per participant, session and task.\n\n",
+        env!("CARGO_PKG_VERSION"),
+        items.len(),
+        subjects.len()
+    ));
+    s.push_str("## Tasks\n\n");
+    let used: BTreeSet<&str> = items.iter().map(|i| i.summary.session.scenario.as_str()).collect();
+    for name in used {
+        match scenarios.get(name) {
+            Some(sc) => {
+                let object =
+                    if sc.object.is_empty() { String::new() } else { format!(" (object: {})", sc.object) };
+                let task = if sc.task.is_empty() { "no task description" } else { sc.task.as_str() };
+                s.push_str(&format!("- `task-{}`: {task}{object}\n", bids::label(name)));
+            }
+            None => s.push_str(&format!("- `task-{}`\n", bids::label(name))),
+        }
+    }
+    s.push_str(
+        "\n## Files and time\n\n\
+         Per run, every tracking system (`tracksys-<device>`: the magnetic tracker's stations as \
+         positions and quaternions, the data glove's normalised flexures as MISC channels) has a \
+         `_motion.tsv` whose first column (LATENCY) is the acquisition time in seconds from the \
+         run's one time origin: the first sample of any of its systems. That instant is every \
+         motion file's `acq_time` in the session's `_scans.tsv`, and annotations in `_events.tsv` \
+         count from it too, so systems and events align as recorded. Stamps are estimated \
+         acquisition times (each device's counter through a clock fit); `manifest.json` states \
+         each stream's clock model and last sync check. Camera images and the raw device bytes \
+         are not part of BIDS-Motion: export with `format=mcap` for the full sessions.\n\n",
+    );
+    s.push_str("## Sessions\n\n| graspdb session | run |\n|---|---|\n");
+    for it in items {
+        let id = &it.summary.session.id;
+        let runs =
+            runs_of.get(id).map_or_else(|| "not converted (see manifest.json)".to_string(), |r| r.join(", "));
+        s.push_str(&format!("| `{id}` | {runs} |\n"));
+    }
+    s
+}
+
+/// How far to trust each data stream's stamps: its clock model (the last fit of its device's
+/// counter against the session clock, from `/<device>/clock`; null when the stamps are host
+/// receive times) and its last sync check against the tracker (null when never checked).
+fn timing(streams: &[StreamStats], sync: &[SyncCheckRow]) -> Vec<Value> {
+    streams
+        .iter()
+        .filter(|s| {
+            !s.topic.ends_with("/clock") && !s.topic.ends_with("/raw") && s.topic != "/events" && s.topic != "/rosout"
+        })
+        .map(|s| {
+            let device = s.topic.rsplit_once('/').map_or("", |(d, _)| d);
+            let clock_topic = format!("{device}/clock");
+            let clock = streams.iter().find(|c| c.topic == clock_topic).and_then(|c| c.clock.clone());
+            let check = sync.iter().find(|c| c.stream == s.topic).map(|c| {
+                json!({
+                    "status": c.status,
+                    "lag_ns": c.lag_ns,
+                    "uncertainty_ns": c.uncertainty_ns,
+                    "reference": c.reference,
+                    "checked_ns": c.checked_ns,
+                })
+            });
+            json!({
+                "topic": s.topic,
+                "stamps": if clock.is_some() { "device counter through the clock model" } else { "host receive time" },
+                "clock_model": clock,
+                "sync_check": check,
+            })
+        })
+        .collect()
 }
 
 fn manifest(
@@ -400,6 +569,7 @@ fn manifest(
                 "streams": it.streams,
                 "devices": it.devices,
                 "calibrations": it.calibrations.iter().map(|c| c.id).collect::<Vec<_>>(),
+                "timing": timing(&it.streams, &it.sync),
                 "annotations": it.annotations.iter().map(|(t, l)| json!({"time_ns": t, "label": l})).collect::<Vec<_>>(),
                 "notes": notes.get(&x.id),
             })
@@ -423,6 +593,42 @@ fn manifest(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn timing_names_each_streams_clock_model_and_sync_check() {
+        let stream = |topic: &str, clock: Option<Value>| StreamStats {
+            topic: topic.into(),
+            clock,
+            ..StreamStats::default()
+        };
+        let streams = [
+            stream("/camera_left/image", None),
+            stream("/camera_left/clock", Some(json!({"offset_ns": 5}))),
+            stream("/camera_left/raw", None),
+            stream("/force/forces", None),
+        ];
+        let sync = [SyncCheckRow {
+            session_id: "a".into(),
+            stream: "/camera_left/image".into(),
+            kind: "camera".into(),
+            reference: "/tracker/tf:object".into(),
+            status: "ok".into(),
+            lag_ns: Some(12_000_000),
+            uncertainty_ns: Some(30_000),
+            samples: 300,
+            used: 290,
+            detail: json!({}),
+            checked_ns: 1,
+            job_id: None,
+        }];
+        let t = timing(&streams, &sync);
+        assert_eq!(t.len(), 2, "{t:?}");
+        assert_eq!(t[0]["clock_model"]["offset_ns"], 5);
+        assert_eq!(t[0]["sync_check"]["lag_ns"], 12_000_000);
+        assert_eq!(t[1]["topic"], "/force/forces");
+        assert!(t[1]["clock_model"].is_null() && t[1]["sync_check"].is_null());
+        assert_eq!(t[1]["stamps"], "host receive time");
+    }
 
     #[test]
     fn csv_quotes() {
