@@ -27,7 +27,7 @@ pub use calibrations::{Calibration, NewCalibration};
 pub use derived::{DerivedFile, NewDerivedFile};
 pub use entities::{Device, DeviceHistory, Scenario, ScenarioPatch, Subject};
 pub use jobs::{Job, JobResult, JobState};
-pub use models::{ModelRow, ModelSummary};
+pub use models::{ModelFile, ModelRow, ModelSummary};
 pub use sessions::{
     AnnotationRow, DeviceTotals, NewSession, Session, SessionDevice, SessionEvent, SessionQuery,
     SessionState, SessionSummary, StreamStats,
@@ -43,6 +43,7 @@ const MIGRATIONS: &[(&str, &str)] = &[
     ("0004_derived_files", include_str!("../../migrations/0004_derived_files.sql")),
     ("0005_sessions_kept_as_written", include_str!("../../migrations/0005_sessions_kept_as_written.sql")),
     ("0006_sync_checks", include_str!("../../migrations/0006_sync_checks.sql")),
+    ("0007_model_files", include_str!("../../migrations/0007_model_files.sql")),
 ];
 
 /// Errors of the catalog boundary.
@@ -98,6 +99,13 @@ impl Catalog {
         catalog.configure().map_err(open_err)?;
         catalog.migrate()?;
         Ok(catalog)
+    }
+
+    /// The data directory this catalog file lives in (its parent folder), where files the
+    /// catalog refers to (`models/…`) are resolved; `None` for an in-memory catalog.
+    pub fn data_root(&self) -> Option<std::path::PathBuf> {
+        let path = self.conn.path().filter(|p| !p.is_empty())?;
+        Path::new(path).parent().map(Path::to_path_buf)
     }
 
     /// An in-memory catalog, for tests.

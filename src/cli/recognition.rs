@@ -110,17 +110,18 @@ pub fn models(cmd: &ModelsCommand, data: &DataDir, out: &Output) -> anyhow::Resu
                     return "no models\n".into();
                 }
                 let mut s = format!(
-                    "{:>5}  {:<11} {:<24} {:<24} {:>10}\n",
-                    "id", "kind", "name", "created (UTC)", "size"
+                    "{:>5}  {:<11} {:<24} {:<24} {:>10}  {}\n",
+                    "id", "kind", "name", "created (UTC)", "size", "stored"
                 );
                 for m in &list {
                     s.push_str(&format!(
-                        "{:>5}  {:<11} {:<24} {:<24} {:>10}\n",
+                        "{:>5}  {:<11} {:<24} {:<24} {:>10}  {}\n",
                         m.id,
                         m.kind,
                         m.name,
                         format_utc(m.created_ns),
-                        super::format_bytes(u64::try_from(m.bytes).unwrap_or(0))
+                        super::format_bytes(m.bytes),
+                        m.file.as_deref().unwrap_or("catalog row")
                     ));
                 }
                 s

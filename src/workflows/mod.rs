@@ -4,6 +4,7 @@
 //! argument parsing and output.
 //!
 //! - `glove`: a subject's glove range calibration on a configured glove
+//! - `model_file`: large models as compact binary files under `models/`, checked against their row
 //! - `projection`: a session's tracker stations drawn into a camera frame through a calibration
 //! - `sync`: the sync check, each camera's and glove's lag against the tracker, measured on a
 //!   session and stored with it
@@ -13,6 +14,7 @@
 //! - `trajectory`: reaches of an archived session through a stored trajectory model
 
 pub mod glove;
+pub mod model_file;
 pub mod posture;
 pub mod projection;
 pub mod sync;

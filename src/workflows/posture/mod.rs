@@ -42,6 +42,8 @@ pub enum PostureWorkflowError {
     Catalog(#[from] CatalogError),
     #[error("no skin model in the catalog: train one with `graspdb train skin`")]
     NoSkinModel,
+    #[error("posture models are files beside the catalog, and this catalog is not on disk")]
+    NoDataRoot,
     #[error("skin model {id} does not parse")]
     SkinModel {
         id: i64,
@@ -109,13 +111,22 @@ pub fn load_skin(catalog: &Catalog, id: Option<i64>) -> Result<(i64, GaussianSki
     Ok((id, m))
 }
 
-/// A posture model from the catalog (kind `posture`), in the one stored format.
+/// A posture model from the catalog (kind `posture`): its model file (checked against the
+/// row's size and checksum), or, for rows of older builds, the JSON in the row.
 pub fn load_posture(catalog: &Catalog, id: i64) -> Result<StoredPostureModel> {
     let row = catalog.model_of_kind(id, POSTURE_KIND)?;
-    StoredPostureModel::load(row.data).map_err(|source| PostureWorkflowError::PostureModel { id, source })
+    let loaded = match &row.file {
+        Some(file) => {
+            let root = catalog.data_root().ok_or(PostureWorkflowError::NoDataRoot)?;
+            StoredPostureModel::load_file(&root, file)
+        }
+        None => StoredPostureModel::load(row.data),
+    };
+    loaded.map_err(|source| PostureWorkflowError::PostureModel { id, source })
 }
 
-/// Stores a posture model in the catalog (kind `posture`); returns its id.
+/// Stores a posture model (kind `posture`): the model file under the catalog's data
+/// directory first, then the row naming it; returns the row's id.
 pub fn save_posture(
     catalog: &Catalog,
     name: &str,
@@ -123,7 +134,16 @@ pub fn save_posture(
     stored: &StoredPostureModel,
     training: &serde_json::Value,
 ) -> Result<i64> {
-    Ok(catalog.add_model(POSTURE_KIND, name, &serde_json::to_value(params)?, &stored.save()?, training)?)
+    let root = catalog.data_root().ok_or(PostureWorkflowError::NoDataRoot)?;
+    let file = stored.save_file(&root)?;
+    Ok(catalog.add_model_file(
+        POSTURE_KIND,
+        name,
+        &serde_json::to_value(params)?,
+        &stored.summary(),
+        training,
+        &file,
+    )?)
 }
 
 /// The camera topics (`sensor_msgs/msg/CompressedImage` streams) of a session in the catalog.
