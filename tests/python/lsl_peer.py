@@ -15,6 +15,7 @@ Use LSLAPICFG (see write_config) so discovery works without multicast.
 """
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -111,7 +112,9 @@ def main():
     while time.monotonic() < deadline:
         sample, ts = inlet.pull_sample(0.2)
         if ts is not None:
-            got.append({"timestamp": ts, "values": sample, "received": pylsl.local_clock()})
+            # A missing value (the gaze outlet sends NaN without a fix) is null: strict JSON.
+            values = [None if isinstance(x, float) and math.isnan(x) else x for x in sample]
+            got.append({"timestamp": ts, "values": values, "received": pylsl.local_clock()})
     try:
         correction = inlet.time_correction(5.0)
     except Exception as e:  # the outlet may be gone by now (the session ended)
@@ -128,7 +131,7 @@ def main():
     }
     if args.out:
         with open(args.out, "w") as f:
-            json.dump(result, f)
+            json.dump(result, f, allow_nan=False)
     print(json.dumps({"received": len(got), "time_correction": correction}), flush=True)
     return 0 if len(got) >= args.min else 1
 
