@@ -171,7 +171,7 @@ fn a_full_disk_stops_the_recording_at_once_and_the_row_leaves_recording() {
 #[test]
 fn a_start_on_a_full_disk_leaves_no_file_and_no_session_row() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(_fs) = Tmpfs::mount(dir.path(), "2m") else {
+    let Some(_fs) = Tmpfs::mount(dir.path(), "3m") else {
         eprintln!("skipped: cannot mount a tmpfs here (needs root)");
         return;
     };

@@ -232,6 +232,7 @@ pub fn start_with_taps(
             .map_err(|source| CaptureError::Create { path: parent.to_path_buf(), source })?;
     }
     limits::ignore_file_size_signal();
+    limits::keep_catalog_reserve(data_dir.root());
     let file = create_locked(&mcap_path)?;
     let sync_handle =
         file.try_clone().map_err(|source| CaptureError::Create { path: mcap_path.clone(), source })?;
@@ -747,6 +748,11 @@ impl ActiveSession {
             c.finish();
         }
         let stopped_ns = self.clock.now_ns();
+        // A writer that failed (a full disk): the reserve kept at the start gives the final
+        // rows their room.
+        if report.error.is_some() && limits::release_catalog_reserve(self.data_dir.root()) {
+            tracing::info!(session = %self.id, "released the catalog's reserve for the final rows");
+        }
         let mut catalog = Catalog::open(&self.data_dir.catalog())?;
         if let Some(e) = report.error {
             // Gap events are worth keeping, but not at the price of the session's final state.
