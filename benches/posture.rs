@@ -1,6 +1,7 @@
 //! Hand-posture speed: IDSC descriptors per second (n = 100), DP matches per second (χ² cost
 //! matrix + DP over all 100 start points) and frames per second of the whole colour pipeline on
-//! 640×480 frames; and, in the same run, the independent NumPy/SciPy implementation
+//! 640×480 frames, and per segmentation method the segmentation alone and the whole pipeline
+//! through it; and, in the same run, the independent NumPy/SciPy implementation
 //! (`tests/python/idsc_reference.py`) on the same masks, when `python3` with NumPy/SciPy is there.
 //!
 //! Run: `cargo bench --bench posture` (figures: BENCHMARKS.md). Authors' figures: 0.1 s per
@@ -13,7 +14,8 @@ use std::path::Path;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use graspdb::public_data::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::rng::SplitMix64;
-use graspdb::recognition::posture::skin::GaussianSkinModel;
+use graspdb::recognition::posture::segment::{segment_frame, Segmentation};
+use graspdb::recognition::posture::skin::{GaussianSkinModel, SegmentParams};
 use graspdb::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
 use graspdb::recognition::posture::{PostureModel, PostureParams, RgbImage};
 
@@ -145,10 +147,28 @@ fn bench(c: &mut Criterion) {
     g.bench_function("frame_pipeline_640x480", |b| {
         b.iter(|| {
             for f in &frames {
-                black_box(model.predict_frame(f, &skin).unwrap());
+                black_box(model.predict_frame(f, &skin, Segmentation::Baseline).unwrap());
             }
         })
     });
+    // each segmentation method alone, and the whole pipeline through it
+    let seg = SegmentParams::default();
+    for method in Segmentation::ALL {
+        g.bench_function(format!("segment_640x480_{method}"), |b| {
+            b.iter(|| {
+                for f in &frames {
+                    black_box(segment_frame(f, &skin, method, &seg).unwrap());
+                }
+            })
+        });
+        g.bench_function(format!("frame_pipeline_640x480_{method}"), |b| {
+            b.iter(|| {
+                for f in &frames {
+                    black_box(model.predict_frame(f, &skin, method).unwrap());
+                }
+            })
+        });
+    }
     g.finish();
 }
 

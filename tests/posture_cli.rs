@@ -16,6 +16,7 @@ use graspdb::paths::DataDir;
 use graspdb::public_data::images::Foreground;
 use graspdb::public_data::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::eval::{evaluate_skin, BinaryMetrics};
+use graspdb::recognition::posture::segment::Segmentation;
 use graspdb::recognition::posture::skin::{GaussianSkinModel, SkinClassifier};
 use graspdb::recognition::posture::{Mask, PostureParams, RgbImage};
 use graspdb::workflows::posture::training::{
@@ -42,11 +43,16 @@ fn train_store_reload(
 ) -> (i64, [graspdb::workflows::posture::StoredPostureModel; 2], usize) {
     let (_, catalog) = catalog_in(dir);
     let params = PostureParams { seed: 1, ..PostureParams::default() };
-    let trained = train_posture(src, None, &params).unwrap();
+    let trained = train_posture(src, None, Segmentation::Baseline, &params).unwrap();
     let id =
         save_posture(&catalog, "posture", &params, &trained.stored, &trained.training_json(src)).unwrap();
     let loaded = load_posture(&catalog, id).unwrap();
     assert_eq!(loaded.input, trained.stored.input);
+    // a model stored before the segmentation field existed loads as the baseline
+    let mut old = trained.stored.save().unwrap();
+    assert!(old["input"].as_object_mut().unwrap().remove("segmentation").is_some());
+    let old = graspdb::workflows::posture::StoredPostureModel::load(old).unwrap();
+    assert_eq!(old.input.segmentation, Segmentation::Baseline);
     assert_eq!(loaded.model.class_names, trained.stored.model.class_names);
     assert_eq!(
         serde_json::to_value(&loaded.model.params).unwrap(),

@@ -12,6 +12,13 @@
 //!   (`derived/{train_9724,test_667}_images_64x64.pbm` + label files), split `--split train|test`
 //!   (default: train for `train`, test for `eval`), optionally `--per-class N` first images of
 //!   each class.
+//!
+//! `train posture --segmentation baseline|adaptive|adaptive-wrist` picks how colour images
+//! become hand regions; the method is stored with the model and `eval posture`, `recognize
+//! posture` and the `posture` job use it. `eval posture --overlay-dir DIR` draws every image
+//! (`ok_`/`wrong_<name>.png`, `confusion.png`), `--confusion FILE.png` the matrix alone;
+//! `--group-regex R [--group-bounds B,..]` or `--groups F.csv` evaluate by person instead
+//! (leave one person out, or `--folds K` folds of whole people, retrained per fold).
 
 use std::path::PathBuf;
 
@@ -27,7 +34,9 @@ use crate::public_data::images::{self, Foreground};
 use crate::public_data::skin_uci;
 use crate::recognition::keypoints::{self, body, Gallery, KeypointParams};
 use crate::recognition::posture::classify::TrainingSummary;
+use crate::recognition::posture::draw::{draw_confusion, DrawStyle};
 use crate::recognition::posture::eval::{evaluate_skin, BinaryMetrics};
+use crate::recognition::posture::segment::Segmentation;
 use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
 use crate::recognition::posture::PostureParams;
 use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
@@ -52,6 +61,27 @@ impl From<FgArg> for Foreground {
         match f {
             FgArg::Light => Foreground::Light,
             FgArg::Dark => Foreground::Dark,
+        }
+    }
+}
+
+/// How colour images become hand regions (stored with the model).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SegmentationArg {
+    /// UCI skin model per pixel, dilation, largest region.
+    Baseline,
+    /// The frame's own wall (border ring) and skin models.
+    Adaptive,
+    /// Adaptive, with the forearm cut beyond the palm.
+    AdaptiveWrist,
+}
+
+impl From<SegmentationArg> for Segmentation {
+    fn from(s: SegmentationArg) -> Self {
+        match s {
+            SegmentationArg::Baseline => Segmentation::Baseline,
+            SegmentationArg::Adaptive => Segmentation::Adaptive,
+            SegmentationArg::AdaptiveWrist => Segmentation::AdaptiveWrist,
         }
     }
 }
@@ -106,6 +136,10 @@ pub struct TrainArgs {
     pub min_per_bin: Option<usize>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// How colour images become hand regions; stored with the model, used again by `eval
+    /// posture`, `recognize posture` and the `posture` job.
+    #[arg(long, value_enum, default_value = "baseline")]
+    pub segmentation: SegmentationArg,
 }
 
 #[derive(Debug, Args)]
@@ -130,6 +164,27 @@ pub struct EvalArgs {
     pub model: i64,
     #[command(flatten)]
     pub source: ImageSource,
+    /// Write `ok_<name>.png` / `wrong_<name>.png` per image (skin mask, region contour,
+    /// predicted and true class) and `confusion.png` into this folder.
+    #[arg(long)]
+    pub overlay_dir: Option<PathBuf>,
+    /// Write the confusion matrix as a PNG.
+    #[arg(long)]
+    pub confusion: Option<PathBuf>,
+    /// By person: the first capture group of this regex over each file name is the person
+    /// (retrains per fold with the model's parameters, on the images of `--images`).
+    #[arg(long, conflicts_with = "groups")]
+    pub group_regex: Option<String>,
+    /// With `--group-regex`: the group is a number and people are the runs between these
+    /// bounds (e.g. `5350,5360,...`).
+    #[arg(long, value_delimiter = ',', requires = "group_regex")]
+    pub group_bounds: Vec<u64>,
+    /// By person: a CSV of `file,person` rows (file name, or path below the image folder).
+    #[arg(long)]
+    pub groups: Option<PathBuf>,
+    /// By person: this many folds of whole people (default: leave one person out).
+    #[arg(long)]
+    pub folds: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -261,6 +316,7 @@ impl ImageSource {
 struct TrainReport {
     model: i64,
     name: String,
+    segmentation: Segmentation,
     classes: Vec<String>,
     images: usize,
     no_hand: usize,
@@ -280,12 +336,18 @@ pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> 
     let source = a.source.source(SplitArg::Train)?;
     let skin = if source.is_colour() { Some(load_skin(&catalog, a.source.skin_model)?) } else { None };
     let t = std::time::Instant::now();
-    let trained = training::train_posture(&source, skin.as_ref().map(|(id, m)| (*id, m)), &params)?;
+    let trained = training::train_posture(
+        &source,
+        skin.as_ref().map(|(id, m)| (*id, m)),
+        a.segmentation.into(),
+        &params,
+    )?;
     let id = save_posture(&catalog, &a.name, &params, &trained.stored, &trained.training_json(&source))
         .map_err(workflow_error)?;
     let report = TrainReport {
         model: id,
         name: a.name.clone(),
+        segmentation: trained.stored.input.segmentation,
         classes: trained.stored.model.class_names.clone(),
         images: trained.images,
         no_hand: trained.no_hand,
@@ -294,8 +356,9 @@ pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> 
     };
     out.emit(&report, || {
         format!(
-            "posture model {id} ({}): {} classes {:?}, {} images ({} without a hand, {} duplicates dropped), {:.1} s\n",
+            "posture model {id} ({}, segmentation {}): {} classes {:?}, {} images ({} without a hand, {} duplicates dropped), {:.1} s\n",
             report.name,
+            report.segmentation,
             report.classes.len(),
             report.classes,
             report.images,
@@ -347,6 +410,7 @@ pub fn train_skin(a: &SkinTrainArgs, data: &DataDir, out: &Output) -> anyhow::Re
 #[derive(Debug, Serialize)]
 struct PostureEval {
     model: i64,
+    segmentation: Segmentation,
     accuracy: f64,
     n: usize,
     /// Images without a usable hand (counted as errors).
@@ -355,6 +419,23 @@ struct PostureEval {
     recall: Vec<f64>,
     /// `confusion[true][predicted]`, in `classes` order.
     confusion: Vec<Vec<usize>>,
+}
+
+fn confusion_text(classes: &[String], recall: &[f64], confusion: &[Vec<usize>]) -> String {
+    let mut s = format!("{:>10} {:>7}  confusion (row = true, column = predicted)\n", "class", "recall");
+    for (i, c) in classes.iter().enumerate() {
+        s.push_str(&format!("{c:>10} {:>6.1}%  {:?}\n", 100.0 * recall[i], confusion[i]));
+    }
+    s
+}
+
+fn write_confusion(
+    path: &std::path::Path,
+    classes: &[String],
+    confusion: &[Vec<usize>],
+) -> anyhow::Result<()> {
+    let img = draw_confusion(classes, confusion, &DrawStyle::default());
+    images::save_png(&img, path).with_context(|| format!("cannot write {}", path.display()))
 }
 
 pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
@@ -366,9 +447,31 @@ pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     } else {
         None
     };
-    let r = training::evaluate_posture(&stored, a.model, &source, skin.as_ref())?;
+    let grouping = match (&a.group_regex, &a.groups) {
+        (Some(r), _) => Some(training::Grouping::pattern(r, a.group_bounds.clone())?),
+        (None, Some(f)) => Some(training::Grouping::from_csv(f)?),
+        (None, None) => None,
+    };
+    if let Some(g) = grouping {
+        if a.overlay_dir.is_some() {
+            bail!("--overlay-dir draws one model's results: leave it out of a by-person evaluation");
+        }
+        return eval_by_person(a, &stored, &source, skin.as_ref(), &g, out);
+    }
+    if a.folds.is_some() {
+        bail!("--folds needs --group-regex or --groups");
+    }
+    let r =
+        training::evaluate_posture_drawn(&stored, a.model, &source, skin.as_ref(), a.overlay_dir.as_deref())?;
+    if let Some(dir) = &a.overlay_dir {
+        write_confusion(&dir.join("confusion.png"), &r.class_names, &r.confusion)?;
+    }
+    if let Some(p) = &a.confusion {
+        write_confusion(p, &r.class_names, &r.confusion)?;
+    }
     let e = PostureEval {
         model: a.model,
+        segmentation: stored.input.segmentation,
         accuracy: r.accuracy,
         n: r.n,
         failed: r.failed,
@@ -378,16 +481,63 @@ pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     };
     out.emit(&e, || {
         let mut s = format!(
-            "model {}: accuracy {:.2} % on {} images ({} without a hand)\n",
+            "model {} (segmentation {}): accuracy {:.2} % on {} images ({} without a hand)\n",
             e.model,
+            e.segmentation,
             100.0 * e.accuracy,
             e.n,
             e.failed
         );
-        s.push_str(&format!("{:>10} {:>7}  confusion (row = true, column = predicted)\n", "class", "recall"));
-        for (i, c) in e.classes.iter().enumerate() {
-            s.push_str(&format!("{c:>10} {:>6.1}%  {:?}\n", 100.0 * e.recall[i], e.confusion[i]));
+        s.push_str(&confusion_text(&e.classes, &e.recall, &e.confusion));
+        s
+    })
+}
+
+fn eval_by_person(
+    a: &EvalArgs,
+    stored: &crate::workflows::posture::StoredPostureModel,
+    source: &training::ImageSource,
+    skin: Option<&GaussianSkinModel>,
+    grouping: &training::Grouping,
+    out: &Output,
+) -> anyhow::Result<()> {
+    let t = std::time::Instant::now();
+    let r = training::evaluate_by_person(stored, source, skin, grouping, a.folds)?;
+    if let Some(p) = &a.confusion {
+        write_confusion(p, &r.pooled.class_names, &r.pooled.confusion)?;
+    }
+    let v = serde_json::json!({
+        "model": a.model,
+        "segmentation": stored.input.segmentation,
+        "by_person": r,
+        "seconds": t.elapsed().as_secs_f64(),
+    });
+    out.emit(&v, || {
+        let mut s = format!(
+            "model {} parameters (segmentation {}), {} people, {}: retrained per fold\n",
+            a.model, stored.input.segmentation, r.people, r.scheme
+        );
+        for f in &r.folds {
+            let who = if f.people.len() <= 3 { f.people.join(", ") } else { format!("{} people", f.people.len()) };
+            s.push_str(&format!(
+                "  fold {:>3}: {:>6.2} % of {:>4} images ({} without a hand; trained on {}), held out: {who}\n",
+                f.fold,
+                100.0 * f.accuracy,
+                f.n,
+                f.failed,
+                f.train_images
+            ));
         }
+        s.push_str(&format!(
+            "mean accuracy {:.2} % (sd {:.2} over {} folds); pooled {:.2} % on {} images ({} without a hand)\n",
+            100.0 * r.mean_accuracy,
+            100.0 * r.std_accuracy,
+            r.folds.len(),
+            100.0 * r.pooled.accuracy,
+            r.pooled.n,
+            r.pooled.failed
+        ));
+        s.push_str(&confusion_text(&r.pooled.class_names, &r.pooled.recall, &r.pooled.confusion));
         s
     })
 }
@@ -583,7 +733,11 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
         a.topic.clone()
     };
     let path = data.resolve(&session.mcap_path);
-    let opts = RecognizeOptions { every: a.every, overlay_dir: a.overlay_dir.clone() };
+    let opts = RecognizeOptions {
+        every: a.every,
+        overlay_dir: a.overlay_dir.clone(),
+        segmentation: stored.input.segmentation,
+    };
     let r = recognize_session(&path, &topics, &stored.model, &skin, &opts).map_err(workflow_error)?;
     let derived = if a.no_derived || r.frames.is_empty() {
         None
@@ -599,6 +753,7 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
         "session": a.session,
         "model": a.model,
         "skin_model": skin_id,
+        "segmentation": opts.segmentation,
         "every": opts.every.max(1),
         "derived": derived.as_ref().map(|d| crate::workflows::posture::derived_json(d, &r)),
         "result": r,

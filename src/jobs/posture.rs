@@ -77,7 +77,7 @@ impl ParamsKind for Posture {
         }
         let path = ctx.data.resolve(&session.mcap_path);
         let every = p.every.unwrap_or(1);
-        let opts = RecognizeOptions { every, overlay_dir: None };
+        let opts = RecognizeOptions { every, overlay_dir: None, segmentation: stored.input.segmentation };
         let r = recognize_session(&path, &topics, &model, &skin, &opts).map_err(|e| error_chain(&e))?;
         if let Some(d) = &r.damage {
             return Err(damaged(d));
@@ -110,6 +110,7 @@ impl ParamsKind for Posture {
             "ok": true,
             "model": p.model,
             "skin_model": skin_id,
+            "segmentation": opts.segmentation,
             "every": every,
             "frames_in_file": in_file,
             "frames_classified": classified,

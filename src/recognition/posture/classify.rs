@@ -1,7 +1,7 @@
 //! Posture classification: one RBF SVM (one-against-all) per orientation bin on fixed-length
 //! IDSC features, and the pipelines for silhouettes and colour frames.
 //!
-//! Colour frame: skin model → dilation → largest region → PCA orientation bin → contour → IDSC →
+//! Colour frame: the stored segmentation method ([`super::segment`]) → PCA orientation bin → contour → IDSC →
 //! feature → that bin's SVM → class + probabilities. Silhouettes (binary masks, or grey images
 //! thresholded by [`silhouette_mask`]) skip the skin step.
 //!
@@ -18,7 +18,8 @@ use super::idsc::{describe, IdscDescriptor, IdscParams};
 use super::image::{largest_component, Connectivity, Mask, RgbImage};
 use super::orientation::{orientation, Orientation};
 use super::rng::SplitMix64;
-use super::skin::{segment_hand, HandRegion, SegmentParams, SkinClassifier};
+use super::segment::{segment_frame, Segmentation};
+use super::skin::{GaussianSkinModel, HandRegion, SegmentParams};
 use super::svm::{OneVsAllSvm, SvmParams};
 use super::PostureError;
 
@@ -297,13 +298,19 @@ impl PostureModel {
         self.predict_analysis(&analyse(mask, &self.params.idsc)?)
     }
 
-    /// The full colour-frame pipeline.
+    /// The full colour-frame pipeline: `method` (the one stored with the model) segments the
+    /// hand, then [`Self::predict_region`].
     pub fn predict_frame(
         &self,
         frame: &RgbImage,
-        skin: &dyn SkinClassifier,
+        skin: &GaussianSkinModel,
+        method: Segmentation,
     ) -> Result<FrameResult, PostureError> {
-        let region = segment_hand(frame, skin, &self.params.segment)?;
+        self.predict_region(segment_frame(frame, skin, method, &self.params.segment)?)
+    }
+
+    /// Classifies a segmented hand region, keeping what explains the result in frame coordinates.
+    pub fn predict_region(&self, region: HandRegion) -> Result<FrameResult, PostureError> {
         let a = analyse(&region.mask, &self.params.idsc)?;
         let prediction = self.predict_analysis(&a)?;
         let (ox, oy) = (region.bbox.0 as f64, region.bbox.1 as f64);

@@ -2,6 +2,8 @@
 //!
 //! * [`skin`] — skin segmentation (chromaticity Gaussians with MAP decision, 2-D histogram model
 //!   for comparison), dilation, largest region, crop;
+//! * [`segment`] — colour frame → hand region by the stored [`segment::Segmentation`] method
+//!   (baseline, or per-frame wall and skin models, optionally with the forearm cut);
 //! * [`orientation`] — PCA orientation of a region and its 18° bin;
 //! * [`contour`], [`idsc`] — contour sampling and the inner-distance shape context, matching the
 //!   authors' released code number by number;
@@ -26,6 +28,7 @@ pub mod image;
 pub mod matching;
 pub mod orientation;
 pub mod rng;
+pub mod segment;
 pub mod shapes;
 pub mod skin;
 pub mod svm;

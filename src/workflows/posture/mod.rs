@@ -24,6 +24,7 @@ use crate::encoding::{CdrWriter, CompressedImage, Header, MessageType, PostureRe
 use crate::paths::DataDir;
 use crate::public_data::{images, DatasetError};
 use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
+use crate::recognition::posture::segment::Segmentation;
 use crate::recognition::posture::skin::GaussianSkinModel;
 use crate::recognition::posture::{PostureModel, RgbImage};
 
@@ -154,6 +155,8 @@ pub struct RecognizeOptions {
     pub every: usize,
     /// Overlay PNGs of the classified frames go here.
     pub overlay_dir: Option<PathBuf>,
+    /// How frames become hand regions: the method stored with the model.
+    pub segmentation: Segmentation,
 }
 
 /// One classified (or failed) frame.
@@ -237,7 +240,7 @@ pub fn recognize_session(
             if !(*k - 1).is_multiple_of(every) {
                 return ControlFlow::Continue(());
             }
-            match recognize_frame(m, model, skin, opts.overlay_dir.as_deref(), &style) {
+            match recognize_frame(m, model, skin, opts, &style) {
                 Ok(fr) => {
                     frames.push(fr);
                     ControlFlow::Continue(())
@@ -298,7 +301,7 @@ fn recognize_frame(
     m: &Message<'_>,
     model: &PostureModel,
     skin: &GaussianSkinModel,
-    overlay_dir: Option<&Path>,
+    opts: &RecognizeOptions,
     style: &DrawStyle,
 ) -> Result<FrameRecognition> {
     let mut fr = FrameRecognition {
@@ -321,14 +324,14 @@ fn recognize_frame(
     });
     match decoded {
         Err(e) => fr.error = Some(e),
-        Ok(rgb) => match model.predict_frame(&rgb, skin) {
+        Ok(rgb) => match model.predict_frame(&rgb, skin, opts.segmentation) {
             Err(e) => fr.error = Some(e.to_string()),
             Ok(r) => {
                 fr.class = Some(r.prediction.class_name.clone());
                 fr.probability = r.prediction.probabilities.get(r.prediction.class).copied();
                 fr.orientation_deg = Some(r.prediction.orientation.angle_deg);
                 fr.probabilities = r.prediction.probabilities.clone();
-                if let Some(dir) = overlay_dir {
+                if let Some(dir) = &opts.overlay_dir {
                     let img = draw_frame_result(&rgb, &r, style);
                     let name: String = m
                         .topic

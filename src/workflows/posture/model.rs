@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::public_data::images::Foreground;
+use crate::recognition::posture::segment::Segmentation;
 use crate::recognition::posture::PostureModel;
 
 /// The format version this build writes and reads.
@@ -28,6 +29,9 @@ pub struct InputMode {
     pub foreground: Foreground,
     /// The skin model colour images went through.
     pub skin_model: Option<i64>,
+    /// How colour images became hand regions (models stored before it: the baseline).
+    #[serde(default)]
+    pub segmentation: Segmentation,
 }
 
 /// The stored posture model.
@@ -96,8 +100,13 @@ mod tests {
         let params = PostureParams { n_orientation_bins: 1, ..PostureParams::default() };
         let (model, _) =
             PostureModel::train(&masks, &labels, vec!["open".into(), "fist".into()], params).unwrap();
-        let input =
-            InputMode { silhouette: true, threshold: 127, foreground: Foreground::Dark, skin_model: None };
+        let input = InputMode {
+            silhouette: true,
+            threshold: 127,
+            foreground: Foreground::Dark,
+            skin_model: None,
+            segmentation: Segmentation::Baseline,
+        };
         StoredPostureModel::new(input, model)
     }
 
