@@ -14,7 +14,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use graspdb::public_data::{images, skin_uci, DataSet, SIGN_DIGITS, SKIN_UCI};
-use graspdb::recognition::posture::image::dilate3x3;
 use graspdb::recognition::posture::segment::{region_in_frame, repaint_wall, segment_frame, Segmentation};
 use graspdb::recognition::posture::skin::{GaussianSkinModel, SegmentParams};
 use graspdb::recognition::posture::{Mask, PostureModel, PostureParams, RgbImage};
@@ -110,7 +109,7 @@ fn main() {
     let seg = SegmentParams::default();
 
     // the repainted stand-in: the wall (wall-coloured pixels outside the adaptive hand region of
-    // the original photo, dilated by 2 px) repainted, shading kept
+    // the original photo) repainted, shading kept
     let t = Instant::now();
     let mut beige = Vec::new();
     let mut grey = Vec::new();
@@ -121,7 +120,7 @@ fn main() {
             continue;
         }
         let keep = segment_frame(&p.rgb, &skin, Segmentation::Adaptive, &seg)
-            .map(|r| dilate3x3(&region_in_frame(&r), 2))
+            .map(|r| region_in_frame(&r))
             .unwrap_or_else(|_| Mask::new(p.rgb.width, p.rgb.height));
         beige.push(Some(repaint_wall(&p.rgb, &keep, BEIGE).unwrap()));
         grey.push(Some(repaint_wall(&p.rgb, &keep, GREY).unwrap()));

@@ -4,7 +4,6 @@
 //! message where the digit photos or the UCI skin pixels are absent.
 
 use graspdb::public_data::{images, skin_uci, SIGN_DIGITS, SKIN_UCI};
-use graspdb::recognition::posture::image::dilate3x3;
 use graspdb::recognition::posture::segment::{
     iou, region_in_frame, repaint_wall, segment_frame, Segmentation,
 };
@@ -43,8 +42,7 @@ fn adaptive_keeps_the_hand_on_a_repainted_beige_wall() {
     for f in &photos {
         let rgb = images::load_rgb(f).unwrap();
         let reference = region_in_frame(&segment_frame(&rgb, &skin, Segmentation::Adaptive, &p).unwrap());
-        let keep = dilate3x3(&reference, 2);
-        let painted = repaint_wall(&rgb, &keep, [226, 192, 160]).unwrap();
+        let painted = repaint_wall(&rgb, &reference, [226, 192, 160]).unwrap();
         let score = |m: Segmentation| {
             segment_frame(&painted, &skin, m, &p).map_or(0.0, |r| iou(&region_in_frame(&r), &reference))
         };

@@ -101,6 +101,10 @@ pub struct AdaptiveParams {
     pub skin_spread: f64,
     /// Forearm cut, in palm radii from the palm centre. Default 1.5.
     pub wrist_radii: f64,
+    /// Largest luma step between neighbours the wall flood crosses (0: no flood). Default 3.
+    pub flood_luma_step: f64,
+    /// Largest chromaticity step (r and g each) the wall flood crosses. Default 0.01.
+    pub flood_chroma_step: f64,
 }
 
 impl Default for AdaptiveParams {
@@ -115,6 +119,8 @@ impl Default for AdaptiveParams {
             max_skin_distance: 30.0,
             skin_spread: 2.0,
             wrist_radii: 1.5,
+            flood_luma_step: 3.0,
+            flood_chroma_step: 0.01,
         }
     }
 }
@@ -419,10 +425,11 @@ fn decide(
         rel.push(r);
         wall_score.push(wall.score(wk.chroma[i], r));
     }
+    let reached = wall_flood(wk, &wall_score, ap);
     let step = (n / 8000).max(1);
     let seeds: Vec<usize> = (0..n)
         .step_by(step)
-        .filter(|&i| wk.llr[i] > ap.confident_llr && wall_score[i].0 > ap.far_from_wall)
+        .filter(|&i| !reached[i] && wk.llr[i] > ap.confident_llr && wall_score[i].0 > ap.far_from_wall)
         .collect();
     let own = if seeds.len() >= 30 {
         let chroma = Gauss2::fit(seeds.iter().map(|&i| wk.chroma[i]), CHROMA_FLOOR, ap.skin_spread);
@@ -444,7 +451,7 @@ fn decide(
     };
     let mut out = vec![false; n];
     for i in 0..n {
-        if wk.llr[i] <= ap.reject_llr {
+        if reached[i] || wk.llr[i] <= ap.reject_llr {
             continue;
         }
         let (d2, ll) = frame_skin.score(wk.chroma[i], rel[i]);
@@ -457,6 +464,57 @@ fn decide(
         own_skin,
     };
     Ok((out, models))
+}
+
+/// The wall as far as it continues smoothly from the border: a 4-connected flood from the ring
+/// pixels the wall model fits (squared distance below 9) across neighbours whose luma and
+/// chromaticity differ by at most the flood steps. The hand's outline is an edge the flood
+/// does not cross, so wall that the border model does not explain (a bright spot, clipped
+/// colours) still counts as wall. Off when `flood_luma_step` is 0.
+fn wall_flood(wk: &Work, wall_score: &[(f64, f64)], ap: &AdaptiveParams) -> Vec<bool> {
+    let (w, h) = (wk.w, wk.h);
+    let mut reached = vec![false; w * h];
+    if ap.flood_luma_step <= 0.0 {
+        return reached;
+    }
+    let ring = ((w.min(h) as f64 * ap.ring_fraction).round() as usize).max(1);
+    let mut stack = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if (x < ring || y < ring || x + ring >= w || y + ring >= h) && wall_score[i].0 < 9.0 {
+                reached[i] = true;
+                stack.push(i);
+            }
+        }
+    }
+    let similar = |a: usize, b: usize| {
+        (wk.luma[a] - wk.luma[b]).abs() <= ap.flood_luma_step
+            && (wk.chroma[a][0] - wk.chroma[b][0]).abs() <= ap.flood_chroma_step
+            && (wk.chroma[a][1] - wk.chroma[b][1]).abs() <= ap.flood_chroma_step
+    };
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let mut go = |j: usize| {
+            if !reached[j] && similar(i, j) {
+                reached[j] = true;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            go(i - 1);
+        }
+        if x + 1 < w {
+            go(i + 1);
+        }
+        if y > 0 {
+            go(i - w);
+        }
+        if y + 1 < h {
+            go(i + w);
+        }
+    }
+    reached
 }
 
 /// 3×3 erosion; outside the image counts as foreground (a region touching the border keeps it).
@@ -836,6 +894,36 @@ mod tests {
             assert!(a > 0.9, "{w}x{h}: adaptive IoU {a}");
             assert!(base_iou < 0.5, "{w}x{h}: baseline IoU {base_iou}");
         }
+    }
+
+    #[test]
+    fn the_wall_flood_stops_at_the_hand_and_takes_a_bright_spot() {
+        let skin = skin_model();
+        let (mut img, truth) = scene([226, 192, 160], 120, 100);
+        // a smooth bright spot in the upper left, clipped towards white at its centre
+        for y in 0..100 {
+            for x in 0..120 {
+                if !truth.get(x, y) {
+                    let d2 = (x as f64 - 25.0).powi(2) + (y as f64 - 30.0).powi(2);
+                    let gain = 1.0 + 0.5 * (-d2 / 300.0).exp();
+                    let c = img.get(x, y).map(|v| (v as f64 * gain).min(255.0) as u8);
+                    img.put(x, y, c);
+                }
+            }
+        }
+        let ap = AdaptiveParams::default();
+        let wk = Work::new(&img, &skin, ap.work_side);
+        let (_, wall) = fit_wall(&wk, &ap).unwrap();
+        let scores: Vec<(f64, f64)> = (0..wk.w * wk.h).map(|i| wall.score(wk.chroma[i], 1.0)).collect();
+        let reached = wall_flood(&wk, &scores, &ap);
+        assert!(reached[30 * wk.w + 25], "the spot's centre is wall");
+        let hand_reached = (0..wk.w * wk.h).filter(|&i| truth.data[i] && reached[i]).count();
+        assert!(hand_reached * 50 < truth.count(), "{hand_reached} hand pixels flooded");
+        let off = AdaptiveParams { flood_luma_step: 0.0, ..ap.clone() };
+        assert!(!wall_flood(&wk, &scores, &off).iter().any(|&r| r));
+        let r = segment_adaptive(&img, &skin, false, &SegmentParams::default(), &ap).unwrap();
+        let a = iou(&region_in_frame(&r), &truth);
+        assert!(a > 0.9, "IoU {a}");
     }
 
     #[test]
