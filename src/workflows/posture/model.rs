@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::catalog::ModelFile;
 use crate::public_data::images::Foreground;
+use crate::recognition::posture::segment::Segmentation;
 use crate::recognition::posture::PostureModel;
 use crate::workflows::model_file::{self, ModelFileError};
 
@@ -42,6 +43,9 @@ pub struct InputMode {
     pub foreground: Foreground,
     /// The skin model colour images went through.
     pub skin_model: Option<i64>,
+    /// How colour images became hand regions (models stored before it: the baseline).
+    #[serde(default)]
+    pub segmentation: Segmentation,
 }
 
 /// The stored posture model.
@@ -144,8 +148,13 @@ mod tests {
         let params = PostureParams { n_orientation_bins: 1, ..PostureParams::default() };
         let (model, _) =
             PostureModel::train(&masks, &labels, vec!["open".into(), "fist".into()], params).unwrap();
-        let input =
-            InputMode { silhouette: true, threshold: 127, foreground: Foreground::Dark, skin_model: None };
+        let input = InputMode {
+            silhouette: true,
+            threshold: 127,
+            foreground: Foreground::Dark,
+            skin_model: None,
+            segmentation: Segmentation::Baseline,
+        };
         StoredPostureModel::new(input, model)
     }
 
