@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use graspdb::public_data::images::Foreground;
 use graspdb::public_data::HAND_SILHOUETTES;
+use graspdb::recognition::posture::segment::Segmentation;
 use graspdb::recognition::posture::shapes::open_or_fist;
 use graspdb::recognition::posture::{PostureModel, PostureParams};
 use graspdb::workflows::posture::model::{InputMode, StoredPostureModel};
@@ -42,7 +43,7 @@ fn model() -> (String, StoredPostureModel) {
             foreground: Foreground::Dark,
         };
         let t = Instant::now();
-        let trained = train_posture(&src, None, &PostureParams::default()).unwrap();
+        let trained = train_posture(&src, None, Segmentation::Baseline, &PostureParams::default()).unwrap();
         eprintln!("trained the 7-class silhouette model in {:.1} s", t.elapsed().as_secs_f64());
         return ("7-class hand silhouettes (9,724 training images)".into(), trained.stored);
     }
@@ -57,8 +58,13 @@ fn model() -> (String, StoredPostureModel) {
     let (m, _) =
         PostureModel::train(&masks, &labels, vec!["open".into(), "fist".into()], PostureParams::default())
             .unwrap();
-    let input =
-        InputMode { silhouette: true, threshold: 127, foreground: Foreground::Dark, skin_model: None };
+    let input = InputMode {
+        silhouette: true,
+        threshold: 127,
+        foreground: Foreground::Dark,
+        skin_model: None,
+        segmentation: Segmentation::Baseline,
+    };
     ("open/fist of 200 drawn shapes".into(), StoredPostureModel::new(input, m))
 }
 
