@@ -122,5 +122,9 @@ fn glove_samples_arrive_after_processing_and_their_bytes_on_the_wire() {
     // Every sample respects the lower bound (asserted above). The median says how busy the
     // machine is, not how the emulator paces (under CI's load it rose to 8.8 ms), so only the
     // fastest sample is held to the model: on any machine some sample is delivered promptly.
-    assert!(lags[0] < min + Duration::from_millis(2), "fastest sample {:?} against the model's {min:?}", lags[0]);
+    assert!(
+        lags[0] < min + Duration::from_millis(2),
+        "fastest sample {:?} against the model's {min:?}",
+        lags[0]
+    );
 }

@@ -3,8 +3,9 @@
 //! [`EmulatedCamera::spawn`] runs a thread named `camemu-<name>` that renders one frame
 //! every `1/fps` seconds of device time into a bounded queue (see the drop policy in
 //! [`super`]). Each frame shows a plain lab background with vignetting and sensor
-//! noise (so JPEG sizes and encode times are realistic), a skin-coloured blob around the
-//! hand, and a bright white disc — the white-taped sensor — at every station role in
+//! noise (so JPEG sizes and encode times are realistic), an articulated skin-coloured hand
+//! posed from the motion with its fingers flexed by the emulated grip (see [`super::hand`];
+//! [`HandStyle::Blob`] keeps the older rounded blob), and a bright white disc — the white-taped sensor — at every station role in
 //! [`EmulatedCameraConfig::marker_roles`] (by default the object's), projected through
 //! the camera's [`Pinhole`] from `camera_from_tracker · position`.
 //!
@@ -38,18 +39,21 @@
 //!
 //! Occlusion is not modelled: markers are drawn on top of the hand, so the taped sensor
 //! is always visible (what a calibration recording wants). Besides [`Frame`]s the queue
-//! carries a [`FrameTruth`] per frame (motion time, every station's position and pixel),
+//! carries a [`FrameTruth`] per frame (motion time, every station's position and pixel,
+//! the hand's flexion, open/closed, approach and pixel bounds: [`HandView`]),
 //! for tests and for generating labelled data; [`SceneRenderer`] renders the same frames
 //! offline, without a thread or a clock.
 
 use super::frame::{encode_jpeg_rgb, rgb_to_yuyv, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
+use super::hand::{draw_hand, HandPose, FLEXED_ABOVE};
 use super::model::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
 use super::render::{copy_with_noise, fill_disc, fill_rounded_hull, synthetic_background, NoiseRng};
 use super::TimestampRef;
 use super::{frame_queue, CameraError, CameraStats, FrameReceiver, FrameSender, Offer, SharedStats, Worker};
+use crate::emu::grip::GripTracker;
 use crate::emu::TruthLog;
 use crate::motion::geom::{add, rotate, scale, sub};
-use crate::motion::{MotionConfig, MotionModel, StationPose, ROLES};
+use crate::motion::{Approach, MotionConfig, MotionModel, StationPose, ROLES};
 use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -63,8 +67,8 @@ pub const DEFAULT_QUEUE_FRAMES: usize = 4;
 pub const DEFAULT_MARKER_RADIUS_M: f64 = 0.01;
 /// Marker colour (near white; the brightest thing in the scene).
 pub const MARKER_RGB: [u8; 3] = [250, 250, 250];
-/// Hand blob colour (a light skin tone).
-pub const SKIN_RGB: [u8; 3] = [204, 152, 122];
+/// Hand colour (a light skin tone).
+pub use super::hand::SKIN_RGB;
 /// Half-thickness of the hand blob around its outline, metres.
 const HAND_RADIUS_M: f64 = 0.009;
 /// Distance from the fingertips' centre back to the wrist along the fingers, metres.
@@ -100,8 +104,12 @@ pub struct EmulatedCameraConfig {
     pub marker_roles: Vec<String>,
     /// Marker radius, metres.
     pub marker_radius_m: f64,
-    /// Draw a skin-coloured blob around the projected fingertips and wrist.
+    /// Draw the hand.
     pub draw_hand: bool,
+    /// How the hand is drawn.
+    pub hand_style: HandStyle,
+    /// A sleeve over the forearm behind the bare wrist (articulated hand only).
+    pub sleeve: bool,
     /// Pre-decoded `Rgb8` images of the camera's size, played in a loop as background
     /// (frame `n` uses `backgrounds[n % len]`); empty means the synthetic lab scene.
     /// See [`super::frame::load_image_folder`].
@@ -120,6 +128,16 @@ pub struct EmulatedCameraConfig {
     pub timing: FrameTiming,
     /// Records every delivered frame's true mid-exposure instant by sequence.
     pub truth: Option<TruthLog>,
+}
+
+/// How an emulated camera draws the hand.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum HandStyle {
+    /// Palm, five fingers of three segments, wrist ([`super::hand`]).
+    #[default]
+    Articulated,
+    /// A rounded blob around the fingertips and two wrist corners (the first emulator's).
+    Blob,
 }
 
 /// Default exposure: 10 ms, an assumption: a fixed (manual) exposure short enough that a
@@ -209,6 +227,8 @@ impl Default for EmulatedCameraConfig {
             marker_roles: vec!["object".to_string()],
             marker_radius_m: DEFAULT_MARKER_RADIUS_M,
             draw_hand: true,
+            hand_style: HandStyle::Articulated,
+            sleeve: true,
             backgrounds: Vec::new(),
             noise_amplitude: 3,
             clock_drift_ppm: 0.0,
@@ -287,6 +307,39 @@ pub struct StationTruth {
     pub pixel: Option<[f64; 2]>,
 }
 
+/// What one frame shows of the hand.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandView {
+    /// Some of the hand is inside the image.
+    pub in_view: bool,
+    /// Mean flexion at most [`FLEXED_ABOVE`].
+    pub open: bool,
+    /// Flexion of thumb … little, 0 (straight) to 1 (flexed): the glove emulator's.
+    pub flexion: [f64; 5],
+    /// Each finger's flexion above [`FLEXED_ABOVE`].
+    pub flexed: [bool; 5],
+    /// Approach of the reach the frame shows.
+    pub approach: Approach,
+    /// Pixel bounds `[x0, y0, x1, y1]` (inclusive) of the hand (not the sleeve) inside the
+    /// image; `None` when not in view.
+    pub bbox: Option<[u32; 4]>,
+}
+
+impl HandView {
+    /// The hand with these flexions, not (yet) drawn.
+    pub fn new(flexion: [f64; 5], approach: Approach) -> HandView {
+        let mean = flexion.iter().sum::<f64>() / 5.0;
+        HandView {
+            in_view: false,
+            open: mean <= FLEXED_ABOVE,
+            flexion,
+            flexed: flexion.map(|f| f > FLEXED_ABOVE),
+            approach,
+            bbox: None,
+        }
+    }
+}
+
 /// What the emulator drew in one frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameTruth {
@@ -296,6 +349,8 @@ pub struct FrameTruth {
     pub motion_time_s: f64,
     /// All six roles of the model.
     pub stations: Vec<StationTruth>,
+    /// The hand (`None` when it is not drawn).
+    pub hand: Option<HandView>,
 }
 
 impl FrameTruth {
@@ -313,6 +368,7 @@ pub struct SceneRenderer {
     base: Vec<u8>,
     rgb: Vec<u8>,
     rng: NoiseRng,
+    grip: GripTracker,
 }
 
 impl SceneRenderer {
@@ -326,6 +382,7 @@ impl SceneRenderer {
             base: if config.backgrounds.is_empty() { synthetic_background(w, h) } else { Vec::new() },
             rgb: vec![0; w * h * 3],
             rng: NoiseRng::new(config.seed),
+            grip: GripTracker::default(),
             cfg: config.clone(),
         })
     }
@@ -385,12 +442,37 @@ impl SceneRenderer {
             })
             .collect();
 
-        if self.cfg.draw_hand {
-            if let Some((outline, radius)) =
-                hand_outline(&poses, cam, pinhole, self.cfg.motion.subject.hand_scale)
-            {
-                fill_rounded_hull(&mut self.rgb, w, h, &outline, radius, SKIN_RGB);
+        let subject = &self.cfg.motion.subject;
+        let flexion = self.grip.update(motion_time_s, &poses, subject).finger_flexion();
+        let mut hand = self.cfg.draw_hand.then(|| HandView::new(flexion, self.motion.approach()));
+        match (&mut hand, self.cfg.hand_style) {
+            (None, _) => {}
+            (Some(view), HandStyle::Articulated) => {
+                if let Some(pose) = HandPose::from_stations(&poses, subject.hand_scale) {
+                    let sleeve = self.cfg.sleeve;
+                    view.bbox = draw_hand(&mut self.rgb, w, h, &pose, flexion, sleeve, cam, pinhole);
+                }
             }
+            (Some(view), HandStyle::Blob) => {
+                if let Some((outline, radius)) = hand_outline(&poses, cam, pinhole, subject.hand_scale) {
+                    fill_rounded_hull(&mut self.rgb, w, h, &outline, radius, SKIN_RGB);
+                    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+                    for p in &outline {
+                        b = [
+                            b[0].min(p[0] - radius),
+                            b[1].min(p[1] - radius),
+                            b[2].max(p[0] + radius),
+                            b[3].max(p[1] + radius),
+                        ];
+                    }
+                    let (x0, y0) = (b[0].ceil().max(0.0), b[1].ceil().max(0.0));
+                    let (x1, y1) = (b[2].floor().min(w as f64 - 1.0), b[3].floor().min(h as f64 - 1.0));
+                    view.bbox = (x0 <= x1 && y0 <= y1).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32]);
+                }
+            }
+        }
+        if let Some(view) = &mut hand {
+            view.in_view = view.bbox.is_some();
         }
         for role in &self.cfg.marker_roles {
             let Some(s) = stations.iter().find(|s| &s.role == role) else { continue };
@@ -399,7 +481,7 @@ impl SceneRenderer {
                 fill_disc(&mut self.rgb, w, h, px, radius, MARKER_RGB);
             }
         }
-        FrameTruth { sequence, motion_time_s, stations }
+        FrameTruth { sequence, motion_time_s, stations, hand }
     }
 }
 
@@ -876,6 +958,7 @@ mod tests {
             format: PixelFormat::Rgb8,
             noise_amplitude: 0,
             marker_roles: Vec::new(),
+            hand_style: HandStyle::Blob,
             ..EmulatedCameraConfig::default()
         };
         let mut r = SceneRenderer::new(&cfg).unwrap();
@@ -887,8 +970,47 @@ mod tests {
             assert_eq!(&frame.data[i..i + 3], &SKIN_RGB, "{role} at {px:?}");
         }
         let off = EmulatedCameraConfig { draw_hand: false, ..cfg };
-        let (plain, _) = SceneRenderer::new(&off).unwrap().render(0, 0, 0.5).unwrap();
+        let (plain, none) = SceneRenderer::new(&off).unwrap().render(0, 0, 0.5).unwrap();
         assert_ne!(plain.data, frame.data);
+        assert_eq!(none.hand, None);
+    }
+
+    #[test]
+    fn the_articulated_hand_closes_with_the_grip_and_says_so() {
+        let cfg = EmulatedCameraConfig {
+            format: PixelFormat::Rgb8,
+            noise_amplitude: 0,
+            marker_roles: Vec::new(),
+            motion: MotionConfig { alternate_approach: true, ..MotionConfig::default() },
+            ..EmulatedCameraConfig::default()
+        };
+        let mut r = SceneRenderer::new(&cfg).unwrap();
+        let mut seen_open = [false; 2];
+        let mut seen_closed = [false; 2];
+        for k in 0..300 {
+            let t = f64::from(k) / 30.0;
+            let (frame, truth) = r.render(k, 0, t).unwrap();
+            let hand = truth.hand.expect("hand drawn");
+            assert_eq!(hand.in_view, hand.bbox.is_some());
+            for (f, flexed) in hand.flexion.iter().zip(hand.flexed) {
+                assert_eq!(flexed, *f > FLEXED_ABOVE);
+            }
+            let Some([x0, y0, x1, y1]) = hand.bbox else { continue };
+            assert!(x0 <= x1 && y0 <= y1 && x1 < 640 && y1 < 480);
+            // The box holds a hand's worth of skin.
+            let skin = (y0..=y1)
+                .flat_map(|y| (x0..=x1).map(move |x| ((y * 640 + x) * 3) as usize))
+                .filter(|&i| frame.data[i] > 150 && frame.data[i] > frame.data[i + 2] + 40)
+                .count();
+            assert!(skin > 1000, "t {t}: {skin} skin pixels in {:?}", hand.bbox);
+            let a = usize::from(hand.approach == Approach::Side);
+            if hand.open {
+                seen_open[a] = true;
+            } else {
+                seen_closed[a] = true;
+            }
+        }
+        assert_eq!((seen_open, seen_closed), ([true; 2], [true; 2]), "both states in both approaches");
     }
 
     #[test]

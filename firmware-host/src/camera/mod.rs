@@ -33,6 +33,7 @@
 
 pub mod emulator;
 pub mod frame;
+pub mod hand;
 pub mod model;
 mod render;
 #[cfg(feature = "v4l")]

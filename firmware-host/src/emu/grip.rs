@@ -27,6 +27,9 @@ const TIP_GAP_AT_REST_M: f64 = 0.050_54;
 const PEAK_APERTURE_M: f64 = 0.045;
 /// Time constant of the low-pass filter on the centroid position (damps 8–12 Hz tremor), seconds.
 const POSITION_TAU_S: f64 = 0.08;
+/// Relative flexion of each finger (thumb … little) for the same grasp closure (the thumb
+/// moves less).
+pub(crate) const FINGER_GAIN: [f64; 5] = [0.8, 1.0, 1.0, 0.95, 0.9];
 
 /// The derived grasp state.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,6 +43,14 @@ pub(crate) struct Grip {
     pub(crate) hand_m: Vec3,
     /// Object position, metres.
     pub(crate) object_m: Vec3,
+}
+
+impl Grip {
+    /// Flexion of each finger, thumb … little, 0 (straight) to 1 (fully flexed): the one
+    /// source of finger flexion for every emulator (the glove's flexures, the cameras' hand).
+    pub(crate) fn finger_flexion(&self) -> [f64; 5] {
+        FINGER_GAIN.map(|gain| (self.closure * gain).clamp(0.0, 1.0))
+    }
 }
 
 fn smoothstep(edge0: f64, edge1: f64, x: f64) -> f64 {

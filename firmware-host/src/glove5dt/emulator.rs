@@ -39,8 +39,6 @@ pub const DEFAULT_RATE_HZ: f64 = 75.0;
 pub const MAX_RATE_HZ: f64 = 213.0;
 /// Output queued beyond what the pty holds before samples are dropped.
 const MAX_QUEUE: usize = 16 * 1024;
-/// Relative flexion of each finger for the same grasp closure (thumb moves less).
-const FINGER_GAIN: [f64; 5] = [0.8, 1.0, 1.0, 0.95, 0.9];
 
 /// Emulator settings.
 #[derive(Clone, Debug, PartialEq)]
@@ -209,9 +207,10 @@ impl Device {
         let poses = self.motion.sample(t);
         let grip = self.grip.update(t, &poses, &self.cfg.motion.subject);
         let noise = Normal::new(0.0, self.cfg.noise_counts.max(0.0)).ok();
+        let flexion = grip.finger_flexion();
         let mut fingers = [0u8; 5];
         for (f, v) in fingers.iter_mut().enumerate() {
-            let flex = (grip.closure * FINGER_GAIN[f]).clamp(0.0, 1.0);
+            let flex = flexion[f];
             let (lo, hi) = (f64::from(self.range.min[f]), f64::from(self.range.max[f]));
             let n = noise.map_or(0.0, |d| d.sample(&mut self.noise));
             *v = (lo + flex * (hi - lo) + n).round().clamp(0.0, 255.0) as u8;

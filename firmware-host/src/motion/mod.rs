@@ -41,6 +41,14 @@ pub enum Approach {
 }
 
 impl Approach {
+    /// The other approach.
+    pub fn other(self) -> Approach {
+        match self {
+            Approach::Top => Approach::Side,
+            Approach::Side => Approach::Top,
+        }
+    }
+
     /// Lower-case name (`"top"` / `"side"`).
     pub fn as_str(self) -> &'static str {
         match self {
@@ -162,8 +170,10 @@ impl Default for CycleTiming {
 pub struct MotionConfig {
     /// Seed for per-trial variability and sensor noise.
     pub seed: u64,
-    /// Grasp class.
+    /// Grasp class (of every trial, or of the even ones with `alternate_approach`).
     pub approach: Approach,
+    /// Odd trials take the other approach, so one session holds both.
+    pub alternate_approach: bool,
     /// Subject style.
     pub subject: SubjectParams,
     /// Sensor position noise standard deviation, metres (Liberty: ~0.1 mm).
@@ -255,6 +265,7 @@ impl Default for MotionConfig {
         MotionConfig {
             seed: 1,
             approach: Approach::Top,
+            alternate_approach: false,
             subject: SubjectParams::default(),
             noise_m: 0.0001,
             orientation_noise_rad: 0.0005,
@@ -262,6 +273,17 @@ impl Default for MotionConfig {
             object_m: [0.35, 0.0, 0.05],
             rest_m: [0.0, 0.0, 0.04],
             wand: None,
+        }
+    }
+}
+
+impl MotionConfig {
+    /// The approach of trial `index`.
+    pub fn approach_of(&self, index: u64) -> Approach {
+        if self.alternate_approach && index % 2 == 1 {
+            self.approach.other()
+        } else {
+            self.approach
         }
     }
 }
@@ -294,7 +316,7 @@ pub fn minimum_jerk_via(x0: Vec3, x1: Vec3, via_dev: Vec3, tau: f64) -> Vec3 {
 }
 
 /// Fingertip offsets in the hand frame for an average hand, metres.
-const FINGERTIPS: [Vec3; 5] = [
+pub(crate) const FINGERTIPS: [Vec3; 5] = [
     [0.045, 0.055, -0.025],
     [0.085, 0.028, -0.010],
     [0.095, 0.005, -0.010],
@@ -341,7 +363,7 @@ impl TrialPlan {
         let hold_s = tm.hold_s * (1.0 + jit(0.1));
         let return_s = tm.return_s * dur * (1.0 + jit(0.08));
         let object = add(cfg.object_m, [jit(0.01), jit(0.01), 0.0]);
-        let (via_h, via_side, roll, pitch, lift, side_off) = match cfg.approach {
+        let (via_h, via_side, roll, pitch, lift, side_off) = match cfg.approach_of(index) {
             Approach::Top => (0.11, 0.0, 0.0, 25.0, 0.035, 0.0),
             Approach::Side => (0.05, -0.07, 75.0, 8.0, 0.0, -0.02),
         };
@@ -520,6 +542,11 @@ impl MotionModel {
         self.trial_index
     }
 
+    /// Approach of the trial the last sample fell into.
+    pub fn approach(&self) -> Approach {
+        self.config.approach_of(self.trial_index)
+    }
+
     /// Moves the trial cursor so that `t` falls inside the current trial.
     fn seek(&mut self, t: f64) {
         if t < self.trial_start_s {
@@ -591,7 +618,7 @@ pub fn trial(config: &MotionConfig, trial_index: u64, rate_hz: f64) -> Trial {
         .collect();
     Trial {
         index: trial_index,
-        approach: config.approach,
+        approach: config.approach_of(trial_index),
         samples,
         onset_s: plan.onset_s(),
         contact_s: plan.contact_s(),
@@ -731,6 +758,24 @@ mod tests {
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (xs.len() - 1) as f64;
         let sd = var.sqrt();
         assert!((0.00009..0.00011).contains(&sd), "sd {sd}");
+    }
+
+    #[test]
+    fn alternating_trials_take_both_approaches() {
+        let cfg = MotionConfig { alternate_approach: true, ..quiet(Approach::Top) };
+        assert_eq!(trial(&cfg, 0, 50.0).approach, Approach::Top);
+        assert_eq!(trial(&cfg, 1, 50.0).approach, Approach::Side);
+        let side = MotionConfig { approach: Approach::Side, ..quiet(Approach::Side) };
+        // An odd trial of an alternating top session is planned like a side session's.
+        assert_eq!(trial(&cfg, 1, 50.0).samples, trial(&side, 1, 50.0).samples);
+        let mut model = MotionModel::new(cfg);
+        let mut seen = Vec::new();
+        for k in 0..400 {
+            model.sample(f64::from(k) * 0.05);
+            seen.push((model.trial_index(), model.approach()));
+        }
+        assert!(seen.iter().all(|(i, a)| *a == if i % 2 == 0 { Approach::Top } else { Approach::Side }));
+        assert!(seen.iter().any(|(i, _)| *i >= 2));
     }
 
     #[test]
