@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Gaze.msg"
   "msg/GloveSample.msg"
   "msg/GraspPosterior.msg"
+  "msg/HandTruth.msg"
   "msg/LslSample.msg"
   "msg/PostureResult.msg"
   "msg/RawBytes.msg"

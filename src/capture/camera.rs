@@ -3,7 +3,9 @@
 //! A real camera is a V4L2 device (the `v4l` cargo feature; MJPEG stored as-is, YUYV
 //! encoded to JPEG); without the feature, or with `emulated = true`, the emulated camera
 //! renders the emulated scene (the tracker's object station as a bright marker, the hand
-//! as a skin-coloured blob). A stereo camera is two devices with the same `rig`; the left
+//! articulated, its fingers flexed by the same grip the emulated glove reads); each emulated
+//! image comes with what it shows of the hand on `/<camera>/hand_truth` (`HandTruth`, the
+//! image's stamp). A stereo camera is two devices with the same `rig`; the left
 //! one is the rig's frame {C}.
 //!
 //! Time: a frame's stamp is the middle of its exposure. The device time of a frame (V4L2:
@@ -29,7 +31,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
-use firmware_host::camera::emulator::{EmulatedCamera, EmulatedCameraConfig, FrameTiming, RigLayout};
+use firmware_host::camera::emulator::{
+    EmulatedCamera, EmulatedCameraConfig, FrameTiming, FrameTruth, HandView, RigLayout,
+};
 use firmware_host::camera::model::default_camera_from_tracker;
 use firmware_host::camera::{
     stereo_camera_info, CameraInfo as CamInfo, Frame, PixelFormat, StereoRig, TimestampRef,
@@ -45,12 +49,14 @@ use super::{CaptureError, SessionSetup, TRACKER_CAMERA};
 use crate::catalog::Calibration;
 use crate::clock::{ClockFit, ClockFitParams, ClockMap, LatencyModel};
 use crate::config::{CameraConfig, CameraSide, CameraSync};
-use crate::encoding::{CameraInfo, CompressedImage, Header, MessageType};
+use crate::encoding::{CameraInfo, CompressedImage, HandTruth, Header, MessageType};
 
 const IMAGE: usize = 0;
 const INFO: usize = 1;
 const CLOCK: usize = 2;
-const TRUTH: usize = 3;
+/// Emulated cameras only (so is `TRUTH`, which needs `truth = true` too).
+const HAND_TRUTH: usize = 3;
+const TRUTH: usize = 4;
 
 /// Right views waiting for the right camera's device, at most (~130 ms at 30 fps).
 const RIG_QUEUE: usize = 4;
@@ -64,6 +70,8 @@ struct RightView {
     received_ns: u64,
     /// The emulator's true mid-exposure instant (with `truth = true`).
     acquired: Option<Instant>,
+    /// What the emulated view shows of the hand.
+    hand: Option<HandView>,
     /// A refit of the rig's one clock map, for the right camera's clock stream.
     refit: Option<ClockMap>,
 }
@@ -140,12 +148,21 @@ impl Source {
         while self.recv(Duration::ZERO).is_some() {}
     }
 
-    /// The frames of the next exposure (one, or a rig's two) and the emulator's truth.
+    /// The frames of the next exposure (one, or a rig's two).
     fn recv(&self, timeout: Duration) -> Option<Vec<Frame>> {
+        self.recv_with_hands(timeout).map(|(frames, _)| frames)
+    }
+
+    /// The frames of the next exposure and, from an emulator, what each view shows of the
+    /// hand (left first; empty from a real camera).
+    fn recv_with_hands(&self, timeout: Duration) -> Option<(Vec<Frame>, Vec<Option<HandView>>)> {
         match self {
-            Source::Emulated(c) => c.recv_exposure(timeout).map(|e| e.frames),
+            Source::Emulated(c) => c.recv_exposure(timeout).map(|e| {
+                let hands = e.truths.into_iter().map(|t: FrameTruth| t.hand).collect();
+                (e.frames, hands)
+            }),
             #[cfg(feature = "v4l")]
-            Source::V4l(c) => c.recv_timeout(timeout).map(|f| vec![f]),
+            Source::V4l(c) => c.recv_timeout(timeout).map(|f| (vec![f], Vec::new())),
         }
     }
 
@@ -251,6 +268,9 @@ pub fn open(name: &str, cfg: &CameraConfig, setup: &SessionSetup) -> Result<Open
         StreamDecl { suffix: "camera_info", message_type: MessageType::CameraInfo },
         StreamDecl { suffix: "clock", message_type: MessageType::ClockModel },
     ];
+    if cfg.emulated {
+        streams.push(StreamDecl { suffix: "hand_truth", message_type: MessageType::HandTruth });
+    }
     if truth_log.is_some() {
         streams.push(TRUTH_STREAM);
     }
@@ -271,6 +291,7 @@ pub fn open(name: &str, cfg: &CameraConfig, setup: &SessionSetup) -> Result<Open
         body: Box::new(CameraDevice {
             role,
             truth: truth_log,
+            hand_truth: cfg.emulated,
             info: info_model,
             period_ns: 1e9 / cfg.fps,
             jpeg_quality: cfg.jpeg_quality,
@@ -382,6 +403,8 @@ enum Role {
 struct CameraDevice {
     role: Role,
     truth: Option<TruthLog>,
+    /// Write `/<camera>/hand_truth` (emulated cameras).
+    hand_truth: bool,
     info: CamInfo,
     period_ns: f64,
     jpeg_quality: u8,
@@ -395,6 +418,7 @@ struct Out {
     image: StreamId,
     info: StreamId,
     clock: StreamId,
+    hand_truth: Option<StreamId>,
     truth: Option<TruthChannel>,
     gaps: GapTracker,
     report: DeviceReport,
@@ -406,6 +430,7 @@ impl Device for CameraDevice {
             image: ctx.stream(IMAGE),
             info: ctx.stream(INFO),
             clock: ctx.stream(CLOCK),
+            hand_truth: self.hand_truth.then(|| ctx.stream(HAND_TRUTH)),
             truth: self.truth.clone().map(|log| TruthChannel { log, stream: ctx.stream(TRUTH) }),
             gaps: GapTracker::new(self.period_ns, 5.0),
             report: DeviceReport::default(),
@@ -456,8 +481,8 @@ impl CameraDevice {
         while !ctx.stopped() {
             let timeout = Duration::from_millis(100);
             let received = match partner {
-                None => source.recv(timeout),
-                Some(right) => recv_pair(source, right, &mut pairer, timeout),
+                None => source.recv_with_hands(timeout),
+                Some(right) => recv_pair(source, right, &mut pairer, timeout).map(|f| (f, Vec::new())),
             };
             if let Some(rig) = &rig {
                 let (left_lost, right_lost) = pairer.take_unpaired();
@@ -466,10 +491,12 @@ impl CameraDevice {
                 }
                 rig.2.fetch_add(right_lost, Ordering::Relaxed);
             }
-            let Some(frames) = received else {
+            let Some((frames, hands)) = received else {
                 out.gaps.on_idle(ctx.clock.now_ns());
                 continue;
             };
+            let mut hands = hands.into_iter();
+            let (left_hand, right_hand) = (hands.next().flatten(), hands.next().flatten());
             let host_ns = ctx.clock.now_ns();
             let Some(first) = frames.first() else { continue };
             let (reference, monotonic) = source.timestamps();
@@ -511,7 +538,14 @@ impl CameraDevice {
                 }
             };
             if let (Some((_, to_right, dropped)), Some(frame)) = (&rig, right) {
-                let view = RightView { frame, stamp_ns: stamp, received_ns: host_ns, acquired, refit };
+                let view = RightView {
+                    frame,
+                    stamp_ns: stamp,
+                    received_ns: host_ns,
+                    acquired,
+                    hand: right_hand,
+                    refit,
+                };
                 match to_right.try_send(view) {
                     Ok(()) => {}
                     Err(TrySendError::Full(_)) => {
@@ -521,7 +555,7 @@ impl CameraDevice {
                     Err(TrySendError::Disconnected(_)) => {}
                 }
             }
-            self.write(ctx, out, left, stamp, host_ns, acquired)?;
+            self.write(ctx, out, left, stamp, host_ns, acquired, left_hand.as_ref())?;
         }
         out.report.final_clock = fit.map().map(|m| (CLOCK_SOURCE.to_string(), m));
         Ok(())
@@ -554,13 +588,15 @@ impl CameraDevice {
                 ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
                 last_map = Some(*map);
             }
-            self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired)?;
+            let hand = view.hand.as_ref();
+            self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)?;
         }
         out.report.final_clock = last_map.map(|m| (CLOCK_SOURCE.to_string(), m));
         Ok(())
     }
 
-    /// One view: the JPEG on `image`, its `camera_info`, and its truth.
+    /// One view: the JPEG on `image`, its `camera_info`, what it shows of the hand, and its truth.
+    #[allow(clippy::too_many_arguments)]
     fn write(
         &self,
         ctx: &mut DeviceContext,
@@ -569,6 +605,7 @@ impl CameraDevice {
         stamp: u64,
         host_ns: u64,
         acquired: Option<Instant>,
+        hand: Option<&HandView>,
     ) -> Result<(), WriterGone> {
         let sequence = frame.sequence;
         let jpeg = match frame.format {
@@ -586,6 +623,10 @@ impl CameraDevice {
         ctx.send_sequenced(out.image, host_ns, stamp, sequence, Payload::Image(image))?;
         let info = Payload::CameraInfo(camera_info(&self.info, header));
         ctx.send_sequenced(out.info, host_ns, stamp, sequence, info)?;
+        if let (Some(stream), Some(hand)) = (out.hand_truth, hand) {
+            let msg = Payload::HandTruth(hand_truth(Header::new(stamp, ctx.name.clone()), hand));
+            ctx.send_sequenced(stream, host_ns, stamp, sequence, msg)?;
+        }
         if let (Some(truth), Some(at)) = (&out.truth, acquired) {
             truth.log.record(u64::from(sequence), at);
             truth.send(ctx, u64::from(sequence), stamp, host_ns)?;
@@ -602,6 +643,24 @@ impl CameraDevice {
         out.report.decode_errors += 1;
         ctx.count_decode_errors(out.image, 1);
         tracing::warn!(device = %ctx.name, "frame {sequence} not usable: {why}");
+    }
+}
+
+/// The recorded form of what an emulated view shows of the hand.
+fn hand_truth(header: Header, hand: &HandView) -> HandTruth {
+    let [x0, y0, x1, y1] = hand.bbox.unwrap_or_default();
+    let (width, height) = if hand.bbox.is_some() { (x1 - x0 + 1, y1 - y0 + 1) } else { (0, 0) };
+    HandTruth {
+        header,
+        in_view: hand.in_view,
+        open: hand.open,
+        flexion: hand.flexion.map(|f| f as f32),
+        flexed: hand.flexed,
+        approach: hand.approach.as_str().to_string(),
+        bbox_x: x0,
+        bbox_y: y0,
+        bbox_width: width,
+        bbox_height: height,
     }
 }
 
@@ -788,7 +847,7 @@ mod tests {
             sequence,
             device_time_ns: 0,
         };
-        RightView { frame, stamp_ns: 1, received_ns: 2, acquired: None, refit: None }
+        RightView { frame, stamp_ns: 1, received_ns: 2, acquired: None, hand: None, refit: None }
     }
 
     #[test]

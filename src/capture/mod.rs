@@ -541,6 +541,8 @@ fn calibration_metadata(c: &Calibration) -> BTreeMap<String, String> {
 
 /// The motion every emulated device of this session observes.
 fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfig, CaptureError> {
+    // Without a `grasp` label the reaches alternate, top first: one session shows both.
+    let alternate_approach = !request.labels.contains_key("grasp");
     let approach = match request.labels.get("grasp").map(String::as_str) {
         None => Approach::Top,
         Some(text) => text.parse::<Approach>().map_err(|e| CaptureError::Device {
@@ -570,7 +572,14 @@ fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfi
         }
     };
     let seed = motion_seed(config.scene.seed, &request.subject);
-    Ok(MotionConfig { seed, approach, subject: SubjectParams::sample(seed), wand, ..MotionConfig::default() })
+    Ok(MotionConfig {
+        seed,
+        approach,
+        alternate_approach,
+        subject: SubjectParams::sample(seed),
+        wand,
+        ..MotionConfig::default()
+    })
 }
 
 /// Session label that picks what the emulated scene does: [`WAND_SCENE`], or a reach for
@@ -971,5 +980,9 @@ mod tests {
         let err = scene_motion(&config, &request(&[("scene", "wand"), ("wand_positions", "2")])).unwrap_err();
         assert!(err.to_string().contains("wand_positions=2"), "{err}");
         assert!(scene_motion(&config, &request(&[("grasp", "sideways")])).is_err());
+        // No `grasp` label: the reaches alternate; a label fixes the approach.
+        assert!(plain.alternate_approach && plain.approach == Approach::Top);
+        let side = scene_motion(&config, &request(&[("grasp", "side")])).unwrap();
+        assert!(!side.alternate_approach && side.approach == Approach::Side);
     }
 }

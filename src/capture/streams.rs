@@ -8,7 +8,7 @@ use crossbeam_channel::{Sender, TrySendError};
 
 use crate::encoding::{
     AcquisitionTruth, CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample,
-    GraspPosterior, JointState, Log, LslSample, MessageType, RawBytes, TfMessage,
+    GraspPosterior, HandTruth, JointState, Log, LslSample, MessageType, RawBytes, TfMessage,
 };
 
 /// Index of a stream in the session's stream table.
@@ -51,6 +51,7 @@ pub enum Payload {
     Gaze(Gaze),
     GraspPosterior(GraspPosterior),
     Truth(AcquisitionTruth),
+    HandTruth(HandTruth),
     Log(Log),
     Lsl(LslSample),
 }

@@ -249,6 +249,7 @@ impl SessionWriter {
             Payload::Lsl(m) => m.encode(cdr),
             Payload::GraspPosterior(m) => m.encode(cdr),
             Payload::Truth(m) => m.encode(cdr),
+            Payload::HandTruth(m) => m.encode(cdr),
             Payload::Log(m) => m.encode(cdr),
         }
         let Some(&channel_id) = self.channel_ids.get(sample.stream) else {

@@ -5,6 +5,7 @@
 mod calibrate;
 mod decode;
 mod devices;
+mod hand_state;
 mod posture;
 mod recognition;
 mod record;

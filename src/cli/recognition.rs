@@ -3,7 +3,7 @@
 
 use clap::Subcommand;
 
-use super::{posture, trajectory, Output};
+use super::{hand_state, posture, trajectory, Output};
 use crate::catalog::Catalog;
 use crate::paths::{format_utc, DataDir};
 use crate::workflows::CatalogCause;
@@ -28,6 +28,8 @@ pub enum TrainCommand {
     Posture(posture::TrainArgs),
     /// The Gaussian skin-colour model from labelled pixels or masks.
     Skin(posture::SkinTrainArgs),
+    /// An open/closed hand model from emulated sessions, labelled by their hand truth.
+    HandState(hand_state::TrainArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -42,6 +44,8 @@ pub enum EvalCommand {
     Idsc(posture::IdscEvalArgs),
     /// IDSC keypoint detection on rendered body silhouettes.
     Keypoints(posture::KeypointsEvalArgs),
+    /// Open/closed hand on an emulated session against its truth, the baseline and the glove.
+    HandState(hand_state::EvalArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -74,6 +78,7 @@ pub fn train(cmd: &TrainCommand, data: &DataDir, out: &Output) -> anyhow::Result
         TrainCommand::Trajectory(a) => trajectory::train(a, data, out),
         TrainCommand::Posture(a) => posture::train(a, data, out),
         TrainCommand::Skin(a) => posture::train_skin(a, data, out),
+        TrainCommand::HandState(a) => hand_state::train(a, data, out),
     }
 }
 
@@ -84,6 +89,7 @@ pub fn eval(cmd: &EvalCommand, data: &DataDir, out: &Output) -> anyhow::Result<(
         EvalCommand::Skin(a) => posture::eval_skin(a, data, out),
         EvalCommand::Idsc(a) => posture::eval_idsc(a, data, out),
         EvalCommand::Keypoints(a) => posture::eval_keypoints(a, data, out),
+        EvalCommand::HandState(a) => hand_state::eval(a, data, out),
     }
 }
 

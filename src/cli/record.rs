@@ -21,7 +21,8 @@ pub struct RecordArgs {
     #[arg(long)]
     pub subject: String,
     /// A session label, KEY=VALUE; repeatable (at most 32). Keys: letters, digits, _ . : -;
-    /// values: one line, at most 200 characters. `grasp=top|side` steers the emulated reach.
+    /// values: one line, at most 200 characters. `grasp=top|side` steers the emulated reach
+    /// (without it the emulated reaches alternate, top first).
     #[arg(long = "label", value_parser = parse_label)]
     pub labels: Vec<(String, String)>,
     /// How long to record, e.g. 10s, 2min; until Ctrl-C when absent.

@@ -215,6 +215,74 @@ impl AcquisitionTruth {
     }
 }
 
+/// `graspdb_msgs/msg/HandTruth`: what an emulated camera drew of the hand in one image.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct HandTruth {
+    pub header: Header,
+    pub in_view: bool,
+    pub open: bool,
+    pub flexion: [f32; 5],
+    pub flexed: [bool; 5],
+    pub approach: String,
+    pub bbox_x: u32,
+    pub bbox_y: u32,
+    pub bbox_width: u32,
+    pub bbox_height: u32,
+}
+
+impl HandTruth {
+    pub fn encode(&self, w: &mut CdrWriter) {
+        self.header.encode(w);
+        w.u8(u8::from(self.in_view));
+        w.u8(u8::from(self.open));
+        for &f in &self.flexion {
+            w.f32(f);
+        }
+        for &f in &self.flexed {
+            w.u8(u8::from(f));
+        }
+        w.string(&self.approach);
+        w.u32(self.bbox_x);
+        w.u32(self.bbox_y);
+        w.u32(self.bbox_width);
+        w.u32(self.bbox_height);
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(bytes)?;
+        let header = Header::decode(&mut r)?;
+        let in_view = r.u8()? != 0;
+        let open = r.u8()? != 0;
+        let mut flexion = [0f32; 5];
+        for f in &mut flexion {
+            *f = r.f32()?;
+        }
+        let mut flexed = [false; 5];
+        for f in &mut flexed {
+            *f = r.u8()? != 0;
+        }
+        Ok(Self {
+            header,
+            in_view,
+            open,
+            flexion,
+            flexed,
+            approach: r.string()?,
+            bbox_x: r.u32()?,
+            bbox_y: r.u32()?,
+            bbox_width: r.u32()?,
+            bbox_height: r.u32()?,
+        })
+    }
+
+    /// The bounds `[x0, y0, x1, y1]` (inclusive) when the hand is in view.
+    pub fn bbox(&self) -> Option<[u32; 4]> {
+        (self.in_view && self.bbox_width > 0 && self.bbox_height > 0).then(|| {
+            [self.bbox_x, self.bbox_y, self.bbox_x + self.bbox_width - 1, self.bbox_y + self.bbox_height - 1]
+        })
+    }
+}
+
 /// `graspdb_msgs/msg/Event`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Event {
@@ -710,6 +778,22 @@ mod sensor_tests {
     #[test]
     fn sensor_messages_round_trip_and_reject_truncation() {
         let h = Header::new(1_797_120_000_000_000_001, "dev");
+        round_trip(
+            &HandTruth {
+                header: h.clone(),
+                in_view: true,
+                open: false,
+                flexion: [0.8, 1.0, 0.9, 0.95, 0.7],
+                flexed: [true, true, true, true, true],
+                approach: "side".into(),
+                bbox_x: 100,
+                bbox_y: 120,
+                bbox_width: 90,
+                bbox_height: 60,
+            },
+            HandTruth::encode,
+            HandTruth::decode,
+        );
         round_trip(
             &JointState {
                 header: h.clone(),

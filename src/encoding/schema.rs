@@ -46,10 +46,11 @@ pub enum MessageType {
     AcquisitionTruth,
     Log,
     LslSample,
+    HandTruth,
 }
 
 impl MessageType {
-    pub const ALL: [MessageType; 15] = [
+    pub const ALL: [MessageType; 16] = [
         Self::TfMessage,
         Self::RawBytes,
         Self::ClockModel,
@@ -65,6 +66,7 @@ impl MessageType {
         Self::AcquisitionTruth,
         Self::Log,
         Self::LslSample,
+        Self::HandTruth,
     ];
 
     pub fn name(self) -> &'static str {
@@ -84,6 +86,7 @@ impl MessageType {
             Self::AcquisitionTruth => "graspdb_msgs/msg/AcquisitionTruth",
             Self::Log => "rcl_interfaces/msg/Log",
             Self::LslSample => "graspdb_msgs/msg/LslSample",
+            Self::HandTruth => "graspdb_msgs/msg/HandTruth",
         }
     }
 
@@ -131,6 +134,7 @@ impl MessageType {
             }
             Self::Log => (LOG, vec![header[1]]),
             Self::LslSample => (include_str!("../../schema/graspdb_msgs/msg/LslSample.msg"), header.to_vec()),
+            Self::HandTruth => (include_str!("../../schema/graspdb_msgs/msg/HandTruth.msg"), header.to_vec()),
         }
     }
 

@@ -467,7 +467,8 @@ impl SceneRenderer {
                     }
                     let (x0, y0) = (b[0].ceil().max(0.0), b[1].ceil().max(0.0));
                     let (x1, y1) = (b[2].floor().min(w as f64 - 1.0), b[3].floor().min(h as f64 - 1.0));
-                    view.bbox = (x0 <= x1 && y0 <= y1).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32]);
+                    view.bbox =
+                        (x0 <= x1 && y0 <= y1).then_some([x0 as u32, y0 as u32, x1 as u32, y1 as u32]);
                 }
             }
         }

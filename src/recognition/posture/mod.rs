@@ -26,6 +26,7 @@ pub mod image;
 pub mod matching;
 pub mod orientation;
 pub mod rng;
+pub mod scene;
 pub mod shapes;
 pub mod skin;
 pub mod svm;

@@ -3,6 +3,7 @@
 //! and runs of the same class over time). Used by `graspdb recognize posture` and the `posture`
 //! job kind; the models come from the catalog.
 
+pub mod hand_state;
 pub mod model;
 pub mod training;
 
