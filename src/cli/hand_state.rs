@@ -10,6 +10,7 @@ use super::recognition::workflow_error;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;
+use crate::recognition::posture::scene::BackgroundParams;
 use crate::workflows::posture::hand_state::{
     self, EvalOptions, HandStateOptions, Score, Scores, GLOVE_THRESHOLD,
 };
@@ -28,6 +29,9 @@ pub struct TrainArgs {
     /// Camera devices or image topics (e.g. /camera_left); default: every camera with truth.
     #[arg(long = "camera")]
     pub cameras: Vec<String>,
+    /// The background leaves out each sampled frame's hand box grown by this share of its side.
+    #[arg(long, default_value_t = BackgroundParams::default().keep_out_margin)]
+    pub keep_out_margin: f64,
 }
 
 #[derive(Debug, Args)]
@@ -44,6 +48,9 @@ pub struct EvalArgs {
     /// Camera devices or image topics; default: every camera with truth.
     #[arg(long = "camera")]
     pub cameras: Vec<String>,
+    /// The background leaves out each sampled frame's hand box grown by this share of its side.
+    #[arg(long, default_value_t = BackgroundParams::default().keep_out_margin)]
+    pub keep_out_margin: f64,
     /// The glove says closed when its mean flexure is above this.
     #[arg(long, default_value_t = GLOVE_THRESHOLD)]
     pub glove_threshold: f64,
@@ -55,13 +62,14 @@ pub struct EvalArgs {
     pub overlay_dir: Option<PathBuf>,
 }
 
-fn options(every: usize, cameras: &[String]) -> HandStateOptions {
-    HandStateOptions { every, cameras: cameras.to_vec(), ..HandStateOptions::default() }
+fn options(every: usize, cameras: &[String], keep_out_margin: f64) -> HandStateOptions {
+    let background = BackgroundParams { keep_out_margin, ..BackgroundParams::default() };
+    HandStateOptions { every, cameras: cameras.to_vec(), background, ..HandStateOptions::default() }
 }
 
 pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
-    let opts = options(a.every, &a.cameras);
+    let opts = options(a.every, &a.cameras, a.keep_out_margin);
     let t = hand_state::train(data, &catalog, &a.sessions, &a.name, hand_state::default_params(), &opts)
         .map_err(workflow_error)?;
     out.emit(&t, || {
@@ -111,7 +119,7 @@ fn scores_text(title: &str, s: &Scores) -> String {
 
 pub fn eval(a: &EvalArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
-    let opts = options(a.every, &a.cameras);
+    let opts = options(a.every, &a.cameras, a.keep_out_margin);
     let eval = EvalOptions {
         glove_threshold: a.glove_threshold,
         plot: a.plot.clone(),

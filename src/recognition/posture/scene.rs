@@ -68,14 +68,17 @@ pub struct BackgroundParams {
     /// Fewest clear samples a pixel's median takes. Default 3.
     pub min_clear: usize,
     /// A frame's hand box is grown by this share of its larger side before it is left out.
-    /// Default 1.0: the forearm (a sleeve) leaves the hand's box by about its size, and a
-    /// sleeve in the background where the table shows later would read as skin.
+    /// Default 0.25, by measurement (`eval hand-state --keep-out-margin`, model trained with
+    /// 1.0, a 60 s session, every 6th frame): open/closed 98.8 % with 0.25, 91.5 % with 0.5,
+    /// 92.1 % with 1.0 (every frame). A wide margin keeps the forearm out, but then the
+    /// spots the hand rests and grasps at have almost no clear frame and the fallback median
+    /// keeps fingertips there, which read as hand where the table shows later.
     pub keep_out_margin: f64,
 }
 
 impl Default for BackgroundParams {
     fn default() -> Self {
-        BackgroundParams { max_frames: 48, min_clear: 3, keep_out_margin: 1.0 }
+        BackgroundParams { max_frames: 48, min_clear: 3, keep_out_margin: 0.25 }
     }
 }
 
