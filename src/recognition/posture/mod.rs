@@ -28,6 +28,7 @@ pub mod image;
 pub mod matching;
 pub mod orientation;
 pub mod rng;
+pub mod scene;
 pub mod segment;
 pub mod shapes;
 pub mod skin;

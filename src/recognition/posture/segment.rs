@@ -42,6 +42,10 @@ pub enum Segmentation {
     Adaptive,
     /// `Adaptive` plus the forearm cut beyond the palm.
     AdaptiveWrist,
+    /// A recorded session's own background with the hand left out (`scene.rs`, the models of
+    /// `train hand-state`): it needs the whole session, so one frame alone cannot use it, and
+    /// it is not in [`Segmentation::ALL`] (the per-frame methods).
+    Scene,
 }
 
 impl Segmentation {
@@ -52,6 +56,7 @@ impl Segmentation {
             Self::Baseline => "baseline",
             Self::Adaptive => "adaptive",
             Self::AdaptiveWrist => "adaptive-wrist",
+            Self::Scene => "scene",
         }
     }
 }
@@ -136,6 +141,11 @@ pub fn segment_frame(
         Segmentation::Baseline => segment_hand(img, skin, p),
         Segmentation::Adaptive => segment_adaptive(img, skin, false, p, &AdaptiveParams::default()),
         Segmentation::AdaptiveWrist => segment_adaptive(img, skin, true, p, &AdaptiveParams::default()),
+        Segmentation::Scene => Err(PostureError::InvalidParam(
+            "this model segments by a session's background (`scene`): one frame alone cannot; \
+             use `graspdb eval hand-state --session ID --model M`"
+                .into(),
+        )),
     }
 }
 

@@ -3,6 +3,7 @@
 //! and runs of the same class over time). Used by `graspdb recognize posture` and the `posture`
 //! job kind; the models come from the catalog.
 
+pub mod hand_state;
 pub mod model;
 pub mod training;
 
@@ -45,6 +46,11 @@ pub enum PostureWorkflowError {
     NoSkinModel,
     #[error("posture models are files beside the catalog, and this catalog is not on disk")]
     NoDataRoot,
+    #[error(
+        "this model segments by a session's own background (`scene`, from `train hand-state`): \
+         run it with `graspdb eval hand-state --session ID --model M`"
+    )]
+    SceneModel,
     #[error("skin model {id} does not parse")]
     SkinModel {
         id: i64,
@@ -238,6 +244,9 @@ pub fn recognize_session(
     skin: &GaussianSkinModel,
     opts: &RecognizeOptions,
 ) -> Result<SessionRecognition> {
+    if opts.segmentation == crate::recognition::posture::segment::Segmentation::Scene {
+        return Err(PostureWorkflowError::SceneModel);
+    }
     if let Some(dir) = &opts.overlay_dir {
         std::fs::create_dir_all(dir)
             .map_err(|source| PostureWorkflowError::CreateDir { source, path: dir.clone() })?;
