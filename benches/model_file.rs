@@ -11,6 +11,7 @@
 
 use std::time::Instant;
 
+use graspdb::catalog::Catalog;
 use graspdb::public_data::images::Foreground;
 use graspdb::public_data::HAND_SILHOUETTES;
 use graspdb::recognition::posture::segment::Segmentation;
@@ -18,6 +19,7 @@ use graspdb::recognition::posture::shapes::open_or_fist;
 use graspdb::recognition::posture::{PostureModel, PostureParams};
 use graspdb::workflows::posture::model::{InputMode, StoredPostureModel};
 use graspdb::workflows::posture::training::{train_posture, ImageSource, SourceKind, Split};
+use graspdb::workflows::posture::{load_posture, save_posture, POSTURE_KIND};
 
 const ROUNDS: usize = 3;
 
@@ -72,31 +74,64 @@ fn main() {
     let (what, stored) = model();
     let dir = tempfile::tempdir().unwrap();
 
-    let json = stored.save().unwrap().to_string();
-    let (json_load, from_json) =
-        best_of(|| StoredPostureModel::load(serde_json::from_str(&json).unwrap()).unwrap());
-    let (save_time, file) = best_of(|| stored.save_file(dir.path()).unwrap());
-    let (file_load, from_file) = best_of(|| StoredPostureModel::load_file(dir.path(), &file).unwrap());
+    // Both through a real catalog, as `eval posture` and the posture job load a model: the
+    // JSON row as older builds stored it, and the row + file this build stores.
+    let catalog = Catalog::open(&dir.path().join("graspdb.sqlite")).unwrap();
+    let json = stored.save().unwrap();
+    let json_bytes = json.to_string().len();
+    let row = catalog
+        .add_model(POSTURE_KIND, "json", &serde_json::json!({}), &json, &serde_json::json!({}))
+        .unwrap();
+    let (json_load, from_json) = best_of(|| load_posture(&catalog, row).unwrap());
+    let (save_time, id) = best_of(|| {
+        save_posture(&catalog, "file", &stored.model.params, &stored, &serde_json::json!({})).unwrap()
+    });
+    let file = catalog.model(id).unwrap().file.unwrap();
+    let (file_load, from_file) = best_of(|| load_posture(&catalog, id).unwrap());
+    let (decode_only, _) = best_of(|| StoredPostureModel::load_file(dir.path(), &file).unwrap());
 
-    // The same weights, bit for bit, both ways.
+    // The file gives the same weights bit for bit; the JSON row need not (serde_json's
+    // default float parsing is not correctly rounded in every case): count what it changed.
     let reference = serde_json::to_value(&stored.model).unwrap();
-    assert_eq!(serde_json::to_value(&from_json.model).unwrap(), reference);
     assert_eq!(serde_json::to_value(&from_file.model).unwrap(), reference);
+    let (numbers, changed) = differing_numbers(&serde_json::to_value(&from_json.model).unwrap(), &reference);
 
     let mib = |b: usize| b as f64 / (1024.0 * 1024.0);
     println!("model: {what}");
     println!("| stored as | size | load (fastest of {ROUNDS}) |");
     println!("|---|---|---|");
-    println!("| JSON in the catalog row (format 1) | {:.1} MiB | {:.3} s |", mib(json.len()), json_load);
+    println!("| JSON in the catalog row (format 1) | {:.1} MiB | {:.3} s |", mib(json_bytes), json_load);
     println!(
-        "| model file (format 2, zstd CBOR, SHA-256 checked) | {:.1} MiB | {:.3} s |",
+        "| model file (format 2, zstd CBOR, SHA-256 checked), row + file | {:.1} MiB | {:.3} s |",
         mib(file.bytes as usize),
         file_load
     );
     println!(
-        "file {:.1}x smaller, loads {:.1}x faster; writing the file (encode, fsync, rename) {:.3} s; weights equal bit for bit",
-        json.len() as f64 / file.bytes as f64,
+        "file {:.1}x smaller, loads {:.1}x faster; writing the file (encode, fsync, rename) {:.3} s; \
+         the file's {numbers} numbers equal bit for bit, the JSON row changed {changed} of them",
+        json_bytes as f64 / file.bytes as f64,
         json_load / file_load,
         save_time
     );
+    println!("of the file's load, reading, checking and decoding the file itself: {decode_only:.3} s");
+}
+
+/// How many numbers two JSON documents of the same shape hold, and in how many they differ.
+fn differing_numbers(a: &serde_json::Value, b: &serde_json::Value) -> (usize, usize) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => (1, usize::from(x != y)),
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "arrays of another length");
+            x.iter().zip(y).map(|(p, q)| differing_numbers(p, q)).fold((0, 0), |s, d| (s.0 + d.0, s.1 + d.1))
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(x.len(), y.len(), "objects of another shape");
+            x.iter().map(|(k, p)| differing_numbers(p, &y[k])).fold((0, 0), |s, d| (s.0 + d.0, s.1 + d.1))
+        }
+        (x, y) => {
+            assert_eq!(x, y);
+            (0, 0)
+        }
+    }
 }

@@ -41,6 +41,7 @@ impl Default for FeatureKind {
 pub struct Codebook {
     pub dim: usize,
     /// `k × dim`, row-major, √-histograms.
+    #[serde(with = "super::packed::flat")]
     pub centres: Vec<f32>,
 }
 

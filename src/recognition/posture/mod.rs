@@ -15,6 +15,9 @@
 //! * [`eval`] — evaluation functions returning serialisable reports;
 //! * [`draw`] — an RGB overlay showing why a frame was classified as it was;
 //! * [`shapes`] — drawn silhouettes (polar shapes, schematic hands) as test inputs.
+//! * [`scene`] — a recorded session's background with the hand left out, and the hand region
+//!   it gives (the emulated sessions' open/closed evaluation);
+//! * [`packed`] — the model's large number arrays as little-endian bytes in binary formats.
 //!
 //! Images are plain data ([`image::RgbImage`], [`image::Mask`]); models are serde-serialisable.
 
@@ -27,6 +30,7 @@ pub mod idsc;
 pub mod image;
 pub mod matching;
 pub mod orientation;
+pub mod packed;
 pub mod rng;
 pub mod scene;
 pub mod segment;

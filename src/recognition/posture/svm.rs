@@ -179,8 +179,10 @@ pub struct OneVsAllSvm {
     pub gamma: f64,
     pub temperature: f64,
     /// Union of the support vectors of all classes.
+    #[serde(with = "super::packed::rows")]
     pub support: Vec<Vec<f32>>,
     /// Per class: `α_i y_i` for each support vector (0 where not a support vector of that class).
+    #[serde(with = "super::packed::rows")]
     pub coef: Vec<Vec<f64>>,
     /// Per class ρ (decision `Σ coef·K − ρ`).
     pub rho: Vec<f64>,
