@@ -96,7 +96,10 @@ impl<'de, T: Packable> Deserialize<'de> for Unpacked<T> {
         if d.is_human_readable() {
             d.deserialize_seq(UnpackVisitor(PhantomData))
         } else {
-            d.deserialize_bytes(UnpackVisitor(PhantomData))
+            // `byte_buf`, not `bytes`: ciborium reads a byte string longer than its 4 KiB
+            // scratch buffer only into an owned buffer (growing as the bytes come, so a
+            // declared length allocates nothing ahead).
+            d.deserialize_byte_buf(UnpackVisitor(PhantomData))
         }
     }
 }
@@ -148,6 +151,19 @@ mod tests {
             coef: vec![vec![0.1 + 0.2, -1.0 / 3.0], vec![f64::MAX]],
             centres: (0..100).map(|i| (i as f32).sqrt()).collect(),
         }
+    }
+
+    #[test]
+    fn arrays_longer_than_the_decoders_scratch_buffer_round_trip() {
+        let big = M {
+            support: vec![(0..5000).map(|i| i as f32 * 0.25).collect(); 3],
+            coef: vec![(0..3000).map(|i| -(i as f64) / 7.0).collect()],
+            centres: (0..20_000).map(|i| (i as f32).ln_1p()).collect(),
+        };
+        let mut cbor = Vec::new();
+        ciborium::into_writer(&big, &mut cbor).unwrap();
+        let back: M = ciborium::from_reader(cbor.as_slice()).unwrap();
+        assert_eq!(back, big);
     }
 
     #[test]
