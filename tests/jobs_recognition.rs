@@ -236,6 +236,25 @@ fn posture_and_trajectory_jobs_on_recorded_sessions() {
     assert_eq!(r["ok"], false);
     assert!(r["error"].as_str().unwrap().contains("no camera"), "{r}");
 
+    // a `scene` model (open/closed from `train hand-state`): the job reads the session's
+    // background first and needs no skin model; no calibration here, so it says how it
+    // located the hand
+    let hand_state =
+        json_of(&graspdb(&d, &["--json", "train", "hand-state", "--session", &top, "--every", "6"]))["model"]
+            .as_i64()
+            .unwrap();
+    let sj = queue(&catalog, "posture", &[&side], json!({ "model": hand_state, "every": EVERY }));
+    runner.wake();
+    let job = wait(&catalog, sj);
+    assert_eq!((job.state, job.error.as_deref()), (JobState::Succeeded, None), "{job:?}");
+    let r = result_of(&catalog, sj, &side);
+    assert_eq!((r["ok"].as_bool(), r["segmentation"].as_str()), (Some(true), Some("scene")), "{r}");
+    assert!(r["skin_model"].is_null(), "{r}");
+    let guide = r["scene"]["guide"].as_str().unwrap_or_default();
+    assert!(guide.starts_with("none (no tracker_camera calibration in force)"), "{r}");
+    assert!(r["frames_classified"].as_u64().unwrap() > 0, "{r}");
+    check_derived(&data, &catalog, &side, &r, Some(sj));
+
     // trajectory: reaches with a posterior per part
     let job = wait(&catalog, tj);
     assert_eq!((job.state, job.error.as_deref()), (JobState::Succeeded, None), "{job:?}");

@@ -10,7 +10,6 @@ use super::recognition::workflow_error;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;
-use crate::recognition::posture::scene::BackgroundParams;
 use crate::workflows::posture::hand_state::{
     self, EvalOptions, HandStateOptions, Score, Scores, GLOVE_THRESHOLD,
 };
@@ -29,9 +28,10 @@ pub struct TrainArgs {
     /// Camera devices or image topics (e.g. /camera_left); default: every camera with truth.
     #[arg(long = "camera")]
     pub cameras: Vec<String>,
-    /// The background leaves out each sampled frame's hand box grown by this share of its side.
-    #[arg(long, default_value_t = BackgroundParams::default().keep_out_margin)]
-    pub keep_out_margin: f64,
+    /// The background leaves out each sampled frame's hand box grown by this share of its
+    /// side (default: 0.25 around the truth's box, 0 around the tracker's padded one).
+    #[arg(long)]
+    pub keep_out_margin: Option<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -48,9 +48,10 @@ pub struct EvalArgs {
     /// Camera devices or image topics; default: every camera with truth.
     #[arg(long = "camera")]
     pub cameras: Vec<String>,
-    /// The background leaves out each sampled frame's hand box grown by this share of its side.
-    #[arg(long, default_value_t = BackgroundParams::default().keep_out_margin)]
-    pub keep_out_margin: f64,
+    /// The background leaves out each sampled frame's hand box grown by this share of its
+    /// side (default: 0.25 around the truth's box, 0 around the tracker's padded one).
+    #[arg(long)]
+    pub keep_out_margin: Option<f64>,
     /// The glove says closed when its mean flexure is above this.
     #[arg(long, default_value_t = GLOVE_THRESHOLD)]
     pub glove_threshold: f64,
@@ -62,9 +63,8 @@ pub struct EvalArgs {
     pub overlay_dir: Option<PathBuf>,
 }
 
-fn options(every: usize, cameras: &[String], keep_out_margin: f64) -> HandStateOptions {
-    let background = BackgroundParams { keep_out_margin, ..BackgroundParams::default() };
-    HandStateOptions { every, cameras: cameras.to_vec(), background, ..HandStateOptions::default() }
+fn options(every: usize, cameras: &[String], keep_out_margin: Option<f64>) -> HandStateOptions {
+    HandStateOptions { every, cameras: cameras.to_vec(), keep_out_margin, ..HandStateOptions::default() }
 }
 
 pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {

@@ -273,6 +273,14 @@ pub struct RecognizeArgs {
     /// `<data>/derived/<session>/posture-model<M>.mcap`, replaced by a re-run).
     #[arg(long)]
     pub no_derived: bool,
+    /// An open/closed model on an emulated session: write the class over time against the
+    /// emulator's hand truth and the glove here (SVG). The scores against the truth are
+    /// reported whether or not this is given.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Glove threshold of that comparison: closed when the mean flexure is above it.
+    #[arg(long, default_value_t = crate::workflows::posture::hand_state::GLOVE_THRESHOLD)]
+    pub glove_threshold: f64,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -725,7 +733,9 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
 pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
     let stored = load_posture(&catalog, a.model).map_err(workflow_error)?;
-    let (skin_id, skin) = load_skin(&catalog, a.skin_model.or(stored.input.skin_model))?;
+    let skin =
+        crate::workflows::posture::skin_for(&catalog, &stored, a.skin_model).map_err(workflow_error)?;
+    let skin_id = skin.as_ref().map(|s| s.0);
     let session = catalog.session(&a.session)?;
     let topics: Vec<String> = if a.topic.is_empty() {
         crate::workflows::posture::camera_topics(&catalog, &a.session).map_err(workflow_error)?
@@ -733,12 +743,22 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
         a.topic.clone()
     };
     let path = data.resolve(&session.mcap_path);
+    let scene = crate::workflows::posture::session_scene(
+        &catalog,
+        &session.id,
+        &path,
+        &topics,
+        stored.input.segmentation,
+    )
+    .map_err(workflow_error)?;
     let opts = RecognizeOptions {
         every: a.every,
         overlay_dir: a.overlay_dir.clone(),
         segmentation: stored.input.segmentation,
+        scene,
     };
-    let r = recognize_session(&path, &topics, &stored.model, &skin, &opts).map_err(workflow_error)?;
+    let r = recognize_session(&path, &topics, &stored.model, skin.as_ref().map(|s| &s.1), &opts)
+        .map_err(workflow_error)?;
     let derived = if a.no_derived || r.frames.is_empty() {
         None
     } else {
@@ -749,17 +769,33 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
                 .map_err(workflow_error)?,
         )
     };
+    use crate::workflows::posture::hand_state::{score_recognition, write_timeline};
+    let truth = score_recognition(&path, &stored.model.class_names, &r, a.glove_threshold)?;
+    if let Some(plot) = &a.plot {
+        let Some(t) = &truth else {
+            bail!("--plot needs an open/closed model and a session with hand truth (emulated cameras)");
+        };
+        write_timeline(plot, &t.timeline)?;
+    }
     let v = serde_json::json!({
         "session": a.session,
         "model": a.model,
         "skin_model": skin_id,
+        "truth": truth,
+        "plot": a.plot.as_ref().map(|p| p.display().to_string()),
         "segmentation": opts.segmentation,
         "every": opts.every.max(1),
         "derived": derived.as_ref().map(|d| crate::workflows::posture::derived_json(d, &r)),
         "result": r,
     });
     out.emit(&v, || {
-        let mut s = format!("session {} with posture model {} (skin model {skin_id})\n", a.session, a.model);
+        let mut s = match skin_id {
+            Some(k) => format!("session {} with posture model {} (skin model {k})\n", a.session, a.model),
+            None => format!("session {} with posture model {} (segmentation scene)\n", a.session, a.model),
+        };
+        if let Some(sc) = &r.scene {
+            s.push_str(&format!("the hand located by: {}\n", sc.guide));
+        }
         if r.topics.is_empty() {
             s.push_str("no camera frames (sensor_msgs/msg/CompressedImage) in the session\n");
         }
@@ -778,6 +814,19 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
                     seg.mean_probability
                 ));
             }
+        }
+        if let Some(t) = &truth {
+            let sc = &t.scores;
+            s.push_str(&format!(
+                "against the emulator's truth: {:.2} % of {} frames with the hand in view (top {:.2} %, side {:.2} %; {} without a class); class vs glove {:.2} % of {} frames\n",
+                100.0 * sc.all.accuracy,
+                t.frames_in_view,
+                100.0 * sc.top.accuracy,
+                100.0 * sc.side.accuracy,
+                sc.all.failed,
+                100.0 * t.glove.predicted,
+                t.glove.frames
+            ));
         }
         if let Some(d) = &derived {
             s.push_str(&format!(

@@ -16,7 +16,7 @@ use super::{damaged, JobContext, ParamsKind};
 use crate::catalog::Session;
 use crate::error_chain;
 use crate::workflows::posture::{
-    camera_topics, load_posture, load_skin, recognize_session, require_frames, write_posture_channel,
+    camera_topics, load_posture, recognize_session, require_frames, skin_for, write_posture_channel,
     DerivedBy, RecognizeOptions, IMAGE_TYPE,
 };
 
@@ -65,8 +65,8 @@ impl ParamsKind for Posture {
 
     fn run_finished(&self, ctx: &JobContext<'_>, session: &Session, p: Params) -> Result<Value, String> {
         let stored = load_posture(ctx.catalog, p.model).map_err(|e| error_chain(&e))?;
-        let (skin_id, skin) =
-            load_skin(ctx.catalog, p.skin_model.or(stored.input.skin_model)).map_err(|e| error_chain(&e))?;
+        let skin = skin_for(ctx.catalog, &stored, p.skin_model).map_err(|e| error_chain(&e))?;
+        let skin_id = skin.as_ref().map(|s| s.0);
         let model = stored.model;
         let topics = match &p.topics {
             Some(t) if !t.is_empty() => t.clone(),
@@ -77,8 +77,13 @@ impl ParamsKind for Posture {
         }
         let path = ctx.data.resolve(&session.mcap_path);
         let every = p.every.unwrap_or(1);
-        let opts = RecognizeOptions { every, overlay_dir: None, segmentation: stored.input.segmentation };
-        let r = recognize_session(&path, &topics, &model, &skin, &opts).map_err(|e| error_chain(&e))?;
+        let segmentation = stored.input.segmentation;
+        let scene =
+            crate::workflows::posture::session_scene(ctx.catalog, &session.id, &path, &topics, segmentation)
+                .map_err(|e| error_chain(&e))?;
+        let opts = RecognizeOptions { every, overlay_dir: None, segmentation, scene };
+        let r = recognize_session(&path, &topics, &model, skin.as_ref().map(|s| &s.1), &opts)
+            .map_err(|e| error_chain(&e))?;
         if let Some(d) = &r.damage {
             return Err(damaged(d));
         }
@@ -111,6 +116,7 @@ impl ParamsKind for Posture {
             "model": p.model,
             "skin_model": skin_id,
             "segmentation": opts.segmentation,
+            "scene": r.scene,
             "every": every,
             "frames_in_file": in_file,
             "frames_classified": classified,

@@ -54,6 +54,9 @@ pub enum PostureError {
     TooSmall { pixels: usize, min: usize },
     #[error("no skin pixel found")]
     NoSkin,
+    /// What locates the hand (the tracker through a calibration) puts it out of the frame.
+    #[error("no hand in view: {0}")]
+    NotInView(String),
     #[error("every pixel is skin: no hand region can be separated")]
     AllSkin,
     #[error("invalid parameter: {0}")]

@@ -63,9 +63,14 @@ impl SkinClassifier for SkinRule {
 /// Settings of the background model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BackgroundParams {
-    /// Frames kept for the median at most. Default 48 (a 640×480 frame is 0.9 MB).
+    /// Frames kept for the median at most. Default 96 (a 640×480 frame is 0.9 MB, so 88 MB
+    /// per camera while it is built). More frames give the spot where the hand rests between
+    /// reaches a few clear samples: `recognize posture` on a 30 s session, hand located by the
+    /// tracker, 89.4 % with 48 frames and at least 3 clear, 91.5 % with at least 1 clear,
+    /// 93.7 % with 96 frames and 1 (the same model, every 3rd frame, 2026-12-21).
     pub max_frames: usize,
-    /// Fewest clear samples a pixel's median takes. Default 3.
+    /// Fewest clear samples a pixel's median takes; with fewer, the frames whose hand was
+    /// farthest from it are used. Default 1 (see `max_frames`).
     pub min_clear: usize,
     /// A frame's hand box is grown by this share of its larger side before it is left out.
     /// Default 0.25, by measurement (`eval hand-state --keep-out-margin`, model trained with
@@ -78,7 +83,7 @@ pub struct BackgroundParams {
 
 impl Default for BackgroundParams {
     fn default() -> Self {
-        BackgroundParams { max_frames: 48, min_clear: 3, keep_out_margin: 0.25 }
+        BackgroundParams { max_frames: 96, min_clear: 1, keep_out_margin: 0.25 }
     }
 }
 

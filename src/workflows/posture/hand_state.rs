@@ -56,8 +56,16 @@ pub const CLASSES: [&str; 2] = ["open", "closed"];
 pub const GLOVE_THRESHOLD: f64 = 0.5;
 /// The truth's box is grown by this many pixels to be sure to cover the hand.
 const TRUTH_BOX_MARGIN_PX: usize = 6;
-/// Around the projected fingertips the hand may reach this far (palm and wrist), metres.
-const HAND_REACH_M: f64 = 0.10;
+/// From the fingertips back to the knuckles and to the wrist, metres: the middle finger and
+/// the palm of an adult hand (9.4 and 8.5 cm), with a centimetre to spare for a large hand.
+/// Measured against 24 cm back and a 4 cm pad (`recognize posture` on a 60 s session, a
+/// model trained on another, every frame): 99.36 % with these, 98.75 % with those.
+const KNUCKLES_M: f64 = 0.10;
+const WRIST_M: f64 = 0.19;
+/// Half the palm's width (7 cm) and a little.
+const PALM_HALF_WIDTH_M: f64 = 0.045;
+/// Around the projected outline: the hand's thickness, flexed fingers and the calibration.
+const HAND_PAD_M: f64 = 0.03;
 /// Fingertip roles of the tracker.
 const FINGERTIPS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
 
@@ -120,6 +128,8 @@ pub struct HandStateOptions {
     pub cameras: Vec<String>,
     pub segment: HandSegmentParams,
     pub background: BackgroundParams,
+    /// Overrides the guide's own keep-out margin ([`Guide::keep_out_margin`]) when given.
+    pub keep_out_margin: Option<f64>,
 }
 
 impl Default for HandStateOptions {
@@ -129,6 +139,7 @@ impl Default for HandStateOptions {
             cameras: Vec::new(),
             segment: HandSegmentParams::default(),
             background: BackgroundParams::default(),
+            keep_out_margin: None,
         }
     }
 }
@@ -137,8 +148,12 @@ impl Default for HandStateOptions {
 enum Guide {
     /// The tracker's fingertips through a calibration, per camera device.
     Tracker { calibration: i64, tracker: Tracker, cameras: HashMap<String, CameraProjection> },
-    /// The truth's bounding box.
+    /// The truth's bounding box (evaluation only: recognition never reads the truth).
     Truth,
+    /// Nothing says where the hand is (recognition on a session without a calibration in
+    /// force): the background is the plain median of the sampled frames and the hand is the
+    /// largest region that differs from it.
+    Unguided,
 }
 
 struct CameraProjection {
@@ -166,12 +181,29 @@ impl Tracker {
 }
 
 impl Guide {
+    /// How far each sampled frame's hand box is grown before the background leaves it out,
+    /// as a share of its larger side. The truth's box is tight around the drawn hand: 0.25
+    /// ([`BackgroundParams::keep_out_margin`]'s measurement). The tracker's box is padded by
+    /// [`HAND_PAD_M`] already, and grown further it covers the spot where the hand rests in
+    /// nearly every frame, so the fallback median keeps the hand there: 0 (measured on a 60 s
+    /// session, every 10th frame, trained on another: 96.7 % with 0, 90.6 % with 0.1, 84.8 %
+    /// with 0.25).
+    fn keep_out_margin(&self) -> f64 {
+        match self {
+            Guide::Tracker { .. } => 0.0,
+            Guide::Truth | Guide::Unguided => BackgroundParams::default().keep_out_margin,
+        }
+    }
+
     fn describe(&self) -> String {
         match self {
             Guide::Tracker { calibration, .. } => {
                 format!("tracker fingertips through calibration {calibration}")
             }
             Guide::Truth => "truth bounding box (no tracker_camera calibration in force)".into(),
+            Guide::Unguided => "none (no tracker_camera calibration in force): the largest region \
+                                differing from a plain median background"
+                .into(),
         }
     }
 
@@ -180,12 +212,13 @@ impl Guide {
         &self,
         device: &str,
         stamp_ns: u64,
-        truth: &HandTruth,
+        truth: Option<&HandTruth>,
         width: usize,
         height: usize,
     ) -> Option<PixelBox> {
         match self {
-            Guide::Truth => truth.bbox().map(|[x0, y0, x1, y1]| {
+            Guide::Unguided => None,
+            Guide::Truth => truth?.bbox().map(|[x0, y0, x1, y1]| {
                 let m = TRUTH_BOX_MARGIN_PX;
                 let b = [x0 as usize, y0 as usize, x1 as usize, y1 as usize];
                 [
@@ -197,20 +230,20 @@ impl Guide {
             }),
             Guide::Tracker { tracker, cameras, .. } => {
                 let cam = cameras.get(device)?;
-                let tips = tracker.at(stamp_ns)?;
+                let outline = hand_outline(tracker.at(stamp_ns)?);
                 let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
                 let mut depth = 0.0;
-                for p in tips {
-                    let c = cam.from_tracker.apply(&Vector3::from(*p));
+                for p in &outline {
+                    let c = cam.from_tracker.apply(p);
                     let uv = cam.camera.project(&c).ok()?;
-                    depth += c.z / 5.0;
+                    depth += c.z / outline.len() as f64;
                     b = [b[0].min(uv.x), b[1].min(uv.y), b[2].max(uv.x), b[3].max(uv.y)];
                 }
-                let reach = cam.camera.fx * HAND_REACH_M / depth.max(0.05);
-                let (x0, y0) = ((b[0] - reach).floor().max(0.0), (b[1] - reach).floor().max(0.0));
+                let pad = cam.camera.fx * HAND_PAD_M / depth.max(0.05);
+                let (x0, y0) = ((b[0] - pad).floor().max(0.0), (b[1] - pad).floor().max(0.0));
                 let (x1, y1) = (
-                    (b[2] + reach).ceil().min(width as f64 - 1.0),
-                    (b[3] + reach).ceil().min(height as f64 - 1.0),
+                    (b[2] + pad).ceil().min(width as f64 - 1.0),
+                    (b[3] + pad).ceil().min(height as f64 - 1.0),
                 );
                 (x0 <= x1 && y0 <= y1).then_some([x0 as usize, y0 as usize, x1 as usize, y1 as usize])
             }
@@ -218,10 +251,47 @@ impl Guide {
     }
 }
 
+/// Points that outline a hand, in the tracker frame, from its five fingertips (thumb first):
+/// the tips, and where the knuckles and the wrist lie. The tracker gives positions only; the
+/// way back to the wrist is the thumb's side of the line through the index and little tips,
+/// away from the fingers (the thumb's tip sits about 4 cm behind the others, along the hand),
+/// and the knuckles and the wrist are [`KNUCKLES_M`] and [`WRIST_M`] back, each
+/// [`PALM_HALF_WIDTH_M`] to either side. When the tips are degenerate (all on one line),
+/// every point within [`WRIST_M`] of them is the hand's (a cube around them).
+fn hand_outline(tips: &[[f64; 3]; 5]) -> Vec<Vector3<f64>> {
+    let tips: Vec<Vector3<f64>> = tips.iter().map(|p| Vector3::from(*p)).collect();
+    let fingers = (tips[1] + tips[2] + tips[3] + tips[4]) / 4.0;
+    let across = tips[4] - tips[1];
+    let back =
+        (tips[0] - fingers) - across * ((tips[0] - fingers).dot(&across) / across.norm_squared().max(1e-12));
+    let mut out = tips.clone();
+    if across.norm() < 1e-3 || back.norm() < 1e-3 || !back.iter().chain(across.iter()).all(|v| v.is_finite())
+    {
+        for k in 0..8 {
+            let corner = Vector3::new(
+                if k & 1 == 0 { -WRIST_M } else { WRIST_M },
+                if k & 2 == 0 { -WRIST_M } else { WRIST_M },
+                if k & 4 == 0 { -WRIST_M } else { WRIST_M },
+            );
+            out.push(fingers + corner);
+        }
+        return out;
+    }
+    let (back, side) = (back.normalize(), across.normalize());
+    for along in [KNUCKLES_M, WRIST_M] {
+        for s in [-PALM_HALF_WIDTH_M, PALM_HALF_WIDTH_M] {
+            out.push(fingers + back * along + side * s);
+        }
+    }
+    out
+}
+
 /// What the first pass found in a session file.
 struct Scan {
     /// Per camera device: hand truth by image stamp.
     truth: BTreeMap<String, HashMap<u64, HandTruth>>,
+    /// Per camera device: frames in the file.
+    frames: BTreeMap<String, usize>,
     /// Camera devices whose `camera_info` says they are the right of a pair.
     right: Vec<String>,
     /// Glove samples: stamp and mean flexure, in stamp order.
@@ -233,13 +303,15 @@ fn device_of(topic: &str) -> &str {
 }
 
 fn scan(path: &Path) -> Result<Scan> {
-    let mut s = Scan { truth: BTreeMap::new(), right: Vec::new(), glove: Vec::new() };
+    let mut s =
+        Scan { truth: BTreeMap::new(), frames: BTreeMap::new(), right: Vec::new(), glove: Vec::new() };
     try_for_each_message(
         path,
-        |_, schema| schema == HAND_TRUTH_TYPE || schema == CAMERA_INFO_TYPE || schema == GLOVE_TYPE,
+        |_, schema| [HAND_TRUTH_TYPE, CAMERA_INFO_TYPE, GLOVE_TYPE, IMAGE_TYPE].contains(&schema),
         |m| {
             let device = device_of(m.topic).to_string();
             match m.schema {
+                IMAGE_TYPE => *s.frames.entry(device).or_insert(0) += 1,
                 HAND_TRUTH_TYPE => {
                     if let Ok(t) = HandTruth::decode(m.data) {
                         s.truth.entry(device).or_default().insert(t.header.stamp.as_nanos(), t);
@@ -268,8 +340,17 @@ fn scan(path: &Path) -> Result<Scan> {
     Ok(s)
 }
 
-fn guide_for(catalog: &Catalog, session: &str, path: &Path, scan: &Scan) -> Result<Guide> {
-    let Some(calibration) = calibration_in_force(catalog, session)? else { return Ok(Guide::Truth) };
+/// The tracker guide when the session had a tracker_camera calibration in force and its
+/// tracker has the five fingertips; otherwise `fallback`.
+fn guide_for(
+    catalog: &Catalog,
+    session: &str,
+    path: &Path,
+    devices: &[String],
+    right: &[String],
+    fallback: Guide,
+) -> Result<Guide> {
+    let Some(calibration) = calibration_in_force(catalog, session)? else { return Ok(fallback) };
     let geometry = CameraGeometry::of(&calibration)
         .map_err(|message| HandStateError::Calibration { id: calibration.id, message })?;
     let traj = read_trajectory(path, None)
@@ -277,17 +358,16 @@ fn guide_for(catalog: &Catalog, session: &str, path: &Path, scan: &Scan) -> Resu
     let roles: Vec<&Vec<[f64; 3]>> =
         FINGERTIPS.iter().filter_map(|r| traj.trajectory.roles.get(*r)).collect();
     if roles.len() != FINGERTIPS.len() {
-        return Ok(Guide::Truth);
+        return Ok(fallback);
     }
     let n = traj.trajectory.t_s.len();
     let stamps_ns = traj.trajectory.t_s.iter().map(|s| traj.t0_ns + (s * 1e9).round() as u64).collect();
     let tips =
         (0..n).map(|i| std::array::from_fn(|k| roles[k].get(i).copied().unwrap_or_default())).collect();
-    let cameras = scan
-        .truth
-        .keys()
+    let cameras = devices
+        .iter()
         .map(|device| {
-            let (camera, from_tracker) = geometry.camera(scan.right.contains(device));
+            let (camera, from_tracker) = geometry.camera(right.contains(device));
             (device.clone(), CameraProjection { camera, from_tracker })
         })
         .collect();
@@ -337,30 +417,49 @@ fn prepare(data: &DataDir, catalog: &Catalog, session: &str, opts: &HandStateOpt
             topics: opts.cameras.join(", "),
         });
     }
-    let guide = guide_for(catalog, session, &path, &scan)?;
-    // Pass 2: frames spread over the session for each camera's background.
-    let mut builders: BTreeMap<String, (BackgroundBuilder, usize, usize)> = BTreeMap::new();
+    let guide = guide_for(catalog, session, &path, &devices, &scan.right, Guide::Truth)?;
+    let backgrounds = backgrounds(&path, &scan, &devices, &guide, &background_params(opts, &guide))?;
+    Ok(Prepared { path, scan, devices, guide, backgrounds })
+}
+
+fn background_params(opts: &HandStateOptions, guide: &Guide) -> BackgroundParams {
+    BackgroundParams {
+        keep_out_margin: opts.keep_out_margin.unwrap_or_else(|| guide.keep_out_margin()),
+        ..opts.background.clone()
+    }
+}
+
+/// Pass 2: up to `params.max_frames` frames spread over the session per device, each with the
+/// box its hand may cover (from `guide`) left out, into each device's background.
+fn backgrounds(
+    path: &Path,
+    scan: &Scan,
+    devices: &[String],
+    guide: &Guide,
+    params: &BackgroundParams,
+) -> Result<BTreeMap<String, Background>> {
+    let mut builders: BTreeMap<String, (BackgroundBuilder, usize)> = BTreeMap::new();
     let mut failure = None;
     try_for_each_message(
-        &path,
+        path,
         |topic, schema| schema == IMAGE_TYPE && devices.iter().any(|d| d == device_of(topic)),
         |m| {
             let device = device_of(m.topic);
-            let Some(truths) = scan.truth.get(device) else { return ControlFlow::Continue(()) };
             let Ok((header, Ok(frame))) = decode_frame_parts(m.data) else {
                 return ControlFlow::Continue(());
             };
-            let stride = (truths.len() / opts.background.max_frames.max(1)).max(1);
-            let (builder, seen, _) = builders.entry(device.to_string()).or_insert_with(|| {
-                (BackgroundBuilder::new(frame.width, frame.height, opts.background.clone()), 0, stride)
-            });
+            let n = scan.frames.get(device).copied().unwrap_or(0);
+            let stride = (n / params.max_frames.max(1)).max(1);
+            let (builder, seen) = builders
+                .entry(device.to_string())
+                .or_insert_with(|| (BackgroundBuilder::new(frame.width, frame.height, params.clone()), 0));
             *seen += 1;
             if !(*seen - 1).is_multiple_of(stride) || !builder.wants_more() {
                 return ControlFlow::Continue(());
             }
             let stamp = header.stamp.as_nanos();
-            let keep_out =
-                truths.get(&stamp).and_then(|t| guide.hand_box(device, stamp, t, frame.width, frame.height));
+            let truth = scan.truth.get(device).and_then(|t| t.get(&stamp));
+            let keep_out = guide.hand_box(device, stamp, truth, frame.width, frame.height);
             if let Err(e) = builder.add(&frame, keep_out) {
                 failure = Some(e);
                 return ControlFlow::Break(());
@@ -368,15 +467,87 @@ fn prepare(data: &DataDir, catalog: &Catalog, session: &str, opts: &HandStateOpt
             ControlFlow::Continue(())
         },
     )
-    .map_err(|source| HandStateError::Read { source, path: path.clone() })?;
+    .map_err(|source| HandStateError::Read { source, path: path.to_path_buf() })?;
     if let Some(e) = failure {
         return Err(HandStateError::Images(e));
     }
-    let mut backgrounds = BTreeMap::new();
-    for (device, (b, _, _)) in builders {
-        backgrounds.insert(device, b.build().map_err(HandStateError::Images)?);
+    let mut out = BTreeMap::new();
+    for (device, (b, _)) in builders {
+        out.insert(device, b.build().map_err(HandStateError::Images)?);
     }
-    Ok(Prepared { path, scan, devices, guide, backgrounds })
+    Ok(out)
+}
+
+/// The session-level half of `scene` segmentation for `recognize posture` and the `posture`
+/// job: each camera's background and where the hand is, from the session alone (the tracker
+/// through the calibration in force; never the emulator's truth).
+pub struct SessionScene {
+    guide: Guide,
+    backgrounds: BTreeMap<String, Background>,
+    segment: HandSegmentParams,
+}
+
+impl std::fmt::Debug for SessionScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SessionScene")
+            .field("guide", &self.guide.describe())
+            .field("backgrounds", &self.backgrounds.keys().collect::<Vec<_>>())
+            .finish()
+    }
+}
+
+/// What [`SessionScene`] found, for a recognition's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneSummary {
+    pub guide: String,
+    /// Per camera: frames in the background and pixels never clear of the hand.
+    pub backgrounds: BTreeMap<String, [usize; 2]>,
+}
+
+impl SessionScene {
+    /// Reads session `session` (file `path`) twice: the cameras' `camera_info` and frame
+    /// counts, then each camera's background; `topics` are its image topics (empty: all).
+    pub fn prepare(
+        catalog: &Catalog,
+        session: &str,
+        path: &Path,
+        topics: &[String],
+        opts: &HandStateOptions,
+    ) -> Result<Self> {
+        let scan = scan(path)?;
+        let devices: Vec<String> = scan
+            .frames
+            .keys()
+            .filter(|d| topics.is_empty() || topics.iter().any(|t| device_of(t) == d.as_str()))
+            .cloned()
+            .collect();
+        let guide = guide_for(catalog, session, path, &devices, &scan.right, Guide::Unguided)?;
+        let backgrounds = backgrounds(path, &scan, &devices, &guide, &background_params(opts, &guide))?;
+        Ok(SessionScene { guide, backgrounds, segment: opts.segment.clone() })
+    }
+
+    pub fn summary(&self) -> SceneSummary {
+        SceneSummary {
+            guide: self.guide.describe(),
+            backgrounds: self.backgrounds.iter().map(|(d, b)| (d.clone(), [b.frames, b.uncovered])).collect(),
+        }
+    }
+
+    /// The hand region of a frame of image topic `topic` stamped `stamp_ns`.
+    pub fn region(&self, topic: &str, stamp_ns: u64, frame: &RgbImage) -> Result<HandRegion, PostureError> {
+        let device = device_of(topic);
+        let bg = self.backgrounds.get(device).ok_or_else(|| {
+            PostureError::InvalidParam(format!("no background of {device}: none of its frames decoded"))
+        })?;
+        let mask = hand_mask(frame, bg, &self.segment)?;
+        match (&self.guide, self.guide.hand_box(device, stamp_ns, None, frame.width, frame.height)) {
+            (Guide::Unguided, _) => guided_region(&mask, None, &self.segment),
+            (_, Some(g)) => guided_region(&mask, Some(g), &self.segment),
+            (_, None) => {
+                Err(PostureError::NotInView(format!("the tracker's fingertips project outside {device}")))
+            }
+        }
+    }
 }
 
 /// Pass 3: every `every`-th frame of each device with a truth, segmented, handed to `f`.
@@ -406,7 +577,7 @@ fn for_each_segmented(
             };
             let stamp_ns = header.stamp.as_nanos();
             let Some(truth) = truths.get(&stamp_ns) else { return ControlFlow::Continue(()) };
-            let guide = p.guide.hand_box(device, stamp_ns, truth, frame.width, frame.height);
+            let guide = p.guide.hand_box(device, stamp_ns, Some(truth), frame.width, frame.height);
             let region = hand_mask(&frame, bg, &opts.segment).and_then(|mask| match guide {
                 Some(g) => guided_region(&mask, Some(g), &opts.segment),
                 None => Err(PostureError::NoSkin),
@@ -434,6 +605,8 @@ pub fn default_params() -> PostureParams {
 /// What a training run used.
 #[derive(Debug, Clone, Serialize)]
 pub struct HandStateTraining {
+    /// The model's id (`model`, as `train posture --json` says it).
+    #[serde(rename = "model")]
     pub model_id: i64,
     pub name: String,
     pub sessions: Vec<TrainingSession>,
@@ -793,8 +966,18 @@ fn timeline_svg(points: &[FramePoint]) -> String {
     let t0 = mine.first().map_or(0, |p| p.stamp_ns);
     let t1 = mine.last().map_or(1, |p| p.stamp_ns).max(t0 + 1);
     let x = |t: u64| 120.0 + (w - 140.0) * (t - t0) as f64 / (t1 - t0) as f64;
+    type Pick = fn(&FramePoint) -> Option<&str>;
+    let all: [(&str, &str, Pick); 4] = [
+        ("truth", "black", |p| Some(p.truth.as_str())),
+        ("predicted", "#1a7f37", |p| p.predicted.as_deref()),
+        ("skin only", "#b26b00", |p| p.baseline.as_deref()),
+        ("glove", "#0550ae", |p| p.glove.as_deref()),
+    ];
+    // a lane no frame has (no baseline in a recognition's plot) is left out
+    let lanes: Vec<(&str, &str, Pick)> =
+        all.into_iter().filter(|(_, _, pick)| mine.iter().any(|p| pick(p).is_some())).collect();
     let mut svg = String::new();
-    let height = top + 4.0 * lane + 40.0;
+    let height = top + lanes.len() as f64 * lane + 40.0;
     let _ = writeln!(
         svg,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{height}" font-family="sans-serif" font-size="13">"#
@@ -805,13 +988,6 @@ fn timeline_svg(points: &[FramePoint]) -> String {
         r#"<text x="10" y="22">{first}: open (up) / closed (down) over {:.1} s</text>"#,
         (t1 - t0) as f64 * 1e-9
     );
-    type Pick = fn(&FramePoint) -> Option<&str>;
-    let lanes: [(&str, &str, Pick); 4] = [
-        ("truth", "black", |p| Some(p.truth.as_str())),
-        ("predicted", "#1a7f37", |p| p.predicted.as_deref()),
-        ("skin only", "#b26b00", |p| p.baseline.as_deref()),
-        ("glove", "#0550ae", |p| p.glove.as_deref()),
-    ];
     for (k, (name, colour, pick)) in lanes.iter().enumerate() {
         let y0 = top + k as f64 * lane;
         let _ = writeln!(svg, r#"<text x="10" y="{}">{name}</text>"#, y0 + lane / 2.0);
@@ -835,4 +1011,88 @@ fn timeline_svg(points: &[FramePoint]) -> String {
     }
     svg.push_str("</svg>\n");
     svg
+}
+
+/// A recognition's open/closed classes against the emulator's hand truth and the glove.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecognitionTruth {
+    /// Recognised frames with a truth, the hand in view.
+    pub frames_in_view: usize,
+    pub frames_out_of_view: usize,
+    /// Recognised frames without a truth (a stamp the truth channel lacks).
+    pub frames_without_truth: usize,
+    pub scores: Scores,
+    pub glove: GloveAgreement,
+    #[serde(skip)]
+    pub timeline: Vec<FramePoint>,
+}
+
+/// Scores recognition `r` of the session file `path` against its hand truth: `None` when the
+/// model's classes are not `open`/`closed` or the file has no truth (a real camera).
+pub fn score_recognition(
+    path: &Path,
+    classes: &[String],
+    r: &super::SessionRecognition,
+    glove_threshold: f64,
+) -> Result<Option<RecognitionTruth>> {
+    if classes.len() != 2 || CLASSES.iter().any(|c| !classes.iter().any(|n| n == c)) {
+        return Ok(None);
+    }
+    let scan = scan(path)?;
+    if scan.truth.is_empty() {
+        return Ok(None);
+    }
+    let mut out = RecognitionTruth {
+        frames_in_view: 0,
+        frames_out_of_view: 0,
+        frames_without_truth: 0,
+        scores: Scores::default(),
+        glove: GloveAgreement { threshold: glove_threshold, ..GloveAgreement::default() },
+        timeline: Vec::new(),
+    };
+    let (mut agree_pred, mut agree_truth) = (0usize, 0usize);
+    for f in &r.frames {
+        let device = device_of(&f.topic);
+        let Some(t) = scan.truth.get(device).and_then(|t| t.get(&f.stamp_ns)) else {
+            out.frames_without_truth += 1;
+            continue;
+        };
+        if !t.in_view {
+            out.frames_out_of_view += 1;
+            continue;
+        }
+        out.frames_in_view += 1;
+        let truth = usize::from(!t.open);
+        let predicted = f.class.as_deref().and_then(|c| CLASSES.iter().position(|k| *k == c));
+        out.scores.add(device, &t.approach, truth, predicted);
+        let glove_class = glove_at(&scan.glove, f.stamp_ns).map(|m| usize::from(m > glove_threshold));
+        if let Some(g) = glove_class {
+            out.glove.frames += 1;
+            agree_pred += usize::from(predicted == Some(g));
+            agree_truth += usize::from(truth == g);
+        }
+        let name = |c: Option<usize>| c.map(|c| CLASSES[c].to_string());
+        out.timeline.push(FramePoint {
+            camera: device.to_string(),
+            sequence: f.sequence,
+            stamp_ns: f.stamp_ns,
+            approach: t.approach.clone(),
+            truth: CLASSES[truth].to_string(),
+            predicted: name(predicted),
+            baseline: None,
+            glove: name(glove_class),
+        });
+    }
+    out.scores.finish();
+    if out.glove.frames > 0 {
+        out.glove.predicted = agree_pred as f64 / out.glove.frames as f64;
+        out.glove.truth = agree_truth as f64 / out.glove.frames as f64;
+    }
+    Ok(Some(out))
+}
+
+/// Writes the class-over-time plot of `timeline` (first camera) as SVG.
+pub fn write_timeline(path: &Path, timeline: &[FramePoint]) -> Result<()> {
+    std::fs::write(path, timeline_svg(timeline))
+        .map_err(|source| HandStateError::Write { source, path: path.to_path_buf() })
 }

@@ -47,10 +47,12 @@ pub enum PostureWorkflowError {
     #[error("posture models are files beside the catalog, and this catalog is not on disk")]
     NoDataRoot,
     #[error(
-        "this model segments by a session's own background (`scene`, from `train hand-state`): \
-         run it with `graspdb eval hand-state --session ID --model M`"
+        "this model segments by a session's own background (`scene`, from `train hand-state`), \
+         which is read from the session first: give the recognition a `SessionScene`"
     )]
     SceneModel,
+    #[error("the session's background for `scene` segmentation")]
+    Scene(#[source] Box<hand_state::HandStateError>),
     #[error("skin model {id} does not parse")]
     SkinModel {
         id: i64,
@@ -101,6 +103,19 @@ impl crate::workflows::CatalogCause for PostureWorkflowError {
 }
 
 type Result<T, E = PostureWorkflowError> = std::result::Result<T, E>;
+
+/// The skin model a recognition with `stored` uses: `id`, else the one it was trained with,
+/// else the newest; `None` for a `scene` model, which needs none.
+pub fn skin_for(
+    catalog: &Catalog,
+    stored: &StoredPostureModel,
+    id: Option<i64>,
+) -> Result<Option<(i64, GaussianSkinModel)>> {
+    if stored.input.segmentation == Segmentation::Scene && id.is_none() {
+        return Ok(None);
+    }
+    load_skin(catalog, id.or(stored.input.skin_model)).map(Some)
+}
 
 /// A skin model from the catalog: `id`, or the newest one.
 pub fn load_skin(catalog: &Catalog, id: Option<i64>) -> Result<(i64, GaussianSkinModel)> {
@@ -183,6 +198,27 @@ pub struct RecognizeOptions {
     pub overlay_dir: Option<PathBuf>,
     /// How frames become hand regions: the method stored with the model.
     pub segmentation: Segmentation,
+    /// For `scene`: the session's backgrounds and guide ([`session_scene`]).
+    pub scene: Option<std::sync::Arc<hand_state::SessionScene>>,
+}
+
+/// The session-level part of segmentation `method` for the session `session_id` (file
+/// `path`): for `scene`, each camera's background and where the hand is (a pass over the
+/// file); `None` for the per-frame methods.
+pub fn session_scene(
+    catalog: &Catalog,
+    session_id: &str,
+    path: &Path,
+    topics: &[String],
+    method: Segmentation,
+) -> Result<Option<std::sync::Arc<hand_state::SessionScene>>> {
+    if method != Segmentation::Scene {
+        return Ok(None);
+    }
+    let opts = hand_state::HandStateOptions::default();
+    hand_state::SessionScene::prepare(catalog, session_id, path, topics, &opts)
+        .map(|s| Some(std::sync::Arc::new(s)))
+        .map_err(|e| PostureWorkflowError::Scene(Box::new(e)))
 }
 
 /// One classified (or failed) frame.
@@ -230,6 +266,8 @@ pub struct TopicSummary {
 #[derive(Debug, Clone, Serialize)]
 pub struct SessionRecognition {
     pub file: String,
+    /// With `scene` segmentation: what located the hand and the backgrounds.
+    pub scene: Option<hand_state::SceneSummary>,
     pub damage: Option<String>,
     pub topics: Vec<TopicSummary>,
     pub frames: Vec<FrameRecognition>,
@@ -241,11 +279,14 @@ pub fn recognize_session(
     path: &Path,
     topics: &[String],
     model: &PostureModel,
-    skin: &GaussianSkinModel,
+    skin: Option<&GaussianSkinModel>,
     opts: &RecognizeOptions,
 ) -> Result<SessionRecognition> {
-    if opts.segmentation == crate::recognition::posture::segment::Segmentation::Scene {
+    if opts.segmentation == Segmentation::Scene && opts.scene.is_none() {
         return Err(PostureWorkflowError::SceneModel);
+    }
+    if opts.segmentation != Segmentation::Scene && skin.is_none() {
+        return Err(PostureWorkflowError::NoSkinModel);
     }
     if let Some(dir) = &opts.overlay_dir {
         std::fs::create_dir_all(dir)
@@ -322,14 +363,20 @@ pub fn recognize_session(
             segments,
         });
     }
-    Ok(SessionRecognition { file: path.display().to_string(), damage, topics: summaries, frames })
+    Ok(SessionRecognition {
+        file: path.display().to_string(),
+        scene: opts.scene.as_ref().map(|s| s.summary()),
+        damage,
+        topics: summaries,
+        frames,
+    })
 }
 
 /// One camera frame through the models; `Err` only when its overlay cannot be written.
 fn recognize_frame(
     m: &Message<'_>,
     model: &PostureModel,
-    skin: &GaussianSkinModel,
+    skin: Option<&GaussianSkinModel>,
     opts: &RecognizeOptions,
     style: &DrawStyle,
 ) -> Result<FrameRecognition> {
@@ -353,7 +400,7 @@ fn recognize_frame(
     });
     match decoded {
         Err(e) => fr.error = Some(e),
-        Ok(rgb) => match model.predict_frame(&rgb, skin, opts.segmentation) {
+        Ok(rgb) => match predict(model, skin, opts, m.topic, fr.stamp_ns, &rgb) {
             Err(e) => fr.error = Some(e.to_string()),
             Ok(r) => {
                 fr.class = Some(r.prediction.class_name.clone());
@@ -376,6 +423,23 @@ fn recognize_frame(
         },
     }
     Ok(fr)
+}
+
+/// A frame through its segmentation (per frame, or the session's `scene`) and the model.
+fn predict(
+    model: &PostureModel,
+    skin: Option<&GaussianSkinModel>,
+    opts: &RecognizeOptions,
+    topic: &str,
+    stamp_ns: u64,
+    rgb: &RgbImage,
+) -> Result<crate::recognition::posture::classify::FrameResult, crate::recognition::posture::PostureError> {
+    match (&opts.scene, opts.segmentation, skin) {
+        (Some(scene), Segmentation::Scene, _) => model.predict_region(scene.region(topic, stamp_ns, rgb)?),
+        (_, _, Some(skin)) => model.predict_frame(rgb, skin, opts.segmentation),
+        // refused before the first frame by `recognize_session`
+        (_, _, None) => Err(crate::recognition::posture::PostureError::InvalidParam("no skin model".into())),
+    }
 }
 
 pub fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
@@ -417,7 +481,8 @@ pub fn derived_json(w: &WrittenFile, r: &SessionRecognition) -> serde_json::Valu
 pub struct DerivedBy {
     pub job_id: Option<i64>,
     pub model_id: i64,
-    pub skin_model_id: i64,
+    /// `None` for `scene` models, which use no skin model.
+    pub skin_model_id: Option<i64>,
 }
 
 /// Writes every classified (or failed) frame of `r` as `graspdb_msgs/msg/PostureResult` on
@@ -481,7 +546,7 @@ pub fn write_posture_channel(
             ("session".to_string(), session_id.to_string()),
             ("source_file".to_string(), r.file.clone()),
             ("model".to_string(), by.model_id.to_string()),
-            ("skin_model".to_string(), by.skin_model_id.to_string()),
+            ("skin_model".to_string(), by.skin_model_id.map_or_else(String::new, |s| s.to_string())),
             ("job".to_string(), by.job_id.map_or_else(String::new, |j| j.to_string())),
             ("classes".to_string(), classes.join(",")),
         ]),
