@@ -14,6 +14,9 @@ use std::path::Path;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use graspdb::public_data::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMIA99, SKIN_UCI};
 use graspdb::recognition::posture::rng::SplitMix64;
+use graspdb::recognition::posture::scene::{
+    guided_region, hand_mask, BackgroundBuilder, BackgroundParams, HandSegmentParams,
+};
 use graspdb::recognition::posture::segment::{segment_frame, Segmentation};
 use graspdb::recognition::posture::skin::{GaussianSkinModel, SegmentParams};
 use graspdb::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
@@ -21,6 +24,12 @@ use graspdb::recognition::posture::{PostureModel, PostureParams, RgbImage};
 
 /// A skin-coloured hand (palm + fingers, rotated) on a textured background, 640×480.
 fn synthetic_frame(fingers: usize, angle: f64, rng: &mut SplitMix64) -> RgbImage {
+    synthetic_scene(Some((fingers, angle)), rng)
+}
+
+/// The textured background with (`Some((fingers, angle))`) or without a hand, 640×480.
+fn synthetic_scene(hand_pose: Option<(usize, f64)>, rng: &mut SplitMix64) -> RgbImage {
+    let (fingers, angle) = hand_pose.unwrap_or((0, 0.0));
     let (w, h) = (640usize, 480usize);
     let mut img = RgbImage::filled(w, h, [0, 0, 0]);
     let (c, s) = (angle.cos(), angle.sin());
@@ -30,10 +39,10 @@ fn synthetic_frame(fingers: usize, angle: f64, rng: &mut SplitMix64) -> RgbImage
             let bg = [40 + n, 70 + ((x / 40 + y / 40) % 2) as u8 * 30 + n, 120 + n];
             let (dx, dy) = (x as f64 - 320.0, y as f64 - 260.0);
             let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
-            let mut hand = u * u + v * v <= 55.0f64.powi(2);
+            let mut hand = hand_pose.is_some() && u * u + v * v <= 55.0f64.powi(2);
             for f in 0..fingers {
                 let fu = -45.0 + 90.0 * f as f64 / (fingers.max(2) - 1) as f64;
-                if (u - fu).abs() <= 10.0 && v < 0.0 && v > -130.0 {
+                if hand_pose.is_some() && (u - fu).abs() <= 10.0 && v < 0.0 && v > -130.0 {
                     hand = true;
                 }
             }
@@ -169,7 +178,39 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // `scene` (models of `train hand-state`): per frame, the hand mask against the session's
+    // background, the region in the guide box, and the model; per session and camera, the
+    // background's median of 96 frames (each with a hand box left out), done once
+    let empty: Vec<RgbImage> = (0..BackgroundParams::default().max_frames)
+        .map(|k| {
+            let mut rng = SplitMix64::new(100 + k as u64);
+            synthetic_scene(None, &mut rng)
+        })
+        .collect();
+    let build = || {
+        let mut b = BackgroundBuilder::new(640, 480, BackgroundParams::default());
+        for (k, f) in empty.iter().enumerate() {
+            let x = 40 + (k * 37) % 400;
+            b.add(f, Some([x, 100, x + 180, 380])).unwrap();
+        }
+        b.build().unwrap()
+    };
+    let background = build();
+    let hp = HandSegmentParams::default();
+    let guide = Some([180, 80, 460, 440]);
+    g.bench_function("frame_pipeline_640x480_scene", |b| {
+        b.iter(|| {
+            for f in &frames {
+                let mask = hand_mask(f, &background, &hp).unwrap();
+                black_box(model.predict_region(guided_region(&mask, guide, &hp).unwrap()).unwrap());
+            }
+        })
+    });
     g.finish();
+    let mut once = c.benchmark_group("posture_session");
+    once.sample_size(10);
+    once.bench_function("scene_background_640x480_of_96_frames", |b| b.iter(|| black_box(build())));
+    once.finish();
 }
 
 criterion_group!(benches, bench);

@@ -522,6 +522,14 @@ impl SessionScene {
             .cloned()
             .collect();
         let guide = guide_for(catalog, session, path, &devices, &scan.right, Guide::Unguided)?;
+        if matches!(guide, Guide::Unguided) {
+            tracing::warn!(
+                session,
+                "no tracker_camera calibration was in force: the hand is the largest region that \
+                 differs from a plain median background, which keeps the hand where it rests \
+                 (76.8 % against 99.4 % with a calibration on the README's 60 s sessions)"
+            );
+        }
         let backgrounds = backgrounds(path, &scan, &devices, &guide, &background_params(opts, &guide))?;
         Ok(SessionScene { guide, backgrounds, segment: opts.segment.clone() })
     }
