@@ -66,6 +66,7 @@ fn model() -> (String, StoredPostureModel) {
         foreground: Foreground::Dark,
         skin_model: None,
         segmentation: Segmentation::Baseline,
+        scene: None,
     };
     ("open/fist of 200 drawn shapes".into(), StoredPostureModel::new(input, m))
 }

@@ -246,7 +246,9 @@ fn a_recorded_wand_session_recovers_the_emulators_transform() {
         &["--json", "calibrate", "project", next_id, "--out", png.to_str().unwrap()],
     ));
     assert_eq!(printed["calibration"], cal_id);
-    assert_eq!(printed["marker_error_px"], serde_json::json!(proj.marker_error_px));
+    // serde_json's default float parser may miss the last bit of a printed f64
+    let printed_err = printed["marker_error_px"].as_f64().unwrap();
+    assert!((printed_err - err).abs() <= 1e-12 * err.abs().max(1.0), "{printed_err} vs {err}");
     let img = image::open(&png).unwrap();
     assert_eq!((img.width(), img.height()), (640, 480));
 

@@ -743,14 +743,9 @@ pub fn recognize(a: &RecognizeArgs, data: &DataDir, out: &Output) -> anyhow::Res
         a.topic.clone()
     };
     let path = data.resolve(&session.mcap_path);
-    let scene = crate::workflows::posture::session_scene(
-        &catalog,
-        &session.id,
-        &path,
-        &topics,
-        stored.input.segmentation,
-    )
-    .map_err(workflow_error)?;
+    let scene =
+        crate::workflows::posture::session_scene(&catalog, &session.id, &path, &topics, &stored.input)
+            .map_err(workflow_error)?;
     let opts = RecognizeOptions {
         every: a.every,
         overlay_dir: a.overlay_dir.clone(),

@@ -79,7 +79,7 @@ impl ParamsKind for Posture {
         let every = p.every.unwrap_or(1);
         let segmentation = stored.input.segmentation;
         let scene =
-            crate::workflows::posture::session_scene(ctx.catalog, &session.id, &path, &topics, segmentation)
+            crate::workflows::posture::session_scene(ctx.catalog, &session.id, &path, &topics, &stored.input)
                 .map_err(|e| error_chain(&e))?;
         let opts = RecognizeOptions { every, overlay_dir: None, segmentation, scene };
         let r = recognize_session(&path, &topics, &model, skin.as_ref().map(|s| &s.1), &opts)

@@ -132,6 +132,36 @@ pub struct HandStateOptions {
     pub keep_out_margin: Option<f64>,
 }
 
+/// The settings a `scene` model was trained with (stored in its [`InputMode`]).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSettings {
+    pub segment: HandSegmentParams,
+    pub background: BackgroundParams,
+    /// `None`: the guide's own ([`Guide::keep_out_margin`]).
+    pub keep_out_margin: Option<f64>,
+}
+
+impl SceneSettings {
+    pub fn of(opts: &HandStateOptions) -> Self {
+        SceneSettings {
+            segment: opts.segment.clone(),
+            background: opts.background.clone(),
+            keep_out_margin: opts.keep_out_margin,
+        }
+    }
+
+    /// `opts` with these settings (frame selection and cameras kept).
+    pub fn apply(&self, opts: &HandStateOptions) -> HandStateOptions {
+        HandStateOptions {
+            segment: self.segment.clone(),
+            background: self.background.clone(),
+            keep_out_margin: self.keep_out_margin,
+            ..opts.clone()
+        }
+    }
+}
+
 impl Default for HandStateOptions {
     fn default() -> Self {
         HandStateOptions {
@@ -687,6 +717,7 @@ pub fn train(
         foreground: Foreground::Light,
         skin_model: None,
         segmentation: Segmentation::Scene,
+        scene: Some(SceneSettings::of(opts)),
     };
     let training = serde_json::json!({
         "input": "hand_state",
@@ -843,6 +874,13 @@ pub fn evaluate(
     if let Some(dir) = &eval.overlay_dir {
         std::fs::create_dir_all(dir).map_err(|source| HandStateError::Write { source, path: dir.clone() })?;
     }
+    // the settings the model was trained with; a keep-out margin given here wins
+    let stored_opts = stored.input.scene.as_ref().map(|s| {
+        let mut o = s.apply(opts);
+        o.keep_out_margin = opts.keep_out_margin.or(s.keep_out_margin);
+        o
+    });
+    let opts = stored_opts.as_ref().unwrap_or(opts);
     let p = prepare(data, catalog, session, opts)?;
     if let Some(dir) = &eval.overlay_dir {
         for (device, bg) in &p.backgrounds {

@@ -202,20 +202,22 @@ pub struct RecognizeOptions {
     pub scene: Option<std::sync::Arc<hand_state::SessionScene>>,
 }
 
-/// The session-level part of segmentation `method` for the session `session_id` (file
-/// `path`): for `scene`, each camera's background and where the hand is (a pass over the
-/// file); `None` for the per-frame methods.
+/// The session-level part of a model's segmentation (`input`, stored with it) for the
+/// session `session_id` (file `path`): for `scene`, each camera's background and where the
+/// hand is (passes over the file), with the settings the model was trained with; `None` for
+/// the per-frame methods.
 pub fn session_scene(
     catalog: &Catalog,
     session_id: &str,
     path: &Path,
     topics: &[String],
-    method: Segmentation,
+    input: &InputMode,
 ) -> Result<Option<std::sync::Arc<hand_state::SessionScene>>> {
-    if method != Segmentation::Scene {
+    if input.segmentation != Segmentation::Scene {
         return Ok(None);
     }
-    let opts = hand_state::HandStateOptions::default();
+    let defaults = hand_state::HandStateOptions::default();
+    let opts = input.scene.as_ref().map_or_else(|| defaults.clone(), |s| s.apply(&defaults));
     hand_state::SessionScene::prepare(catalog, session_id, path, topics, &opts)
         .map(|s| Some(std::sync::Arc::new(s)))
         .map_err(|e| PostureWorkflowError::Scene(Box::new(e)))

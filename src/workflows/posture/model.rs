@@ -46,6 +46,11 @@ pub struct InputMode {
     /// How colour images became hand regions (models stored before it: the baseline).
     #[serde(default)]
     pub segmentation: Segmentation,
+    /// `scene` models: the background and hand-mask settings they were trained with, which
+    /// recognition uses too (absent in other models, and in `scene` models stored before it:
+    /// the defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene: Option<crate::workflows::posture::hand_state::SceneSettings>,
 }
 
 /// The stored posture model.
@@ -154,8 +159,27 @@ mod tests {
             foreground: Foreground::Dark,
             skin_model: None,
             segmentation: Segmentation::Baseline,
+            scene: None,
         };
         StoredPostureModel::new(input, model)
+    }
+
+    #[test]
+    fn scene_settings_are_stored_with_a_scene_model_and_absent_elsewhere() {
+        use crate::workflows::posture::hand_state::{HandStateOptions, SceneSettings};
+        let mut s = stored();
+        let plain = serde_json::to_value(&s.input).unwrap();
+        assert!(plain.get("scene").is_none(), "{plain}");
+        let opts = HandStateOptions { keep_out_margin: Some(0.1), ..HandStateOptions::default() };
+        s.input.segmentation = Segmentation::Scene;
+        s.input.scene = Some(SceneSettings::of(&opts));
+        let back: InputMode = serde_json::from_value(serde_json::to_value(&s.input).unwrap()).unwrap();
+        assert_eq!(back, s.input);
+        assert_eq!(back.scene.unwrap().apply(&HandStateOptions::default()).keep_out_margin, Some(0.1));
+        // a scene model stored before the settings were: the defaults
+        let mut old = serde_json::to_value(&s.input).unwrap();
+        old.as_object_mut().unwrap().remove("scene");
+        assert_eq!(serde_json::from_value::<InputMode>(old).unwrap().scene, None);
     }
 
     #[test]

@@ -222,6 +222,7 @@ pub fn train_posture(
         foreground: src.foreground,
         skin_model: skin.map(|s| s.0),
         segmentation: if src.is_colour() { method } else { Segmentation::Baseline },
+        scene: None,
     };
     Ok(TrainedPosture {
         stored: StoredPostureModel::new(mode, model),
