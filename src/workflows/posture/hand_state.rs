@@ -216,8 +216,9 @@ impl Guide {
     /// ([`BackgroundParams::keep_out_margin`]'s measurement). The tracker's box is padded by
     /// [`HAND_PAD_M`] already, and grown further it covers the spot where the hand rests in
     /// nearly every frame, so the fallback median keeps the hand there: 0 (measured on a 60 s
-    /// session, every 10th frame, trained on another: 96.7 % with 0, 90.6 % with 0.1, 84.8 %
-    /// with 0.25).
+    /// session, every 10th frame, trained on another, with an outline 24 cm back and a 4 cm pad
+    /// and a background of 48 frames, as they were then: 96.7 % with 0, 90.6 % with 0.1,
+    /// 84.8 % with 0.25).
     fn keep_out_margin(&self) -> f64 {
         match self {
             Guide::Tracker { .. } => 0.0,
@@ -1141,4 +1142,43 @@ pub fn score_recognition(
 pub fn write_timeline(path: &Path, timeline: &[FramePoint]) -> Result<()> {
     std::fs::write(path, timeline_svg(timeline))
         .map_err(|source| HandStateError::Write { source, path: path.to_path_buf() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_outline_reaches_back_from_the_tips_to_the_wrist() {
+        // The motion model's fingertip layout of an average hand (x along the fingers from
+        // the knuckles, y towards the thumb, z out of the back), turned and moved.
+        let layout = [
+            [0.045, 0.055, -0.025],
+            [0.085, 0.028, -0.010],
+            [0.095, 0.005, -0.010],
+            [0.088, -0.017, -0.010],
+            [0.072, -0.036, -0.008],
+        ];
+        let turn = nalgebra::Rotation3::from_euler_angles(0.3, -0.5, 1.1);
+        let at = Vector3::new(0.4, -0.1, 0.2);
+        let tips: [[f64; 3]; 5] = std::array::from_fn(|k| {
+            let p = turn * Vector3::from(layout[k]) + at;
+            [p.x, p.y, p.z]
+        });
+        let outline = hand_outline(&tips);
+        assert_eq!(outline.len(), 9);
+        // the wrist lies behind the knuckle line (the hand frame's origin), about 10 cm back
+        // along -x whatever the pose; positions alone tilt "back" ~10° towards the thumb and
+        // ~15° towards the palm (by hand: x -0.095, y 0.030, z -0.059), which the pad absorbs
+        let local: Vec<Vector3<f64>> = outline.iter().map(|p| turn.inverse() * (p - at)).collect();
+        let wrist = (local[7] + local[8]) / 2.0;
+        assert!(wrist.x < -0.07 && wrist.x > -0.13, "wrist at {wrist:?}");
+        assert!(wrist.y.abs() < 0.05 && wrist.z.abs() < 0.07, "wrist at {wrist:?}");
+        assert!((local[7] - local[8]).norm() > 0.089, "the wrist's two sides {:?}", &local[7..9]);
+        // degenerate tips (all at one point) give a cube around them
+        let same = [[0.1, 0.2, 0.3]; 5];
+        let cube = hand_outline(&same);
+        assert_eq!(cube.len(), 13);
+        assert!(cube.iter().all(|p| (p - Vector3::new(0.1, 0.2, 0.3)).amax() <= WRIST_M + 1e-12));
+    }
 }
