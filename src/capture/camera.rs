@@ -591,18 +591,6 @@ impl CameraDevice {
             let hand = view.hand.as_ref();
             self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)?;
         }
-        // The left camera may have written a view or two of its own after this loop saw the
-        // stop: their right views are in the channel, or on their way, and are written too, so
-        // that every exposure the session holds has both sides. The left sends every 33 ms at
-        // 30 fps, so 200 ms of silence (or its end of the channel closing) means it is done.
-        while let Ok(view) = from_left.recv_timeout(Duration::from_millis(200)) {
-            if let Some(map) = &view.refit {
-                ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
-                last_map = Some(*map);
-            }
-            let hand = view.hand.as_ref();
-            self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)?;
-        }
         out.report.final_clock = last_map.map(|m| (CLOCK_SOURCE.to_string(), m));
         Ok(())
     }
