@@ -11,10 +11,10 @@ use std::time::Duration;
 
 use futures_util::{SinkExt, StreamExt};
 use graspdb::capture::streams::{Payload, StreamSpec};
-use graspdb::capture::tap::{Tap, TapMessage, TapSession};
+use graspdb::capture::tap::{Tap, TapMessage, TapOutput, TapSession};
 use graspdb::config::FoxgloveConfig;
 use graspdb::encoding::{CameraInfo, CdrWriter, Event, Header, MessageType};
-use graspdb::foxglove::FoxgloveServer;
+use graspdb::live::foxglove::FoxgloveServer;
 use serde_json::{json, Value};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
@@ -112,8 +112,9 @@ async fn a_client_sees_a_session_live() {
     ];
     let source = server.tap_source();
     let clock = graspdb::clock::SessionClock::start();
-    let session = TapSession { id: "s-1", started_ns: clock.anchor_utc_ns(), clock, streams: &specs };
-    let mut tap = source.open(&session).unwrap();
+    let session =
+        TapSession { id: "s-1", started_ns: clock.anchor_utc_ns(), clock, streams: &specs, devices: &[] };
+    let mut tap = source.open(&session, TapOutput::none()).unwrap();
 
     // One advertise per channel, or several channels in one.
     let mut channels = Vec::new();

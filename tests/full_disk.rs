@@ -4,7 +4,7 @@
 //!
 //! The file-size limit is real (`ulimit -f` in `sh`, so RLIMIT_FSIZE for the child). The full
 //! disk is a real small tmpfs when this test runs as root and `mount` works; otherwise those
-//! tests print "skipped" and pass.
+//! tests print "skipped" and pass, unless `GRASPDB_REQUIRE_TMPFS=1` (CI) makes that a failure.
 #![allow(clippy::unwrap_used)] // the helpers below are test code too
 
 mod common;
@@ -152,7 +152,7 @@ impl Drop for Tmpfs {
 fn a_full_disk_stops_the_recording_at_once_and_the_row_leaves_recording() {
     let dir = tempfile::tempdir().unwrap();
     let Some(_fs) = Tmpfs::mount(dir.path(), "8m") else {
-        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        common::skip_without_peer("GRASPDB_REQUIRE_TMPFS", "cannot mount a tmpfs here (needs root)");
         return;
     };
     common::json_of(&common::graspdb(dir.path(), &["--json", "sessions", "list"]));
@@ -172,7 +172,7 @@ fn a_full_disk_stops_the_recording_at_once_and_the_row_leaves_recording() {
 fn a_start_on_a_full_disk_leaves_no_file_and_no_session_row() {
     let dir = tempfile::tempdir().unwrap();
     let Some(_fs) = Tmpfs::mount(dir.path(), "3m") else {
-        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        common::skip_without_peer("GRASPDB_REQUIRE_TMPFS", "cannot mount a tmpfs here (needs root)");
         return;
     };
     common::json_of(&common::graspdb(dir.path(), &["--json", "sessions", "list"]));

@@ -7,6 +7,8 @@
 //! - a pylsl outlet that vanishes and returns is a gap, and recording resumes.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -43,8 +45,9 @@ fn lsl_config(dir: &Path) -> Option<PathBuf> {
         .status()
         .is_ok_and(|s| s.success());
     if !ok {
-        eprintln!(
-            "SKIPPED: python3 cannot import pylsl (pip install pylsl) — the liblsl peer tests did not run"
+        common::skip_without_peer(
+            "GRASPDB_REQUIRE_PYLSL",
+            "python3 cannot import pylsl (pip install pylsl): the liblsl peer tests did not run",
         );
         return None;
     }
@@ -169,10 +172,13 @@ fn a_pylsl_inlet_receives_the_boxs_outlets() {
     let Some(cfg) = lsl_config(dir.path()) else { return };
     let data = DataDir::create(dir.path().join("data")).unwrap();
     let config = Config::parse(OUTLET_CONFIG, "test").unwrap();
-    let sources: graspdb::capture::tap::TapSources =
-        vec![std::sync::Arc::new(graspdb::lsl::tap::LslOutletSource::new(&config))];
-    let request = SessionRequest { scenario: "lsl".into(), subject: "s1".into(), ..Default::default() };
-    let session = capture::start_with_taps(&data, &config, &request, &sources).unwrap();
+    let request = SessionRequest {
+        scenario: "lsl".into(),
+        subject: "s1".into(),
+        taps: vec![std::sync::Arc::new(graspdb::live::lsl_outlets::LslOutletSource::new(&config))],
+        ..Default::default()
+    };
+    let session = capture::start(&data, &config, &request).unwrap();
     let outs: Vec<(String, PathBuf, Child)> = ["tracker", "glove", "force", "gaze"]
         .iter()
         .map(|name| {

@@ -23,6 +23,7 @@ fn default_session_is_complete_consistent_and_well_timed() {
         scenario: "demo".into(),
         subject: "s01".into(),
         labels: BTreeMap::from([("grasp".into(), "side".into())]),
+        ..Default::default()
     };
     let session = capture::start(&data, &config, &request).unwrap();
     std::thread::sleep(Duration::from_secs_f64(SECONDS));

@@ -3,6 +3,8 @@
 //! emulated recordings and the live posterior channel through the binary.
 #![allow(clippy::unwrap_used)]
 
+use std::collections::BTreeMap;
+
 mod common;
 
 use std::fmt::Write as _;
@@ -176,11 +178,48 @@ fn emulated_sessions_have_several_reaches_and_live_posterior() {
         graspdb::archive::read_messages(&d.join(rel), Some(&["/tracker/grasp_posterior"])).unwrap();
     assert!(damage.is_none());
     assert!(!messages.is_empty(), "no /tracker/grasp_posterior message");
+    let mut live_trials: BTreeMap<u32, Vec<GraspPosterior>> = BTreeMap::new();
     for m in &messages {
         assert_eq!(m.schema_name, "graspdb_msgs/msg/GraspPosterior");
         let p = GraspPosterior::decode(&m.data).unwrap();
         assert_eq!(p.classes.len(), p.posterior.len());
         assert!((p.posterior.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{p:?}");
         assert!((1..=8).contains(&p.part));
+        assert!(
+            m.log_time_ns >= m.publish_time_ns,
+            "decided ({}) after its frame ({})",
+            m.log_time_ns,
+            m.publish_time_ns
+        );
+        live_trials.entry(p.trial).or_default().push(p);
+    }
+
+    // The live stage says what `recognize trajectory` finds on the file: every reach of the
+    // file is a live trial with the same posterior after each part.
+    let v = json_of(&graspdb(d, &["--json", "recognize", "trajectory", &live, "--model", &model]));
+    let offline = v.as_array().unwrap();
+    assert!(!offline.is_empty(), "no reach in the live session: {v}");
+    for reach in offline {
+        let parts = reach["parts"].as_array().unwrap();
+        let same = |live: &Vec<GraspPosterior>| {
+            live.len() == parts.len()
+                && live.iter().zip(parts).all(|(l, o)| {
+                    u64::from(l.part) == o["part"].as_u64().unwrap()
+                        && l.classes
+                            .iter()
+                            .zip(&l.posterior)
+                            .all(|(c, p)| (o["posterior"][c].as_f64().unwrap() - p).abs() < 1e-9)
+                })
+        };
+        assert!(
+            live_trials.values().any(same),
+            "reach {} ({} parts) of recognize trajectory has no live trial with the same posteriors: {:?}",
+            reach["trial"],
+            parts.len(),
+            live_trials
+                .values()
+                .map(|t| t.iter().map(|p| (p.part, p.posterior.clone())).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        );
     }
 }

@@ -405,9 +405,19 @@ pub async fn start(
             Ok((scenario, subject))
         })
         .await?;
-    let request = SessionRequest { scenario: scenario.name, subject: subject.code, labels: body.labels };
+    let mut request = SessionRequest {
+        scenario: scenario.name,
+        subject: subject.code,
+        labels: body.labels,
+        ..Default::default()
+    };
     let sup = state.supervisor().clone();
-    let started = state.blocking(move || Ok(sup.start(&request, &scenario.device_set, duration)?)).await?;
+    let started = state
+        .blocking(move || {
+            request.taps = crate::live::scenario_stages(sup.data_dir(), &request.scenario);
+            Ok(sup.start(&request, &scenario.device_set, duration)?)
+        })
+        .await?;
     tracing::info!(session = %started.id, devices = ?started.devices, "started over the API");
     Ok((StatusCode::CREATED, Json(detail(&state, started.id).await?)))
 }

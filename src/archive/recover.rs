@@ -574,6 +574,102 @@ pub fn recover_all(data_dir: &DataDir, catalog: &mut Catalog) -> Result<Vec<Reco
     Ok(reports)
 }
 
+/// Sessions kept as written: indexed once there is room.
+/// Where the cause ends in the error of a session kept as written.
+pub const NOT_INDEXED: &str = "; not indexed (";
+
+/// Indexes the files of sessions kept as written after a writer failure (see
+/// `capture::ActiveSession::stop`) now that there is room: each becomes `interrupted`, its error
+/// keeping the cause. Sessions still without room are reported as skipped.
+pub fn index_kept_files(data_dir: &DataDir, catalog: &mut Catalog) -> Vec<RecoveryReport> {
+    let kept = match catalog.sessions_kept_as_written() {
+        Ok(k) => k,
+        Err(e) => {
+            tracing::error!("cannot list the sessions kept as written: {e}");
+            return Vec::new();
+        }
+    };
+    let mut reports = Vec::new();
+    for (id, error) in kept {
+        let path = match catalog.session(&id) {
+            Ok(s) => data_dir.resolve(&s.mcap_path),
+            Err(e) => {
+                tracing::error!(session = %id, "{e}");
+                continue;
+            }
+        };
+        let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        let dir = path.parent().unwrap_or(data_dir.root());
+        let cause = error.as_deref().and_then(|e| e.split(NOT_INDEXED).next()).unwrap_or("the writer failed");
+        let note = format!("{cause}; indexed at a later start");
+        let result = room_for_copy(dir, len)
+            .and_then(|()| recover_session(data_dir, catalog, &id, Some(&note)).map_err(|e| e.to_string()));
+        match result {
+            Ok(r) => reports.push(r),
+            Err(why) => reports.push(RecoveryReport {
+                session: id.clone(),
+                file: path.clone(),
+                messages: 0,
+                original_bytes: len,
+                recovered_bytes: 0,
+                damage: None,
+                ending: None,
+                skipped: Some(format!("kept as written, not indexed yet: {why}")),
+            }),
+        }
+    }
+    reports
+}
+
+/// Per stream, what the file holds (scanned) with the recorder's drops, errors and gaps.
+pub fn readable_streams(scanned: &super::FileSummary, recorded: Vec<StreamStats>) -> Vec<StreamStats> {
+    recorded
+        .into_iter()
+        .map(|s| match scanned.channels.iter().find(|c| c.topic == s.topic) {
+            Some(c) => StreamStats {
+                messages: c.messages,
+                bytes: c.bytes,
+                first_log_ns: c.first_log_ns,
+                last_log_ns: c.last_log_ns,
+                ..s
+            },
+            None => StreamStats { messages: 0, bytes: 0, first_log_ns: None, last_log_ns: None, ..s },
+        })
+        .collect()
+}
+
+/// Bytes an unprivileged process may still write on the file system holding `path`.
+// fsblkcnt_t and c_ulong are u64 on 64-bit Linux, narrower elsewhere.
+#[allow(clippy::useless_conversion)]
+pub fn free_bytes(path: &Path) -> Option<u64> {
+    let st = nix::sys::statvfs::statvfs(path).ok()?;
+    Some(u64::from(st.blocks_available()).saturating_mul(u64::from(st.fragment_size())))
+}
+
+/// The largest file this process may write (RLIMIT_FSIZE), when limited.
+pub fn file_size_limit() -> Option<u64> {
+    use nix::sys::resource::{getrlimit, Resource, RLIM_INFINITY};
+    let (soft, _hard) = getrlimit(Resource::RLIMIT_FSIZE).ok()?;
+    (soft != RLIM_INFINITY).then_some(soft)
+}
+
+/// Whether a copy of `len` bytes (recovery's indexed rewrite of a session file) fits: in the
+/// free space of `dir` and under the file-size limit, with room to spare for the catalog.
+pub fn room_for_copy(dir: &Path, len: u64) -> Result<(), String> {
+    let needed = len.saturating_add(len / 8).saturating_add(4 << 20);
+    if let Some(limit) = file_size_limit() {
+        if needed > limit {
+            return Err(format!("a copy of {len} bytes would pass the file-size limit of {limit} bytes"));
+        }
+    }
+    match free_bytes(dir) {
+        Some(free) if free < needed => {
+            Err(format!("{free} bytes free on the disk, a copy of {len} bytes needs about {needed}"))
+        }
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -655,5 +751,14 @@ mod tests {
         assert_eq!(count("finished"), 300);
         assert_eq!(count("unfooted"), 300);
         assert!((100..300).contains(&count("cut")), "{}", count("cut"));
+    }
+
+    #[test]
+    fn free_space_of_a_real_directory_is_known_and_a_huge_copy_does_not_fit() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(free_bytes(dir.path()).is_some());
+        let err = room_for_copy(dir.path(), u64::MAX / 2).unwrap_err();
+        assert!(err.contains("bytes"), "{err}");
+        assert!(room_for_copy(dir.path(), 0).is_ok() || free_bytes(dir.path()).unwrap() < (4 << 20));
     }
 }

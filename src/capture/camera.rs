@@ -45,7 +45,8 @@ use super::device::{
 };
 use super::gaps::GapTracker;
 use super::streams::{Payload, StreamId, WriterGone};
-use super::{CaptureError, SessionSetup, TRACKER_CAMERA};
+use super::{CaptureError, SessionSetup};
+use crate::catalog::kinds::TRACKER_CAMERA;
 use crate::catalog::Calibration;
 use crate::clock::{ClockFit, ClockFitParams, ClockMap, LatencyModel};
 use crate::config::{CameraConfig, CameraSide, CameraSync};
@@ -584,6 +585,19 @@ impl CameraDevice {
                 out.gaps.on_idle(ctx.clock.now_ns());
                 continue;
             };
+            if let Some(map) = &view.refit {
+                ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
+                last_map = Some(*map);
+            }
+            let hand = view.hand.as_ref();
+            self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)?;
+        }
+        // The left camera may stamp a pair after this loop saw the stop: its right view is in
+        // the channel or on its way, and the channel closes when the left's thread ends. Both
+        // views of every exposure the session holds are written (the left ends within a frame
+        // of the stop; the deadline only guards against a left that hangs).
+        let deadline = std::time::Instant::now() + Duration::from_secs(2);
+        while let Ok(view) = from_left.recv_deadline(deadline) {
             if let Some(map) = &view.refit {
                 ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
                 last_map = Some(*map);

@@ -19,12 +19,10 @@ use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl,
 use super::serial::{self, Arrival, CounterClock, Gaps, Handler, IndexClock, Outcome, Protocol, SerialPort};
 use super::streams::{Payload, StreamId, WriterGone};
 use super::{CaptureError, SessionSetup};
+use crate::catalog::kinds::GLOVE_RANGE;
 use crate::clock::LatencyModel;
 use crate::config::GloveConfig;
 use crate::encoding::{GloveSample, Header, JointState, MessageType};
-
-/// The catalog kind of a per-subject glove range calibration.
-pub const GLOVE_RANGE: &str = "glove_range";
 
 /// Joint names of `/<glove>/joints`, in packet order.
 pub const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];

@@ -19,12 +19,10 @@ use super::device::{Device, DeviceContext, DeviceReport, OpenDevice, StreamDecl,
 use super::serial::{self, Arrival, CounterClock, Gaps, Handler, Outcome, Protocol, SerialPort};
 use super::streams::{Payload, StreamId, WriterGone};
 use super::{CaptureError, SessionSetup};
-use crate::catalog::Catalog;
 use crate::clock::LatencyModel;
 use crate::config::LibertyConfig;
 use crate::encoding::rosbag2::TF_TOPIC;
-use crate::encoding::{GraspPosterior, Header, MessageType, TfMessage, TransformStamped};
-use crate::recognition::trajectory::{ClassifyParams, Model, OnlineEvent, OnlineRecogniser, SegmentParams};
+use crate::encoding::{Header, MessageType, TfMessage, TransformStamped};
 
 /// The parent frame of the stations of a session's only tracker.
 pub const TRACKER_FRAME: &str = "tracker";
@@ -88,7 +86,7 @@ pub fn latency_model(active_stations: usize, baud: u32) -> LatencyModel {
 /// Opens the port (starting the emulator first when configured), detects and configures;
 /// refuses a rate whose frames do not fit the baud.
 pub fn open(name: &str, cfg: &LibertyConfig, setup: &SessionSetup) -> Result<OpenDevice, CaptureError> {
-    let (motion, trajectory_model) = (&setup.motion, setup.trajectory_model.as_ref());
+    let motion = &setup.motion;
     let device_err = |message: String| CaptureError::Device { device: name.to_string(), message };
     let truth = serial::truth_log(cfg.emulated, &cfg.emulator);
     let emulator = if cfg.emulated {
@@ -145,17 +143,12 @@ pub fn open(name: &str, cfg: &LibertyConfig, setup: &SessionSetup) -> Result<Ope
         ],
         cfg.raw,
     );
-    let live = trajectory_model.and_then(|m| LiveRecognition::new(name, m, streams.len()));
-    if live.is_some() {
-        streams.push(StreamDecl { suffix: "grasp_posterior", message_type: MessageType::GraspPosterior });
-    }
     let truth = serial::declare_truth(&mut streams, truth.as_ref()).zip(truth).map(|(i, log)| (log, i));
     let body = LibertyDevice {
         port,
         period_ns: 1e9 / cfg.rate_hz,
         meta: LibertyMeta { active, roles, frames: TrackerFrames::of(name, &setup.trackers) },
         raw: cfg.raw,
-        live,
         latency,
         truth,
     };
@@ -224,7 +217,6 @@ struct LibertyDevice {
     period_ns: f64,
     meta: LibertyMeta,
     raw: bool,
-    live: Option<LiveRecognition>,
     latency: LatencyModel,
     /// The emulator's truth log and the index of `/<name>/truth`.
     truth: Option<(TruthLog, usize)>,
@@ -247,7 +239,6 @@ struct Streamer {
     last: Option<(u32, u64)>,
     group: Option<Group>,
     samples: u64,
-    live: Option<LiveRecognition>,
     truth: Option<TruthChannel>,
     /// One station record's time on the wire.
     record_ns: f64,
@@ -264,11 +255,9 @@ impl Device for LibertyDevice {
             last: None,
             group: None,
             samples: 0,
-            live: self.live.take(),
             truth: serial::truth_channel(&ctx, self.truth.take()),
             record_ns: self.latency.transmission_ns as f64 / self.meta.active.len().max(1) as f64,
         };
-        // Not the last stream when live recognition adds `grasp_posterior`.
         let raw = self.raw.then(|| ctx.stream(RAW));
         let gaps = Gaps::new(self.period_ns, tf);
         let done = serial::run(&mut self.port, &mut ctx, raw, gaps, &mut s);
@@ -354,12 +343,6 @@ impl Streamer {
             .map(|r| station_transform(r, &self.meta.roles, &self.meta.frames, stamp))
             .collect();
         self.samples += 1;
-        if let Some(live) = self.live.as_mut() {
-            for m in live.push(&transforms, &self.meta.frames.station_prefix, stamp) {
-                let stream = ctx.stream(live.stream);
-                ctx.send(stream, g.host_ns, stamp, Payload::GraspPosterior(m))?;
-            }
-        }
         ctx.send(self.tf, g.host_ns, stamp, Payload::Tf(TfMessage { transforms }))
     }
 }
@@ -383,100 +366,5 @@ fn station_transform(
         child_frame_id: child,
         translation_m: [f64::from(p[0]) * metres, f64::from(p[1]) * metres, f64::from(p[2]) * metres],
         rotation_xyzw: [f64::from(q[1]), f64::from(q[2]), f64::from(q[3]), f64::from(q[0])],
-    }
-}
-
-/// The scenario's attached trajectory model, if any (a broken one is logged and left out, so
-/// that recording still works).
-pub fn attached_trajectory_model(catalog: &Catalog, scenario: &str) -> Option<Model> {
-    match catalog.scenario_model(scenario, "trajectory") {
-        Ok(None) => None,
-        Ok(Some(row)) => match serde_json::from_value::<Model>(row.data) {
-            Ok(m) => Some(m),
-            Err(e) => {
-                tracing::error!(
-                    scenario,
-                    model = row.id,
-                    "attached trajectory model unreadable: {e}; no live recognition"
-                );
-                None
-            }
-        },
-        Err(e) => {
-            tracing::error!(scenario, "attached trajectory model: {e}; no live recognition");
-            None
-        }
-    }
-}
-
-/// Live reach-to-grasp recognition on the tracker samples: the posterior after each part.
-struct LiveRecognition {
-    device: String,
-    recogniser: OnlineRecogniser,
-    /// Index of the `grasp_posterior` stream among the device's streams.
-    stream: usize,
-    t0_ns: Option<u64>,
-    /// Reaches started so far (the current reach is `reaches - 1`).
-    reaches: u32,
-}
-
-impl LiveRecognition {
-    fn new(device: &str, model: &Model, stream: usize) -> Option<Self> {
-        match OnlineRecogniser::new(model.clone(), SegmentParams::default(), ClassifyParams::default()) {
-            Ok(recogniser) => {
-                Some(Self { device: device.to_string(), recogniser, stream, t0_ns: None, reaches: 0 })
-            }
-            Err(e) => {
-                tracing::error!(device, "trajectory model unusable for live recognition: {e}");
-                None
-            }
-        }
-    }
-
-    /// Feeds one sample (station frames `<prefix><role>`); returns the posterior messages
-    /// of the parts it completed.
-    fn push(&mut self, transforms: &[TransformStamped], prefix: &str, stamp_ns: u64) -> Vec<GraspPosterior> {
-        let t0 = *self.t0_ns.get_or_insert(stamp_ns);
-        let t_s = stamp_ns.saturating_sub(t0) as f64 / 1e9;
-        let positions: BTreeMap<String, [f64; 3]> = transforms
-            .iter()
-            .map(|t| {
-                let role = t.child_frame_id.strip_prefix(prefix).unwrap_or(&t.child_frame_id);
-                (role.to_string(), t.translation_m)
-            })
-            .collect();
-        let events = match self.recogniser.push(t_s, &positions) {
-            Ok(ev) => ev,
-            Err(e) => {
-                tracing::debug!(device = %self.device, "live recognition skipped a sample: {e}");
-                return Vec::new();
-            }
-        };
-        let mut out = Vec::new();
-        for ev in events {
-            match ev {
-                OnlineEvent::ReachStarted { .. } => self.reaches += 1,
-                OnlineEvent::PartCompleted { part, posterior, decision, .. } => out.push(GraspPosterior {
-                    header: Header::new(stamp_ns, self.device.clone()),
-                    trial: self.reaches.saturating_sub(1),
-                    part: u32::try_from(part).unwrap_or(u32::MAX),
-                    classes: self.recogniser.classes().to_vec(),
-                    posterior,
-                    decision: decision.as_ref().map(|d| d.label.clone()).unwrap_or_default(),
-                    decision_part: decision
-                        .as_ref()
-                        .map_or(-1, |d| i32::try_from(d.part).unwrap_or(i32::MAX)),
-                }),
-                OnlineEvent::ReachEnded { accepted, classification, .. } => tracing::info!(
-                    device = %self.device,
-                    trial = self.reaches.saturating_sub(1),
-                    accepted,
-                    class = %classification.final_label,
-                    "reach recognised"
-                ),
-                OnlineEvent::MovementIgnored { .. } => {}
-            }
-        }
-        out
     }
 }

@@ -1,5 +1,6 @@
-//! What the file system lets the recorder write: the file-size limit signal, free space and
-//! the file-size limit, so a full disk or `ulimit -f` ends a session with a message.
+//! What the file system lets the recorder write: the file-size limit signal (so `ulimit -f`
+//! ends a session with a message) and the catalog's reserve (so a full disk still lets the
+//! session's final rows in). Free space for recovery's copy is `archive::recover::room_for_copy`.
 //!
 //! This is the one capture module with `unsafe` (a signal disposition; see the note).
 
@@ -16,38 +17,6 @@ pub fn ignore_file_size_signal() {
     let result = unsafe { signal(Signal::SIGXFSZ, SigHandler::SigIgn) };
     if let Err(e) = result {
         tracing::warn!("cannot ignore SIGXFSZ (a file-size limit would end the process): {e}");
-    }
-}
-
-/// Bytes an unprivileged process may still write on the file system holding `path`.
-// fsblkcnt_t and c_ulong are u64 on 64-bit Linux, narrower elsewhere.
-#[allow(clippy::useless_conversion)]
-pub fn free_bytes(path: &Path) -> Option<u64> {
-    let st = nix::sys::statvfs::statvfs(path).ok()?;
-    Some(u64::from(st.blocks_available()).saturating_mul(u64::from(st.fragment_size())))
-}
-
-/// The largest file this process may write (RLIMIT_FSIZE), when limited.
-pub fn file_size_limit() -> Option<u64> {
-    use nix::sys::resource::{getrlimit, Resource, RLIM_INFINITY};
-    let (soft, _hard) = getrlimit(Resource::RLIMIT_FSIZE).ok()?;
-    (soft != RLIM_INFINITY).then_some(soft)
-}
-
-/// Whether a copy of `len` bytes (recovery's indexed rewrite of a session file) fits: in the
-/// free space of `dir` and under the file-size limit, with room to spare for the catalog.
-pub fn room_for_copy(dir: &Path, len: u64) -> Result<(), String> {
-    let needed = len.saturating_add(len / 8).saturating_add(4 << 20);
-    if let Some(limit) = file_size_limit() {
-        if needed > limit {
-            return Err(format!("a copy of {len} bytes would pass the file-size limit of {limit} bytes"));
-        }
-    }
-    match free_bytes(dir) {
-        Some(free) if free < needed => {
-            Err(format!("{free} bytes free on the disk, a copy of {len} bytes needs about {needed}"))
-        }
-        _ => Ok(()),
     }
 }
 
@@ -103,14 +72,5 @@ mod tests {
         assert!(release_catalog_reserve(dir.path()));
         assert!(!path.exists());
         assert!(!release_catalog_reserve(dir.path()));
-    }
-
-    #[test]
-    fn free_space_of_a_real_directory_is_known_and_a_huge_copy_does_not_fit() {
-        let dir = tempfile::tempdir().unwrap();
-        assert!(free_bytes(dir.path()).is_some());
-        let err = room_for_copy(dir.path(), u64::MAX / 2).unwrap_err();
-        assert!(err.contains("bytes"), "{err}");
-        assert!(room_for_copy(dir.path(), 0).is_ok() || free_bytes(dir.path()).unwrap() < (4 << 20));
     }
 }

@@ -232,8 +232,9 @@ impl Supervisor {
         };
         let mut config = self.config.clone();
         config.devices.retain(|d| devices.contains(&d.name));
-        let sources = lock(&self.tap_sources).clone();
-        let result = super::start_with_taps(&self.data, &config, request, &sources);
+        let mut request = request.clone();
+        request.taps.extend(lock(&self.tap_sources).iter().cloned());
+        let result = super::start(&self.data, &config, &request);
         let mut inner = lock(&self.inner);
         let session = match result {
             Ok(s) => s,

@@ -24,7 +24,7 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use mcap::records::MessageHeader;
 
 use super::streams::{Payload, Sample, StreamCounters, StreamSpec};
-use super::tap::{Tap, TapMessage};
+use super::tap::{Tap, TapMessage, TapOutput};
 use crate::catalog::{Catalog, StreamStats};
 use crate::clock::SessionClock;
 use crate::encoding::{rosbag2, CdrWriter, Log, RawBytes, MESSAGE_ENCODING};
@@ -132,6 +132,42 @@ pub struct SessionWriter {
     pub failure: WriterFailure,
     /// Live readers handed each message after it is written (they never block).
     pub taps: Vec<Box<dyn Tap>>,
+    /// What the taps write into the session (live decisions), on a queue of their own.
+    pub tap_outputs: Receiver<Sample>,
+}
+
+/// What the writer's loop found on its queues.
+// Returned and matched at once, never stored: boxing the sample would cost an allocation each.
+#[allow(clippy::large_enum_variant)]
+enum Next {
+    Sample(Sample),
+    /// Nothing for 50 ms.
+    Idle,
+    /// The devices' queue closed: the session is ending.
+    DevicesDone,
+}
+
+/// The next sample of the devices' queue or the taps' outputs, whichever comes first.
+fn next_sample(devices: &Receiver<Sample>, outputs: &mut Option<Receiver<Sample>>) -> Next {
+    let idle = Duration::from_millis(50);
+    let Some(taps) = outputs.as_ref() else {
+        return match devices.recv_timeout(idle) {
+            Ok(s) => Next::Sample(s),
+            Err(RecvTimeoutError::Timeout) => Next::Idle,
+            Err(RecvTimeoutError::Disconnected) => Next::DevicesDone,
+        };
+    };
+    crossbeam_channel::select! {
+        recv(devices) -> s => s.map_or(Next::DevicesDone, Next::Sample),
+        recv(taps) -> s => match s {
+            Ok(s) => Next::Sample(s),
+            Err(_) => {
+                *outputs = None;
+                Next::Idle
+            }
+        },
+        default(idle) => Next::Idle,
+    }
 }
 
 struct Tally {
@@ -161,11 +197,13 @@ impl SessionWriter {
         let mut durable_len = self.sync_handle.metadata().map(|m| m.len()).unwrap_or(0);
         let mut last_flush = Instant::now();
         let mut last_publish = Instant::now();
+        // The taps' queue closes when no tap writes (or all have ended): then only `rx` is read.
+        let mut outputs = Some(self.tap_outputs.clone());
         loop {
-            let sample = match rx.recv_timeout(Duration::from_millis(50)) {
-                Ok(s) => Some(s),
-                Err(RecvTimeoutError::Timeout) => None,
-                Err(RecvTimeoutError::Disconnected) => break,
+            let sample = match next_sample(&rx, &mut outputs) {
+                Next::Sample(s) => Some(s),
+                Next::Idle => None,
+                Next::DevicesDone => break,
             };
             if let Some(sample) = sample {
                 if let Err(e) = self.write(&mut tally, &mut cdr, &sample) {
@@ -188,6 +226,12 @@ impl SessionWriter {
                 last_publish = Instant::now();
             }
         }
+        for tap in &mut self.taps {
+            tap.input_done();
+        }
+        if error.is_none() {
+            error = self.write_last_outputs(&mut tally, &mut cdr).err();
+        }
         if error.is_none() {
             error = self.finish(&tally).err();
         }
@@ -196,7 +240,7 @@ impl SessionWriter {
             self.fail(e, durable_len);
             // What is still queued is lost, and counted; later sends find the writer gone
             // and end their device threads.
-            for s in rx.try_iter() {
+            for s in rx.try_iter().chain(self.tap_outputs.try_iter()) {
                 self.count_drop(&s);
             }
         }
@@ -207,6 +251,26 @@ impl SessionWriter {
         self.publish_live(&tally);
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         WriterReport { streams: self.merged(&tally), bytes, error }
+    }
+
+    /// Writes what the taps still send after their input ended, until every output closes or
+    /// [`TapOutput::END_WAIT`] has passed (what comes later is lost, and counted).
+    fn write_last_outputs(&mut self, tally: &mut Tally, cdr: &mut CdrWriter) -> Result<(), WriterError> {
+        let deadline = Instant::now() + TapOutput::END_WAIT;
+        loop {
+            match self.tap_outputs.recv_deadline(deadline) {
+                Ok(sample) => self.write(tally, cdr, &sample)?,
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+                Err(RecvTimeoutError::Timeout) => {
+                    tracing::error!(
+                        session = %self.session_id,
+                        "a live stage was still writing {} s after the devices stopped; the rest is dropped",
+                        TapOutput::END_WAIT.as_secs()
+                    );
+                    return Ok(());
+                }
+            }
+        }
     }
 
     /// Ends the writer after `error`: publishes it, drops the MCAP writer without writing

@@ -12,6 +12,7 @@ mod calibrations;
 mod derived;
 mod entities;
 mod jobs;
+pub mod kinds;
 mod models;
 mod scenario_models;
 mod sessions;

@@ -163,7 +163,7 @@ fn lsl_listing(
         .iter()
         .filter_map(|d| match &d.kind {
             crate::config::DeviceKind::Lsl(l) => {
-                let query = capture::lsl::query(l);
+                let query = capture::lsl_inlet::query(l);
                 let stream = found.iter().find(|f| f.info.matches(&query)).map(stream_json);
                 Some(serde_json::json!({"name": d.name, "query": query, "stream": stream}))
             }

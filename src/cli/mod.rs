@@ -149,7 +149,7 @@ fn open_data_dir_recovering(cli: &Cli) -> anyhow::Result<(DataDir, Vec<archive::
     let data = DataDir::create(&cli.data_dir).context("data directory")?;
     let mut catalog = Catalog::open(&data.catalog())?;
     let mut recovered = archive::recover_all(&data, &mut catalog)?;
-    recovered.extend(crate::capture::index_kept_files(&data, &mut catalog));
+    recovered.extend(crate::archive::recover::index_kept_files(&data, &mut catalog));
     for r in &recovered {
         match &r.skipped {
             None => eprintln!(

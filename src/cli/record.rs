@@ -37,18 +37,23 @@ fn parse_label(s: &str) -> Result<(String, String), String> {
 pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let config = Config::load(cli.config.as_deref())?;
     let labels = crate::labels::collect(&args.labels)?;
-    let request = SessionRequest { scenario: args.scenario.clone(), subject: args.subject.clone(), labels };
+    let mut request = SessionRequest {
+        scenario: args.scenario.clone(),
+        subject: args.subject.clone(),
+        labels,
+        ..Default::default()
+    };
     let interrupted = Arc::new(AtomicBool::new(false));
     {
         let flag = interrupted.clone();
         // Ctrl-C / SIGTERM end the session cleanly (state `complete`).
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("signal handler")?;
     }
-    let mut taps: crate::capture::tap::TapSources = Vec::new();
+    request.taps = crate::live::scenario_stages(data, &request.scenario);
     if config.lsl.outlets {
-        taps.push(Arc::new(crate::lsl::tap::LslOutletSource::new(&config)));
+        request.taps.push(Arc::new(crate::live::lsl_outlets::LslOutletSource::new(&config)));
     }
-    let session = capture::start_with_taps(data, &config, &request, &taps)?;
+    let session = capture::start(data, &config, &request)?;
     if !out.json {
         eprintln!("recording session {} -> {}", session.id, session.mcap_path.display());
     }

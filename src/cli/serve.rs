@@ -12,8 +12,8 @@ use super::{Cli, Output};
 use crate::api;
 use crate::capture::supervisor::Supervisor;
 use crate::config::Config;
-use crate::foxglove::FoxgloveServer;
 use crate::jobs::{Registry, Runner};
+use crate::live::foxglove::FoxgloveServer;
 use crate::paths::DataDir;
 
 /// The generated token's file in the data directory.
@@ -72,7 +72,7 @@ pub fn run(args: &ServeArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow:
             .with_context(|| format!("cannot listen on {listen}"))?;
         let addr = listener.local_addr()?;
         let lsl_outlets =
-            config.lsl.outlets.then(|| Arc::new(crate::lsl::tap::LslOutletSource::new(&config)));
+            config.lsl.outlets.then(|| Arc::new(crate::live::lsl_outlets::LslOutletSource::new(&config)));
         let supervisor = Supervisor::new(data.clone(), config)?;
         if let Some(source) = lsl_outlets {
             supervisor.add_tap_source(source);

@@ -113,7 +113,7 @@ pub fn run(
             // keeps the later report.
             let mut reports = recovered_at_start;
             let mut again = archive::recover_all(data, &mut catalog)?;
-            again.extend(crate::capture::index_kept_files(data, &mut catalog));
+            again.extend(crate::archive::recover::index_kept_files(data, &mut catalog));
             for r in again {
                 reports.retain(|earlier| earlier.session != r.session);
                 reports.push(r);

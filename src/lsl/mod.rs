@@ -12,7 +12,6 @@
 pub mod inlet;
 pub mod outlet;
 pub mod protocol;
-pub mod tap;
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Instant;

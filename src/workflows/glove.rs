@@ -11,7 +11,8 @@ use firmware_host::glove5dt::codec::Event;
 use firmware_host::glove5dt::driver::GloveDriver;
 use serde::Serialize;
 
-use crate::capture::glove::{emulator_and_port, FINGERS, GLOVE_RANGE};
+use crate::capture::glove::{emulator_and_port, FINGERS};
+use crate::catalog::kinds::GLOVE_RANGE;
 use crate::catalog::{Calibration, Catalog, CatalogError, NewCalibration};
 use crate::config::{Config, DeviceKind, GloveConfig};
 

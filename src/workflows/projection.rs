@@ -14,7 +14,7 @@ use crate::archive::trajectory::{read_trajectory, TrajectoryReadError};
 use crate::calibration::serde_mat::mat3_from_rows;
 use crate::calibration::session::nearest_sample;
 use crate::calibration::{detect_marker, GrayImage, MarkerParams, PinholeCamera, RigidTransform, StereoRig};
-use crate::capture::TRACKER_CAMERA;
+use crate::catalog::kinds::TRACKER_CAMERA;
 use crate::catalog::{Calibration, Catalog, CatalogError};
 use crate::paths::DataDir;
 use crate::public_data::DatasetError;

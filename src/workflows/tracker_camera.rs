@@ -11,7 +11,7 @@ use crate::calibration::{
     calibrate, parse_correspondences_csv, parse_opencv_stereo, CalibrationOptions, CalibrationResult,
     Correspondences, ErrorVsNParams, RansacParams, StereoRig,
 };
-use crate::capture::TRACKER_CAMERA;
+use crate::catalog::kinds::TRACKER_CAMERA;
 use crate::catalog::{Calibration, Catalog, CatalogError, NewCalibration};
 use crate::paths::DataDir;
 

@@ -68,6 +68,16 @@ pub fn now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
 }
 
+/// A test whose peer (pylsl, a tmpfs mount) this machine lacks: with `require_env` set to
+/// anything but `0` that is a failure (CI sets it, having installed the peer); otherwise the
+/// test says it skipped and passes.
+pub fn skip_without_peer(require_env: &str, what: &str) {
+    if std::env::var(require_env).is_ok_and(|v| v != "0") {
+        panic!("{what}, and {require_env} is set: this run must have it");
+    }
+    eprintln!("skipped: {what} (set {require_env}=1 to make that a failure)");
+}
+
 /// A UCI-format pixel file (`B G R label`, 1 skin, 2 non-skin) of drawn colours: skin tones
 /// (R > G > B, as the emulated cameras and real skin show) and everything else on a coarse grid,
 /// for tests of the skin plumbing that need no data set. Returns the number of skin rows.

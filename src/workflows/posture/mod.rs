@@ -30,9 +30,9 @@ use crate::recognition::posture::skin::GaussianSkinModel;
 use crate::recognition::posture::{PostureModel, RgbImage};
 
 /// Catalog kind of skin models.
-pub const SKIN_KIND: &str = "skin";
+pub const SKIN_KIND: &str = crate::catalog::kinds::SKIN_MODEL;
 /// Catalog kind of posture models.
-pub const POSTURE_KIND: &str = "posture";
+pub const POSTURE_KIND: &str = crate::catalog::kinds::POSTURE_MODEL;
 /// ROS type of camera frames.
 pub const IMAGE_TYPE: &str = "sensor_msgs/msg/CompressedImage";
 

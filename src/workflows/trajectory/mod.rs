@@ -17,7 +17,7 @@ use crate::recognition::trajectory::{
 };
 
 /// The catalog kind of trajectory models.
-pub const MODEL_KIND: &str = "trajectory";
+pub const MODEL_KIND: &str = crate::catalog::kinds::TRAJECTORY_MODEL;
 
 /// Errors of trajectory recognition, training and evaluation over sessions and cohorts. A
 /// catalog error stays itself ([`TrajectoryWorkflowError::Catalog`]: `NotFound` is a 404 or

@@ -12,13 +12,13 @@ use std::sync::Arc;
 
 use crossbeam_channel::{Sender, TrySendError};
 
-use super::outlet::{OutletSpec, Outlets};
-use super::protocol::{xml_escape, ChannelFormat, Values};
-use super::LslTimeMap;
 use crate::capture::streams::{Payload, StreamId};
-use crate::capture::tap::{Tap, TapMessage, TapSession, TapSource};
+use crate::capture::tap::{Tap, TapMessage, TapOutput, TapSession, TapSource};
 use crate::capture::EVENTS_TOPIC;
 use crate::encoding::MessageType;
+use crate::lsl::outlet::{OutletSpec, Outlets};
+use crate::lsl::protocol::{xml_escape, ChannelFormat, Values};
+use crate::lsl::LslTimeMap;
 
 /// Messages queued for the outlet thread before the tap drops them.
 const QUEUE: usize = 8192;
@@ -71,7 +71,7 @@ struct LslTap {
 }
 
 impl TapSource for LslOutletSource {
-    fn open(&self, session: &TapSession<'_>) -> Option<Box<dyn Tap>> {
+    fn open(&self, session: &TapSession<'_>, _output: TapOutput) -> Option<Box<dyn Tap>> {
         let (tx, rx) = crossbeam_channel::bounded::<OutSample>(QUEUE);
         let spawned = std::thread::Builder::new().name("lsl-outlets".into()).spawn(move || {
             let mut outlets = match Outlets::start() {
@@ -109,7 +109,7 @@ impl TapSource for LslOutletSource {
             tracing::error!("LSL outlets not offered: no thread: {e}");
             return None;
         }
-        let hostname = super::hostname();
+        let hostname = crate::lsl::hostname();
         let mut seen = vec![false; session.streams.len()];
         // Markers come at any time, maybe never: the events outlet is there from the start.
         if let Some(events) = session.streams.iter().position(|s| s.topic == EVENTS_TOPIC) {

@@ -210,6 +210,62 @@ fn clock_message(name: &str, c: &TimeCorrection, map: &LslTimeMap, stamps: u64, 
     m
 }
 
+/// Connects the stream's feed; on failure a gap, and the stream looked up again (an outlet
+/// that restarted has a new uid and new ports).
+fn connect(
+    ctx: &DeviceContext,
+    cfg: &LslConfig,
+    found: &mut Found,
+    shared: &Mutex<Corrections>,
+    gaps: &mut GapTracker,
+) -> Option<Feed> {
+    match Feed::connect(found, CONNECT_TIMEOUT) {
+        Ok(f) => {
+            tracing::info!(device = %ctx.name, "LSL feed of {:?} connected", found.info.name);
+            return Some(f);
+        }
+        Err(e) => gaps.on_disconnect(ctx.clock.now_ns(), e.to_string()),
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    match find(cfg, Duration::from_millis(500)) {
+        Ok(Some(f)) => {
+            lock(shared).service = f.service_addr();
+            *found = f;
+        }
+        Ok(None) => {}
+        Err(e) => tracing::debug!(device = %ctx.name, "LSL resolve: {e}"),
+    }
+    None
+}
+
+/// One sample as recorded: numbers as an `LslSample`, strings (markers) as an `Event`.
+fn sample_payload(device: &str, values: Values, stamp: u64, ts: f64, offset: f64, index: u64) -> Payload {
+    match values {
+        Values::Numbers(values) => Payload::Lsl(LslSample {
+            header: Header::new(stamp, device),
+            lsl_timestamp: ts,
+            time_correction: offset,
+            sample_index: index,
+            values,
+        }),
+        Values::Strings(values) => {
+            let stamp_i = i64::try_from(stamp).unwrap_or(i64::MAX);
+            let detail = match values.as_slice() {
+                [one] => one.clone(),
+                many => serde_json::to_string(many).unwrap_or_default(),
+            };
+            Payload::Event(Event {
+                header: Header::new(stamp, device),
+                kind: "lsl_marker".into(),
+                device: device.to_string(),
+                start_ns: stamp_i,
+                end_ns: stamp_i,
+                detail,
+            })
+        }
+    }
+}
+
 impl Device for LslDevice {
     fn run(self: Box<Self>, mut ctx: DeviceContext) -> DeviceReport {
         let LslDevice { cfg, mut found, correction } = *self;
@@ -265,25 +321,7 @@ impl Device for LslDevice {
                     }
                 }
                 let Some(f) = feed.as_mut() else {
-                    match Feed::connect(&found, CONNECT_TIMEOUT) {
-                        Ok(f) => {
-                            tracing::info!(device = %ctx.name, "LSL feed of {:?} connected", found.info.name);
-                            feed = Some(f);
-                        }
-                        Err(e) => {
-                            gaps.on_disconnect(ctx.clock.now_ns(), e.to_string());
-                            std::thread::sleep(Duration::from_millis(200));
-                            // The outlet may have restarted (a new uid, new ports): look again.
-                            match find(&cfg, Duration::from_millis(500)) {
-                                Ok(Some(f)) => {
-                                    lock(&shared).service = f.service_addr();
-                                    found = f;
-                                }
-                                Ok(None) => {}
-                                Err(e) => tracing::debug!(device = %ctx.name, "LSL resolve: {e}"),
-                            }
-                        }
-                    }
+                    feed = connect(&ctx, &cfg, &mut found, &shared, &mut gaps);
                     continue;
                 };
                 let (samples, read_at) = match f.read(Duration::from_millis(50)) {
@@ -313,36 +351,9 @@ impl Device for LslDevice {
                     last_ts = Some(ts);
                     // A stamp is never later than the receipt.
                     let stamp = map.to_session_ns(ts + offset).min(host_ns);
-                    let index = report.samples;
+                    let payload = sample_payload(&ctx.name, s.values, stamp, ts, offset, report.samples);
                     report.samples += 1;
-                    match s.values {
-                        Values::Numbers(values) => {
-                            let msg = LslSample {
-                                header: Header::new(stamp, ctx.name.clone()),
-                                lsl_timestamp: ts,
-                                time_correction: offset,
-                                sample_index: index,
-                                values,
-                            };
-                            ctx.send(data, host_ns, stamp, Payload::Lsl(msg))?;
-                        }
-                        Values::Strings(values) => {
-                            let stamp_i = i64::try_from(stamp).unwrap_or(i64::MAX);
-                            let detail = match values.as_slice() {
-                                [one] => one.clone(),
-                                many => serde_json::to_string(many).unwrap_or_default(),
-                            };
-                            let msg = Event {
-                                header: Header::new(stamp, ctx.name.clone()),
-                                kind: "lsl_marker".into(),
-                                device: ctx.name.clone(),
-                                start_ns: stamp_i,
-                                end_ns: stamp_i,
-                                detail,
-                            };
-                            ctx.send(data, host_ns, stamp, Payload::Event(msg))?;
-                        }
-                    }
+                    ctx.send(data, host_ns, stamp, payload)?;
                 }
                 if let Some(gap) = gaps.on_data(host_ns) {
                     ctx.send_gap(data, &gap)?;

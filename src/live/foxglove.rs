@@ -22,7 +22,7 @@ use ::foxglove::{
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
 use crate::capture::streams::StreamId;
-use crate::capture::tap::{Tap, TapMessage, TapSession, TapSource};
+use crate::capture::tap::{Tap, TapMessage, TapOutput, TapSession, TapSource};
 use crate::config::FoxgloveConfig;
 use crate::encoding::{MessageType, MESSAGE_ENCODING, SCHEMA_ENCODING};
 
@@ -120,7 +120,7 @@ struct FoxgloveSource {
 }
 
 impl TapSource for FoxgloveSource {
-    fn open(&self, session: &TapSession<'_>) -> Option<Box<dyn Tap>> {
+    fn open(&self, session: &TapSession<'_>, _output: TapOutput) -> Option<Box<dyn Tap>> {
         let mut channels = Vec::with_capacity(session.streams.len());
         for spec in session.streams {
             let schema = Schema::new(
