@@ -12,13 +12,13 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::read::{for_each_message, try_for_each_message, ReadError};
-use super::trajectory::{for_each_station_sample, TrajectoryReadError};
+use super::trajectory::{for_each_station_sample, StationRead, TrajectoryReadError};
 use crate::calibration::marker::{
     detect_stereo_marker, GrayImage, MarkerDetection, MarkerError, MarkerParams,
 };
 use crate::calibration::session::{
     pair_frames, position_report, spread, Detection, NearestPositions, SessionCalibrationParams,
-    StillDetector, StillReport,
+    StillDetector, StillInterval, StillReport,
 };
 use crate::calibration::{stereo_from_rectified, PinholeCamera, StereoCorrespondence, StereoRig};
 use crate::encoding::{CameraInfo, CompressedImage};
@@ -273,6 +273,92 @@ pub fn grey(img: &CompressedImage) -> Result<(usize, usize, Vec<u8>), String> {
     Ok((g.width() as usize, g.height() as usize, g.into_raw()))
 }
 
+/// The still intervals of the marker station, found as its samples stream by (an error when
+/// the station is missing or never still).
+fn still_intervals(
+    path: &Path,
+    opts: &SessionCalibrationOptions,
+) -> Result<(StationRead, Vec<StillInterval>), SessionCalibrationError> {
+    let p = &opts.params;
+    let mut detector = StillDetector::new(p);
+    let tracker = for_each_station_sample(path, None, &opts.station, |t, pos| detector.push(t, pos))?;
+    if tracker.samples == 0 {
+        return Err(SessionCalibrationError::NoStation {
+            path: path.display().to_string(),
+            station: opts.station.clone(),
+            found: tracker.stations.into_iter().collect(),
+        });
+    }
+    let stills = detector.finish();
+    if stills.is_empty() {
+        return Err(SessionCalibrationError::NeverStill {
+            path: path.display().to_string(),
+            station: opts.station.clone(),
+            min_s: p.min_still_s,
+            speed: p.still_speed_m_s,
+        });
+    }
+    Ok((tracker, stills))
+}
+
+/// The marker in the left and right images of each examined pair, found in one pass over the
+/// file: a pair is examined as soon as both of its images have gone by (the two cameras'
+/// frames of one instant lie close together in the file), so only the images of pairs
+/// waiting for their other half are held. `None`: a frame of the pair is not in the file.
+fn detect_in_pairs(
+    path: &Path,
+    (left, right): (&CameraStream, &CameraStream),
+    examined: &[Vec<(usize, usize)>],
+    marker: &MarkerParams,
+) -> Result<Vec<Vec<Option<Result<Pixels, String>>>>, SessionCalibrationError> {
+    let mut slots_of: HashMap<(bool, u32), Vec<(usize, usize)>> = HashMap::new();
+    for (k, chosen) in examined.iter().enumerate() {
+        for (s, &(i, j)) in chosen.iter().enumerate() {
+            slots_of.entry((false, left.frames[i].index)).or_default().push((k, s));
+            slots_of.entry((true, right.frames[j].index)).or_default().push((k, s));
+        }
+    }
+    let wanted: Vec<(&str, u32)> = slots_of
+        .keys()
+        .map(|&(is_right, index)| {
+            (if is_right { right.image_topic.as_str() } else { left.image_topic.as_str() }, index)
+        })
+        .collect();
+    /// The left and right image of a pair, as each arrives (or why it cannot be used).
+    type Halves = [Option<Result<CompressedImage, String>>; 2];
+    let mut waiting: HashMap<(usize, usize), Halves> = HashMap::new();
+    let mut outcomes: Vec<Vec<Option<Result<Pixels, String>>>> =
+        examined.iter().map(|chosen| vec![None; chosen.len()]).collect();
+    let detect = |l: &CompressedImage, r: &CompressedImage| -> Result<Pixels, String> {
+        let (lw, lh, ld) = grey(l)?;
+        let (rw, rh, rd) = grey(r)?;
+        let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
+        let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
+        detect_stereo_marker(&li, &ri, marker).map_err(|e: MarkerError| e.to_string())
+    };
+    for_each_frame(path, &wanted, |topic, index, img| {
+        let is_right = topic == right.image_topic;
+        let Some(slots) = slots_of.get(&(is_right, index)) else { return ControlFlow::Continue(()) };
+        for &(k, s) in slots {
+            let half = img.clone().ok_or_else(|| format!("{topic} frame {index} does not decode"));
+            let both = waiting.entry((k, s)).or_insert([None, None]);
+            both[usize::from(is_right)] = Some(half);
+            if let [Some(l), Some(r)] = both {
+                outcomes[k][s] = Some(match (l, r) {
+                    (Ok(l), Ok(r)) => detect(l, r),
+                    (Err(e), _) | (_, Err(e)) => Err(e.clone()),
+                });
+                waiting.remove(&(k, s));
+            }
+        }
+        ControlFlow::Continue(())
+    })?;
+    Ok(outcomes)
+}
+
+/// A marker's detection in the left and the right image.
+type Pixels = (MarkerDetection, MarkerDetection);
+
 /// Runs the procedure of `calibration::session` on a session file.
 pub fn session_correspondences(
     path: &Path,
@@ -281,24 +367,7 @@ pub fn session_correspondences(
     let shown = path.display().to_string();
     let p = &opts.params;
     // 1. still intervals of the marker station, found as its samples stream by
-    let mut detector = StillDetector::new(p);
-    let tracker = for_each_station_sample(path, None, &opts.station, |t, pos| detector.push(t, pos))?;
-    if tracker.samples == 0 {
-        return Err(SessionCalibrationError::NoStation {
-            path: shown,
-            station: opts.station.clone(),
-            found: tracker.stations.into_iter().collect(),
-        });
-    }
-    let stills = detector.finish();
-    if stills.is_empty() {
-        return Err(SessionCalibrationError::NeverStill {
-            path: shown,
-            station: opts.station.clone(),
-            min_s: p.min_still_s,
-            speed: p.still_speed_m_s,
-        });
-    }
+    let (tracker, stills) = still_intervals(path, opts)?;
     // 2. the cameras' frame stamps, and the frame pairs each still position examines
     let (cams, damage) = read_cameras(path)?;
     let cam_err = |detail: String| SessionCalibrationError::Cameras { path: shown.clone(), detail };
@@ -325,53 +394,8 @@ pub fn session_correspondences(
         })
         .collect();
     drop(pairs);
-    // 3. the marker in the images of those pairs, one pass: each pair is examined as soon as
-    // both of its images have gone by (the two cameras' frames of one instant lie close
-    // together in the file), so only the images of pairs waiting for their other half are held
-    let mut slots_of: HashMap<(bool, u32), Vec<(usize, usize)>> = HashMap::new();
-    for (k, chosen) in examined.iter().enumerate() {
-        for (s, &(i, j)) in chosen.iter().enumerate() {
-            slots_of.entry((false, left.frames[i].index)).or_default().push((k, s));
-            slots_of.entry((true, right.frames[j].index)).or_default().push((k, s));
-        }
-    }
-    let wanted: Vec<(&str, u32)> = slots_of
-        .keys()
-        .map(|&(is_right, index)| {
-            (if is_right { right.image_topic.as_str() } else { left.image_topic.as_str() }, index)
-        })
-        .collect();
-    type Pixels = (MarkerDetection, MarkerDetection);
-    /// The left and right image of a pair, as each arrives (or why it cannot be used).
-    type Halves = [Option<Result<CompressedImage, String>>; 2];
-    let mut waiting: HashMap<(usize, usize), Halves> = HashMap::new();
-    let mut outcomes: Vec<Vec<Option<Result<Pixels, String>>>> =
-        examined.iter().map(|chosen| vec![None; chosen.len()]).collect();
-    let detect = |l: &CompressedImage, r: &CompressedImage| -> Result<Pixels, String> {
-        let (lw, lh, ld) = grey(l)?;
-        let (rw, rh, rd) = grey(r)?;
-        let li = GrayImage::new(lw, lh, &ld).map_err(|e| e.to_string())?;
-        let ri = GrayImage::new(rw, rh, &rd).map_err(|e| e.to_string())?;
-        detect_stereo_marker(&li, &ri, &opts.marker).map_err(|e: MarkerError| e.to_string())
-    };
-    for_each_frame(path, &wanted, |topic, index, img| {
-        let is_right = topic == right.image_topic;
-        let Some(slots) = slots_of.get(&(is_right, index)) else { return ControlFlow::Continue(()) };
-        for &(k, s) in slots {
-            let half = img.clone().ok_or_else(|| format!("{topic} frame {index} does not decode"));
-            let both = waiting.entry((k, s)).or_insert([None, None]);
-            both[usize::from(is_right)] = Some(half);
-            if let [Some(l), Some(r)] = both {
-                outcomes[k][s] = Some(match (l, r) {
-                    (Ok(l), Ok(r)) => detect(l, r),
-                    (Err(e), _) | (_, Err(e)) => Err(e.clone()),
-                });
-                waiting.remove(&(k, s));
-            }
-        }
-        ControlFlow::Continue(())
-    })?;
-    drop(waiting);
+    // 3. the marker in the images of those pairs, one pass
+    let outcomes = detect_in_pairs(path, (left, right), &examined, &opts.marker)?;
     // 4. the tracker position nearest to each examined left frame, in a second pass over the
     // station (its samples are not held between the passes)
     let left_stamps: Vec<u64> = examined.iter().flatten().map(|&(i, _)| lt[i]).collect();

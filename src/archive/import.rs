@@ -103,68 +103,7 @@ pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
             format!("the first column must be t_s, found {:?}", excerpt(cols.first().unwrap_or(&""))),
         ));
     }
-    // column -> (role, slot): slot 0..3 position x,y,z; 3..7 quaternion w,x,y,z
-    let mut map: Vec<(String, usize)> = Vec::with_capacity(cols.len());
-    let mut seen: BTreeMap<String, [bool; 7]> = BTreeMap::new();
-    for c in &cols[1..] {
-        let Some((role, axis)) = c.rsplit_once('_') else {
-            return Err(err(hline, format!("column {:?} is not <role>_<x|y|z|qw|qx|qy|qz>", excerpt(c))));
-        };
-        if !known_role(role) {
-            return Err(err(
-                hline,
-                format!(
-                    "column {:?}: unknown role {:?} (thumb, index, middle, ring, little, wrist, object)",
-                    excerpt(c),
-                    excerpt(role)
-                ),
-            ));
-        }
-        let slot = match axis {
-            "x" => 0,
-            "y" => 1,
-            "z" => 2,
-            "qw" => 3,
-            "qx" => 4,
-            "qy" => 5,
-            "qz" => 6,
-            _ => {
-                return Err(err(
-                    hline,
-                    format!(
-                        "column {:?}: unknown axis {:?} (x, y, z, qw, qx, qy, qz)",
-                        excerpt(c),
-                        excerpt(axis)
-                    ),
-                ))
-            }
-        };
-        let s = seen.entry(role.to_string()).or_default();
-        if s[slot] {
-            return Err(err(hline, format!("column {c:?} appears twice")));
-        }
-        s[slot] = true;
-        map.push((role.to_string(), slot));
-    }
-    let mut out = TrajectoryCsv::default();
-    let mut has_quat = BTreeMap::new();
-    for (role, s) in &seen {
-        if !(s[0] && s[1] && s[2]) {
-            return Err(err(hline, format!("role {role:?} needs all of {role}_x, {role}_y, {role}_z")));
-        }
-        let q = s[3..].iter().filter(|b| **b).count();
-        if q != 0 && q != 4 {
-            return Err(err(hline, format!("role {role:?} needs all four of _qw, _qx, _qy, _qz or none")));
-        }
-        out.positions.insert(role.clone(), Vec::new());
-        if q == 4 {
-            out.quaternions.insert(role.clone(), Vec::new());
-        }
-        has_quat.insert(role.clone(), q == 4);
-    }
-    if out.positions.is_empty() {
-        return Err(err(hline, "no position column (<role>_x, _y, _z)".into()));
-    }
+    let (map, mut out) = parse_header(&cols).map_err(|m| err(hline, m))?;
     for row in lines {
         let (line, l) = row?;
         if out.t_s.len() >= MAX_ROWS {
@@ -215,6 +154,57 @@ pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
         return Err(err(hline, "fewer than two samples".into()));
     }
     Ok(out)
+}
+
+/// The header's columns after `t_s`: each as (role, slot), slot 0..3 the position x, y, z and
+/// 3..7 the quaternion w, x, y, z; and the output with a series for every role it gives.
+fn parse_header(cols: &[&str]) -> Result<(Vec<(String, usize)>, TrajectoryCsv), String> {
+    use crate::input::excerpt;
+    let mut map: Vec<(String, usize)> = Vec::with_capacity(cols.len());
+    let mut seen: BTreeMap<String, [bool; 7]> = BTreeMap::new();
+    for c in cols.iter().skip(1) {
+        let Some((role, axis)) = c.rsplit_once('_') else {
+            return Err(format!("column {:?} is not <role>_<x|y|z|qw|qx|qy|qz>", excerpt(c)));
+        };
+        if !known_role(role) {
+            return Err(format!(
+                "column {:?}: unknown role {:?} (thumb, index, middle, ring, little, wrist, object)",
+                excerpt(c),
+                excerpt(role)
+            ));
+        }
+        let Some(slot) = ["x", "y", "z", "qw", "qx", "qy", "qz"].iter().position(|a| *a == axis) else {
+            return Err(format!(
+                "column {:?}: unknown axis {:?} (x, y, z, qw, qx, qy, qz)",
+                excerpt(c),
+                excerpt(axis)
+            ));
+        };
+        let s = seen.entry(role.to_string()).or_default();
+        if s[slot] {
+            return Err(format!("column {c:?} appears twice"));
+        }
+        s[slot] = true;
+        map.push((role.to_string(), slot));
+    }
+    let mut out = TrajectoryCsv::default();
+    for (role, s) in &seen {
+        if !(s[0] && s[1] && s[2]) {
+            return Err(format!("role {role:?} needs all of {role}_x, {role}_y, {role}_z"));
+        }
+        let q = s[3..].iter().filter(|b| **b).count();
+        if q != 0 && q != 4 {
+            return Err(format!("role {role:?} needs all four of _qw, _qx, _qy, _qz or none"));
+        }
+        out.positions.insert(role.clone(), Vec::new());
+        if q == 4 {
+            out.quaternions.insert(role.clone(), Vec::new());
+        }
+    }
+    if out.positions.is_empty() {
+        return Err("no position column (<role>_x, _y, _z)".into());
+    }
+    Ok((map, out))
 }
 
 /// Seconds for a message: plain for everyday values, scientific for huge or tiny ones (the
