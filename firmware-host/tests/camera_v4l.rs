@@ -10,7 +10,7 @@
 #![cfg(feature = "v4l")]
 
 use firmware_host::camera::v4l::{describe, FormatPreference, V4lCamera, V4lConfig, V4lDevice};
-use firmware_host::camera::{list_devices, CameraError, Frame, PixelFormat};
+use firmware_host::camera::{list_devices, CameraDeviceError, Frame, PixelFormat};
 use std::time::{Duration, Instant};
 
 fn camera_path() -> String {
@@ -20,16 +20,16 @@ fn camera_path() -> String {
 #[test]
 fn missing_device_is_reported_by_path() {
     let err = V4lDevice::open("/dev/video-does-not-exist", &V4lConfig::default()).unwrap_err();
-    assert!(matches!(err, CameraError::DeviceNotFound { .. }), "{err:?}");
+    assert!(matches!(err, CameraDeviceError::DeviceNotFound { .. }), "{err:?}");
     assert!(err.to_string().contains("/dev/video-does-not-exist"), "{err}");
     let err = V4lCamera::spawn("/dev/video-does-not-exist", V4lConfig::default()).unwrap_err();
-    assert!(matches!(err, CameraError::DeviceNotFound { .. }), "{err:?}");
+    assert!(matches!(err, CameraDeviceError::DeviceNotFound { .. }), "{err:?}");
 }
 
 #[test]
 fn non_v4l_node_is_not_a_capture_device() {
     let err = describe("/dev/null").unwrap_err();
-    assert!(matches!(err, CameraError::NotACaptureDevice { .. }), "{err:?}");
+    assert!(matches!(err, CameraDeviceError::NotACaptureDevice { .. }), "{err:?}");
     let err = V4lCamera::spawn("/dev/null", V4lConfig::default()).unwrap_err();
     assert!(err.to_string().contains("/dev/null"), "{err}");
 }
@@ -92,7 +92,7 @@ fn hardware_yuyv_is_encoded_to_jpeg() {
     let path = camera_path();
     let cfg = V4lConfig { format: FormatPreference::Yuyv, width: 320, height: 240, ..V4lConfig::default() };
     let mut dev = match V4lDevice::open(&path, &cfg) {
-        Err(CameraError::NoSupportedFormat { offered, .. }) => {
+        Err(CameraDeviceError::NoSupportedFormat { offered, .. }) => {
             eprintln!("camera offers no YUYV ({offered:?}); skipping");
             return;
         }
@@ -112,7 +112,7 @@ fn hardware_threaded_capture_rate_busy_and_stop() {
     let n = cam.negotiated().clone();
     // A second open while streaming is refused with a clear error.
     match V4lDevice::open(&path, &V4lConfig::default()) {
-        Err(CameraError::DeviceBusy { .. }) => {}
+        Err(CameraDeviceError::DeviceBusy { .. }) => {}
         other => panic!("expected DeviceBusy, got {other:?}"),
     }
     let _ = cam.recv_timeout(Duration::from_secs(3)).expect("first frame");

@@ -4,9 +4,10 @@
 
 mod common;
 
+use firmware_host::emu::SerialSetup;
 use firmware_host::forceboard::calibration::to_newtons;
 use firmware_host::forceboard::codec::{Event, HostCommand, Reading};
-use firmware_host::forceboard::driver::{DriverError, ForceDriver};
+use firmware_host::forceboard::driver::{ForceDriver, ForceDriverError};
 use firmware_host::forceboard::emulator::{ForceEmulator, ForceEmulatorConfig};
 use firmware_host::forceboard::BAUD;
 use firmware_host::motion::{CycleTiming, MotionConfig};
@@ -31,8 +32,11 @@ fn force_board_end_to_end() {
         timing: CycleTiming { rest_s: 0.3, reach_s: 0.8, grasp_s: 0.2, hold_s: 0.8, return_s: 0.6 },
         ..MotionConfig::default()
     };
-    let emu = ForceEmulator::spawn(ForceEmulatorConfig { motion, ..ForceEmulatorConfig::default() })
-        .expect("spawn");
+    let emu = ForceEmulator::spawn(ForceEmulatorConfig {
+        setup: SerialSetup { motion, ..SerialSetup::default() },
+        ..ForceEmulatorConfig::default()
+    })
+    .expect("spawn");
     assert!(emu.port_path().starts_with("/dev/"));
     let mut drv = open(&emu);
     let first = drv.configure(5).expect("configure 5 channels");
@@ -75,7 +79,7 @@ fn force_board_end_to_end() {
     let (after, _) = stream_for(&mut drv, 0.2);
     assert!(after.is_empty());
 
-    assert!(matches!(drv.start(9), Err(DriverError::BadChannelCount(9))));
+    assert!(matches!(drv.start(9), Err(ForceDriverError::BadChannelCount(9))));
     drv.send(HostCommand::Channels(12)).expect("send");
     std::thread::sleep(Duration::from_millis(50));
     let stats = emu.stats();

@@ -4,6 +4,7 @@
 
 mod common;
 
+use firmware_host::emu::SerialSetup;
 use firmware_host::glove5dt::calibration::GloveRange;
 use firmware_host::glove5dt::codec::{Event, GloveSample};
 use firmware_host::glove5dt::driver::GloveDriver;
@@ -35,7 +36,10 @@ fn fast_motion() -> MotionConfig {
 
 #[test]
 fn glove_end_to_end() {
-    let cfg = GloveEmulatorConfig { motion: fast_motion(), ..GloveEmulatorConfig::default() };
+    let cfg = GloveEmulatorConfig {
+        setup: SerialSetup { motion: fast_motion(), ..SerialSetup::default() },
+        ..GloveEmulatorConfig::default()
+    };
     let emu = GloveEmulator::spawn(cfg.clone()).expect("spawn");
     assert!(emu.port_path().starts_with("/dev/"), "{:?}", emu.port_path());
     assert_eq!(std::fs::read_link(emu.link_path()).expect("link"), emu.port_path());

@@ -2,7 +2,7 @@
 //! the baud rate allows (8N1: 10 bits per byte), and a sample's last byte no sooner than
 //! its processing time plus its bytes on the wire after acquisition; faults still work.
 
-use firmware_host::emu::{LineTiming, TruthLog};
+use firmware_host::emu::{LineTiming, SerialSetup, TruthLog};
 use firmware_host::forceboard::emulator::{ForceEmulator, ForceEmulatorConfig};
 use firmware_host::forceboard::BAUD;
 use firmware_host::glove5dt::emulator::{GloveEmulator, GloveEmulatorConfig};
@@ -37,7 +37,11 @@ fn reads_for(port: &mut serialport::TTYPort, secs: f64) -> Vec<(Instant, usize)>
 fn a_saturated_line_delivers_bytes_at_the_baud_rate() {
     let baud = 9600;
     let line = LineTiming::new(baud, Duration::from_micros(500));
-    let config = ForceEmulatorConfig { rate_hz: 1000.0, line: Some(line), ..ForceEmulatorConfig::default() };
+    let config = ForceEmulatorConfig {
+        rate_hz: 1000.0,
+        setup: SerialSetup { line: Some(line), ..SerialSetup::default() },
+        ..ForceEmulatorConfig::default()
+    };
     let emu = ForceEmulator::spawn(config).expect("spawn");
     let mut port = open(emu.link_path());
     // Timed from the start command: no byte can be on the line before it. (Timing from the
@@ -76,8 +80,7 @@ fn glove_samples_arrive_after_processing_and_their_bytes_on_the_wire() {
     };
     let truth = TruthLog::new();
     let config = GloveEmulatorConfig {
-        line: Some(line),
-        truth: Some(truth.clone()),
+        setup: SerialSetup { line: Some(line), truth: Some(truth.clone()), ..SerialSetup::default() },
         ..GloveEmulatorConfig::default()
     };
     let emu = GloveEmulator::spawn(config).expect("spawn");

@@ -2,7 +2,7 @@
 
 use firmware_host::emu::Endpoint;
 use firmware_host::tobii::codec::{GazeSample, Packet, ParseError};
-use firmware_host::tobii::driver::{DriverError, TobiiDriver};
+use firmware_host::tobii::driver::{TobiiDriver, TobiiDriverError};
 use firmware_host::tobii::emulator::{TobiiEmulator, TobiiEmulatorConfig};
 use std::time::{Duration, Instant};
 
@@ -27,7 +27,7 @@ fn stream_for(drv: &mut TobiiDriver, secs: f64, seen: &mut Seen) {
                 }
             }
             Ok(None) => {}
-            Err(DriverError::Unreachable { .. }) => seen.unreachable += 1,
+            Err(TobiiDriverError::Unreachable { .. }) => seen.unreachable += 1,
             Err(e) => panic!("{e}"),
         }
     }

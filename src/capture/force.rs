@@ -4,6 +4,7 @@
 //! the device clock. Each channel's linear calibration comes from the config; an emulated
 //! board without one uses the emulator's true calibration (its "factory sheet").
 
+use firmware_host::emu::SerialSetup;
 use firmware_host::emu::TruthLog;
 use firmware_host::forceboard::calibration::ChannelCalibration;
 use firmware_host::forceboard::codec::{Decoder, Event};
@@ -43,10 +44,12 @@ pub fn open(name: &str, cfg: &ForceConfig, setup: &SessionSetup) -> Result<OpenD
     let emulator = if cfg.emulated {
         let config = ForceEmulatorConfig {
             rate_hz: cfg.rate_hz,
-            motion: setup.motion.clone(),
-            line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0xF0_4CEB),
-            truth: truth.clone(),
-            start: Some(setup.scene_start),
+            setup: SerialSetup {
+                motion: setup.motion.clone(),
+                line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0xF0_4CEB),
+                truth: truth.clone(),
+                start: Some(setup.scene_start),
+            },
             ..ForceEmulatorConfig::default()
         };
         Some(ForceEmulator::spawn(config).map_err(|e| device_err(format!("emulator: {e}")))?)

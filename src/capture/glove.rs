@@ -6,6 +6,7 @@
 //! the fit's residuals, not as a gap). The subject's range calibration in force
 //! (`glove_range`) is applied; without one the flexure is raw / 255 and `calibrated` is false.
 
+use firmware_host::emu::SerialSetup;
 use firmware_host::emu::TruthLog;
 use firmware_host::glove5dt::calibration::GloveRange;
 use firmware_host::glove5dt::codec::{Decoder, Event, GloveSample as Raw, SAMPLE_LEN};
@@ -59,10 +60,12 @@ pub fn emulator_and_port(
     let emulator = if cfg.emulated {
         let config = GloveEmulatorConfig {
             rate_hz: cfg.rate_hz,
-            motion: motion.clone(),
-            line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0x5D7_6107E),
-            truth,
-            start: scene_start,
+            setup: SerialSetup {
+                motion: motion.clone(),
+                line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0x5D7_6107E),
+                truth,
+                start: scene_start,
+            },
             ..GloveEmulatorConfig::default()
         };
         let emu = GloveEmulator::spawn(config).map_err(|e| CaptureError::Device {

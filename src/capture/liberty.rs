@@ -8,6 +8,7 @@
 
 use std::collections::BTreeMap;
 
+use firmware_host::emu::SerialSetup;
 use firmware_host::emu::TruthLog;
 use firmware_host::liberty::codec::{Decoder, Event as CodecEvent, StationRecord, Units, DRIVER_ITEMS};
 use firmware_host::liberty::driver::{LibertyDriver, StationMap};
@@ -101,10 +102,12 @@ pub fn open(name: &str, cfg: &LibertyConfig, setup: &SessionSetup) -> Result<Ope
             stations,
             rate_hz: cfg.rate_hz,
             clock_drift_ppm: cfg.emulator.clock_drift_ppm,
-            motion: motion.clone(),
-            line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0x11BE_7770),
-            truth: truth.clone(),
-            start: Some(setup.scene_start),
+            setup: SerialSetup {
+                motion: motion.clone(),
+                line: serial::line_timing(&cfg.emulator, cfg.baud, PROCESSING, 0x11BE_7770),
+                truth: truth.clone(),
+                start: Some(setup.scene_start),
+            },
             ..EmulatorConfig::default()
         };
         Some(LibertyEmulator::spawn(config).map_err(|e| device_err(format!("emulator: {e}")))?)

@@ -110,7 +110,7 @@ fn stream_fingers(
 ) -> Result<Vec<[u8; 5]>, GloveError> {
     let device = |what: &str| {
         let what = what.to_string();
-        move |e: firmware_host::glove5dt::driver::DriverError| GloveError::Device {
+        move |e: firmware_host::glove5dt::driver::GloveDriverError| GloveError::Device {
             port: port.to_string(),
             message: if what.is_empty() { e.to_string() } else { format!("{what}: {e}") },
         }

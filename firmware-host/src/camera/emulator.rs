@@ -49,7 +49,9 @@ use super::hand::{draw_hand, HandPose, FLEXED_ABOVE};
 use super::model::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
 use super::render::{copy_with_noise, fill_disc, fill_rounded_hull, synthetic_background, NoiseRng};
 use super::TimestampRef;
-use super::{frame_queue, CameraError, CameraStats, FrameReceiver, FrameSender, Offer, SharedStats, Worker};
+use super::{
+    frame_queue, CameraDeviceError, CameraStats, FrameReceiver, FrameSender, Offer, SharedStats, Worker,
+};
 use crate::emu::grip::GripTracker;
 use crate::emu::TruthLog;
 use crate::motion::geom::{add, rotate, scale, sub};
@@ -243,8 +245,9 @@ impl Default for EmulatedCameraConfig {
 
 impl EmulatedCameraConfig {
     /// Checks ranges and the backgrounds' sizes.
-    pub fn validate(&self) -> Result<(), CameraError> {
-        let bad = |msg: String| Err(CameraError::InvalidConfig(format!("camera {:?}: {msg}", self.name)));
+    pub fn validate(&self) -> Result<(), CameraDeviceError> {
+        let bad =
+            |msg: String| Err(CameraDeviceError::InvalidConfig(format!("camera {:?}: {msg}", self.name)));
         let (w, h) = (self.pinhole.width, self.pinhole.height);
         if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
             return bad(format!("image size {w}x{h} must be within 1..={MAX_SIDE} a side"));
@@ -373,7 +376,7 @@ pub struct SceneRenderer {
 
 impl SceneRenderer {
     /// Validates `config` and precomputes the background.
-    pub fn new(config: &EmulatedCameraConfig) -> Result<SceneRenderer, CameraError> {
+    pub fn new(config: &EmulatedCameraConfig) -> Result<SceneRenderer, CameraDeviceError> {
         config.validate()?;
         let (w, h) = (config.pinhole.width as usize, config.pinhole.height as usize);
         let quiet = MotionConfig { noise_m: 0.0, orientation_noise_rad: 0.0, ..config.motion.clone() };
@@ -398,7 +401,7 @@ impl SceneRenderer {
         sequence: u32,
         device_time_ns: u64,
         motion_time_s: f64,
-    ) -> Result<(Frame, FrameTruth), CameraError> {
+    ) -> Result<(Frame, FrameTruth), CameraDeviceError> {
         let truth = self.render_rgb(sequence, motion_time_s);
         let (w, h) = (self.cfg.pinhole.width, self.cfg.pinhole.height);
         let data = match self.cfg.format {
@@ -860,7 +863,7 @@ impl Producer {
     }
 
     /// Renders every view of exposure `n`, centred on `due`.
-    fn render(&mut self, n: u64, due: Instant) -> Result<Item, CameraError> {
+    fn render(&mut self, n: u64, due: Instant) -> Result<Item, CameraDeviceError> {
         let motion_t = due.saturating_duration_since(self.clock.start).as_secs_f64();
         let sequence = (n % (1u64 << 32)) as u32;
         let mid = i64::try_from(self.clock.device_ns(n)).unwrap_or(i64::MAX);
@@ -879,7 +882,7 @@ impl Producer {
             }
             RigLayout::SideBySide => {
                 let Some(first) = self.renderers.first() else {
-                    return Err(CameraError::InvalidConfig("a rig without views".into()));
+                    return Err(CameraDeviceError::InvalidConfig("a rig without views".into()));
                 };
                 let cfg = first.config();
                 let (w, h, views) =

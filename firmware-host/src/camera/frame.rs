@@ -10,7 +10,7 @@
 //! 16–240, which is what UVC devices send unless told otherwise; the conversion uses
 //! the usual 8-bit fixed-point coefficients.
 
-use super::CameraError;
+use super::CameraDeviceError;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -97,9 +97,9 @@ impl fmt::Debug for Frame {
 
 impl Frame {
     /// Checks that `data` has the exact size of the format (JPEG: starts with SOI).
-    pub fn validate(&self) -> Result<(), CameraError> {
+    pub fn validate(&self) -> Result<(), CameraDeviceError> {
         match self.format.packed_len(self.width, self.height) {
-            Some(expected) if expected != self.data.len() => Err(CameraError::BadFrameSize {
+            Some(expected) if expected != self.data.len() => Err(CameraDeviceError::BadFrameSize {
                 width: self.width,
                 height: self.height,
                 format: self.format,
@@ -107,29 +107,29 @@ impl Frame {
                 actual: self.data.len(),
             }),
             Some(_) if self.format == PixelFormat::Yuyv && !self.width.is_multiple_of(2) => {
-                Err(CameraError::OddYuyvWidth { width: self.width })
+                Err(CameraDeviceError::OddYuyvWidth { width: self.width })
             }
             Some(_) => Ok(()),
             None if self.data.starts_with(&[0xFF, 0xD8]) => Ok(()),
-            None => Err(CameraError::NotJpeg { len: self.data.len() }),
+            None => Err(CameraDeviceError::NotJpeg { len: self.data.len() }),
         }
     }
 
     /// The same image as packed RGB (`Rgb8` is cloned; `Mjpeg` is not decoded here).
-    pub fn to_rgb8(&self) -> Result<Frame, CameraError> {
+    pub fn to_rgb8(&self) -> Result<Frame, CameraDeviceError> {
         self.validate()?;
         let data = match self.format {
             PixelFormat::Rgb8 => self.data.clone(),
             PixelFormat::Yuyv => yuyv_to_rgb(&self.data, self.width, self.height, self.width * 2)?,
             PixelFormat::Mjpeg => {
-                return Err(CameraError::Unsupported { what: "decoding MJPEG frames".to_string() })
+                return Err(CameraDeviceError::Unsupported { what: "decoding MJPEG frames".to_string() })
             }
         };
         Ok(Frame { data, format: PixelFormat::Rgb8, ..self.header() })
     }
 
     /// The same image as JPEG; an `Mjpeg` frame is returned unchanged.
-    pub fn to_jpeg(&self, quality: u8) -> Result<Frame, CameraError> {
+    pub fn to_jpeg(&self, quality: u8) -> Result<Frame, CameraDeviceError> {
         self.validate()?;
         let data = match self.format {
             PixelFormat::Mjpeg => self.data.clone(),
@@ -146,10 +146,10 @@ impl Frame {
     /// the frame's sequence and device time. Raw formats are split as they are (YUYV needs
     /// a width divisible by 4); a JPEG is decoded, split and each half encoded again at
     /// `jpeg_quality`.
-    pub fn split_side_by_side(&self, jpeg_quality: u8) -> Result<(Frame, Frame), CameraError> {
+    pub fn split_side_by_side(&self, jpeg_quality: u8) -> Result<(Frame, Frame), CameraDeviceError> {
         self.validate()?;
         let half = self.width / 2;
-        let bad = || CameraError::Unsupported {
+        let bad = || CameraDeviceError::Unsupported {
             what: format!("splitting a {}x{} {} frame into two halves", self.width, self.height, self.format),
         };
         if half == 0
@@ -162,7 +162,7 @@ impl Frame {
         let packed: &[u8] = match self.format {
             PixelFormat::Mjpeg => {
                 rgb = image::load_from_memory_with_format(&self.data, image::ImageFormat::Jpeg)
-                    .map_err(|e| CameraError::Jpeg {
+                    .map_err(|e| CameraDeviceError::Jpeg {
                         width: self.width,
                         height: self.height,
                         message: e.to_string(),
@@ -187,7 +187,7 @@ impl Frame {
             left.extend_from_slice(&line[..half_row]);
             right.extend_from_slice(&line[half_row..]);
         }
-        let view = |data: Vec<u8>| -> Result<Frame, CameraError> {
+        let view = |data: Vec<u8>| -> Result<Frame, CameraDeviceError> {
             let f = Frame { width: half, data, format, ..self.header() };
             if self.format == PixelFormat::Mjpeg {
                 let jpeg = encode_jpeg_rgb(&f.data, half, self.height, jpeg_quality)?;
@@ -212,11 +212,11 @@ impl Frame {
     }
 }
 
-/// Encodes packed RGB as a baseline JPEG at `quality` (clamped to 1..=100).
-pub fn encode_jpeg_rgb(rgb: &[u8], width: u32, height: u32, quality: u8) -> Result<Vec<u8>, CameraError> {
+/// Packed RGB of `width`×`height` has exactly its size.
+fn check_rgb_len(rgb: &[u8], width: u32, height: u32) -> Result<(), CameraDeviceError> {
     let expected = PixelFormat::Rgb8.packed_len(width, height).unwrap_or(usize::MAX);
     if rgb.len() != expected {
-        return Err(CameraError::BadFrameSize {
+        return Err(CameraDeviceError::BadFrameSize {
             width,
             height,
             format: PixelFormat::Rgb8,
@@ -224,17 +224,28 @@ pub fn encode_jpeg_rgb(rgb: &[u8], width: u32, height: u32, quality: u8) -> Resu
             actual: rgb.len(),
         });
     }
+    Ok(())
+}
+
+/// Encodes packed RGB as a baseline JPEG at `quality` (clamped to 1..=100).
+pub fn encode_jpeg_rgb(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    quality: u8,
+) -> Result<Vec<u8>, CameraDeviceError> {
+    check_rgb_len(rgb, width, height)?;
     let (Ok(w), Ok(h)) = (u16::try_from(width), u16::try_from(height)) else {
-        return Err(CameraError::Jpeg {
+        return Err(CameraDeviceError::Jpeg {
             width,
             height,
             message: "JPEG is limited to 65535 pixels a side".into(),
         });
     };
     // Compressed camera images are well under a tenth of the raw size at q ≤ 90.
-    let mut out = Vec::with_capacity(expected / 8 + 1024);
+    let mut out = Vec::with_capacity(rgb.len() / 8 + 1024);
     let encoder = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
-    encoder.encode(rgb, w, h, jpeg_encoder::ColorType::Rgb).map_err(|e| CameraError::Jpeg {
+    encoder.encode(rgb, w, h, jpeg_encoder::ColorType::Rgb).map_err(|e| CameraDeviceError::Jpeg {
         width,
         height,
         message: e.to_string(),
@@ -259,15 +270,15 @@ fn ycbcr601_to_rgb(y: u8, u: i32, v: i32, out: &mut [u8]) {
 ///
 /// `stride` is the length of one source row in bytes (`bytesperline` in V4L2, at
 /// least `2 · width`); rows in the output are unpadded.
-pub fn yuyv_to_rgb(yuyv: &[u8], width: u32, height: u32, stride: u32) -> Result<Vec<u8>, CameraError> {
+pub fn yuyv_to_rgb(yuyv: &[u8], width: u32, height: u32, stride: u32) -> Result<Vec<u8>, CameraDeviceError> {
     if !width.is_multiple_of(2) {
-        return Err(CameraError::OddYuyvWidth { width });
+        return Err(CameraDeviceError::OddYuyvWidth { width });
     }
     let (w, h, stride) = (width as usize, height as usize, stride as usize);
     let row_bytes = w * 2;
     let needed = if h == 0 { 0 } else { stride.max(row_bytes) * (h - 1) + row_bytes };
     if stride < row_bytes || yuyv.len() < needed {
-        return Err(CameraError::BadFrameSize {
+        return Err(CameraDeviceError::BadFrameSize {
             width,
             height,
             format: PixelFormat::Yuyv,
@@ -290,20 +301,11 @@ pub fn yuyv_to_rgb(yuyv: &[u8], width: u32, height: u32, stride: u32) -> Result<
 }
 
 /// Converts packed RGB to YUYV (BT.601 limited range), averaging chroma over pixel pairs.
-pub fn rgb_to_yuyv(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, CameraError> {
+pub fn rgb_to_yuyv(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, CameraDeviceError> {
     if !width.is_multiple_of(2) {
-        return Err(CameraError::OddYuyvWidth { width });
+        return Err(CameraDeviceError::OddYuyvWidth { width });
     }
-    let expected = PixelFormat::Rgb8.packed_len(width, height).unwrap_or(usize::MAX);
-    if rgb.len() != expected {
-        return Err(CameraError::BadFrameSize {
-            width,
-            height,
-            format: PixelFormat::Rgb8,
-            expected,
-            actual: rgb.len(),
-        });
-    }
+    check_rgb_len(rgb, width, height)?;
     let mut out = vec![0u8; (width as usize) * (height as usize) * 2];
     for (px, quad) in rgb.chunks_exact(6).zip(out.chunks_exact_mut(4)) {
         let luma = |r: i32, g: i32, b: i32| ((66 * r + 129 * g + 25 * b + 128) >> 8) + 16;
@@ -328,8 +330,8 @@ pub fn load_image_folder(
     width: u32,
     height: u32,
     max_images: usize,
-) -> Result<Vec<Frame>, CameraError> {
-    let io_err = |source| CameraError::Io { path: dir.to_path_buf(), op: "read folder", source };
+) -> Result<Vec<Frame>, CameraDeviceError> {
+    let io_err = |source| CameraDeviceError::Io { path: dir.to_path_buf(), op: "read folder", source };
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(io_err)?
         .filter_map(|entry| entry.ok().map(|e| e.path()))
@@ -345,9 +347,9 @@ pub fn load_image_folder(
     for (k, path) in paths.iter().enumerate() {
         let img = image::ImageReader::open(path)
             .and_then(|r| r.with_guessed_format())
-            .map_err(|source| CameraError::Io { path: path.clone(), op: "open image", source })?
+            .map_err(|source| CameraDeviceError::Io { path: path.clone(), op: "open image", source })?
             .decode()
-            .map_err(|e| CameraError::Image { path: path.clone(), message: e.to_string() })?
+            .map_err(|e| CameraDeviceError::Image { path: path.clone(), message: e.to_string() })?
             .to_rgb8();
         let img = if img.width() == width && img.height() == height {
             img
@@ -404,9 +406,9 @@ mod tests {
         let rgb = yuyv_to_rgb(&src, 2, 2, 8).unwrap();
         assert_eq!(&rgb[..6], &[255; 6]);
         assert_eq!(&rgb[6..], &[0; 6]);
-        assert!(matches!(yuyv_to_rgb(&src, 3, 2, 8), Err(CameraError::OddYuyvWidth { width: 3 })));
-        assert!(matches!(yuyv_to_rgb(&src[..10], 2, 2, 8), Err(CameraError::BadFrameSize { .. })));
-        assert!(matches!(yuyv_to_rgb(&src, 2, 2, 2), Err(CameraError::BadFrameSize { .. })));
+        assert!(matches!(yuyv_to_rgb(&src, 3, 2, 8), Err(CameraDeviceError::OddYuyvWidth { width: 3 })));
+        assert!(matches!(yuyv_to_rgb(&src[..10], 2, 2, 8), Err(CameraDeviceError::BadFrameSize { .. })));
+        assert!(matches!(yuyv_to_rgb(&src, 2, 2, 2), Err(CameraDeviceError::BadFrameSize { .. })));
     }
 
     #[test]
@@ -422,7 +424,7 @@ mod tests {
         let msg = f.validate().unwrap_err().to_string();
         assert!(msg.contains("24") && msg.contains('5') && msg.contains("4x2"), "{msg}");
         let j = Frame { format: PixelFormat::Mjpeg, data: vec![1, 2, 3], ..f.clone() };
-        assert!(matches!(j.validate(), Err(CameraError::NotJpeg { len: 3 })));
+        assert!(matches!(j.validate(), Err(CameraDeviceError::NotJpeg { len: 3 })));
         assert!(format!("{f:?}").contains("data_len: 5"));
     }
 

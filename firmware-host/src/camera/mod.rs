@@ -39,16 +39,16 @@ mod render;
 #[cfg(feature = "v4l")]
 pub mod v4l;
 
+pub(crate) use crate::emu::Worker;
 pub use frame::{encode_jpeg_rgb, rgb_to_yuyv, yuyv_to_rgb, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
 pub use model::{camera_info, stereo_camera_info, CameraInfo, Isometry, Pinhole, StereoRig};
 
 use std::io;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Which instant of a frame [`Frame::device_time_ns`] marks. V4L2 says it in the buffer
 /// flags (`V4L2_BUF_FLAG_TSTAMP_SRC_SOE` / `_EOF`); the emulator can stamp any of them.
@@ -91,7 +91,7 @@ impl TimestampRef {
 
 /// Errors from frame conversion, the emulator setup and the V4L2 driver.
 #[derive(Debug, thiserror::Error)]
-pub enum CameraError {
+pub enum CameraDeviceError {
     /// Frame data does not match its declared size and format.
     #[error("{format} frame of {width}x{height} needs {expected} bytes, got {actual}")]
     BadFrameSize {
@@ -223,16 +223,16 @@ pub enum CameraError {
     },
 }
 
-impl CameraError {
+impl CameraDeviceError {
     /// Classifies an OS error from an operation on a video device node.
-    pub fn from_device_io(path: &Path, op: &'static str, source: io::Error) -> CameraError {
+    pub fn from_device_io(path: &Path, op: &'static str, source: io::Error) -> CameraDeviceError {
         let path = path.to_path_buf();
         match source.raw_os_error() {
-            Some(2) => CameraError::DeviceNotFound { path },
-            Some(13) => CameraError::PermissionDenied { path },
-            Some(16) => CameraError::DeviceBusy { path, op },
-            Some(19) | Some(6) => CameraError::Disconnected { path, op },
-            _ => CameraError::Device { path, op, source },
+            Some(2) => CameraDeviceError::DeviceNotFound { path },
+            Some(13) => CameraDeviceError::PermissionDenied { path },
+            Some(16) => CameraDeviceError::DeviceBusy { path, op },
+            Some(19) | Some(6) => CameraDeviceError::Disconnected { path, op },
+            _ => CameraDeviceError::Device { path, op, source },
         }
     }
 }
@@ -253,13 +253,6 @@ pub struct CameraStats {
     /// Time the producer thread spent producing delivered frames (render, convert,
     /// encode), nanoseconds: divide by `frames_delivered` for the per-frame CPU cost.
     pub busy_ns: u64,
-}
-
-impl CameraStats {
-    /// Mean production time of a delivered frame.
-    pub fn mean_frame_cost(&self) -> Option<Duration> {
-        (self.frames_delivered > 0).then(|| Duration::from_nanos(self.busy_ns / self.frames_delivered))
-    }
 }
 
 #[derive(Debug, Default)]
@@ -378,54 +371,6 @@ impl<T> FrameReceiver<T> {
     }
 }
 
-/// A producer thread with a stop flag; stops and joins on drop.
-#[derive(Debug)]
-pub(crate) struct Worker {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
-}
-
-/// How long [`Worker::shutdown`] waits before detaching a stuck thread.
-const JOIN_TIMEOUT: Duration = Duration::from_secs(2);
-
-impl Worker {
-    pub(crate) fn spawn(
-        name: String,
-        stop: Arc<AtomicBool>,
-        body: impl FnOnce() + Send + 'static,
-    ) -> io::Result<Worker> {
-        let thread = std::thread::Builder::new().name(name).spawn(body)?;
-        Ok(Worker { stop, thread: Some(thread) })
-    }
-
-    pub(crate) fn is_running(&self) -> bool {
-        self.thread.as_ref().is_some_and(|t| !t.is_finished())
-    }
-
-    /// Sets the stop flag, wakes the thread and joins it; after [`JOIN_TIMEOUT`] the
-    /// thread is detached rather than risk a deadlock (it exits at its next check).
-    pub(crate) fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        let Some(thread) = self.thread.take() else {
-            return;
-        };
-        thread.thread().unpark();
-        let started = Instant::now();
-        while !thread.is_finished() && started.elapsed() < JOIN_TIMEOUT {
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        if thread.is_finished() {
-            let _ = thread.join();
-        }
-    }
-}
-
-impl Drop for Worker {
-    fn drop(&mut self) {
-        self.shutdown();
-    }
-}
-
 /// A video device node found on the system.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct VideoDeviceInfo {
@@ -514,13 +459,14 @@ mod tests {
     #[test]
     fn device_errors_are_classified() {
         let p = Path::new("/dev/video9");
-        let e = |code| CameraError::from_device_io(p, "VIDIOC_S_FMT", io::Error::from_raw_os_error(code));
-        assert!(matches!(e(2), CameraError::DeviceNotFound { .. }));
-        assert!(matches!(e(16), CameraError::DeviceBusy { .. }));
-        assert!(matches!(e(19), CameraError::Disconnected { .. }));
-        assert!(matches!(e(5), CameraError::Device { .. }));
+        let e =
+            |code| CameraDeviceError::from_device_io(p, "VIDIOC_S_FMT", io::Error::from_raw_os_error(code));
+        assert!(matches!(e(2), CameraDeviceError::DeviceNotFound { .. }));
+        assert!(matches!(e(16), CameraDeviceError::DeviceBusy { .. }));
+        assert!(matches!(e(19), CameraDeviceError::Disconnected { .. }));
+        assert!(matches!(e(5), CameraDeviceError::Device { .. }));
         assert!(e(16).to_string().contains("/dev/video9"));
-        let nf = CameraError::NoSupportedFormat {
+        let nf = CameraDeviceError::NoSupportedFormat {
             path: p.to_path_buf(),
             wanted: "MJPG or YUYV".into(),
             offered: vec!["GREY".into(), "Y16 ".into()],

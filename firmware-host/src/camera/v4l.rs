@@ -20,12 +20,14 @@
 //! thread keeps dequeuing (so the driver never starves), and when the queue is full it
 //! drops the frame before spending CPU on it.
 //!
-//! Failure modes get their own [`CameraError`] variants with the path in the message:
+//! Failure modes get their own [`CameraDeviceError`] variants with the path in the message:
 //! missing node, permission, busy (another process streaming), not a capture device
 //! (e.g. the metadata node UVC cameras also create), no MJPEG/YUYV, unplugged.
 
 use super::frame::{encode_jpeg_rgb, yuyv_to_rgb, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
-use super::{frame_queue, CameraError, CameraStats, FrameReceiver, Offer, SharedStats, TimestampRef, Worker};
+use super::{
+    frame_queue, CameraDeviceError, CameraStats, FrameReceiver, Offer, SharedStats, TimestampRef, Worker,
+};
 use ::v4l::buffer::{Flags as BufferFlags, Metadata, Type};
 use ::v4l::capability::Flags as CapFlags;
 use ::v4l::format::description::Flags as FormatFlags;
@@ -181,11 +183,15 @@ fn fps_of(interval: Fraction) -> Option<f64> {
 
 /// Runs a call into the `v4l` crate, turning its (rare) panics on odd driver data into
 /// errors so a misbehaving camera cannot take the recorder down.
-fn guarded<T>(path: &Path, op: &'static str, f: impl FnOnce() -> io::Result<T>) -> Result<T, CameraError> {
+fn guarded<T>(
+    path: &Path,
+    op: &'static str,
+    f: impl FnOnce() -> io::Result<T>,
+) -> Result<T, CameraDeviceError> {
     match catch_unwind(AssertUnwindSafe(f)) {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(classify(path, op, e)),
-        Err(_) => Err(CameraError::Device {
+        Err(_) => Err(CameraDeviceError::Device {
             path: path.to_path_buf(),
             op,
             source: io::Error::other("the v4l crate panicked on data from the driver"),
@@ -193,33 +199,36 @@ fn guarded<T>(path: &Path, op: &'static str, f: impl FnOnce() -> io::Result<T>) 
     }
 }
 
-/// Like [`CameraError::from_device_io`], plus ENOTTY meaning "not a V4L2 node".
-fn classify(path: &Path, op: &'static str, e: io::Error) -> CameraError {
+/// Like [`CameraDeviceError::from_device_io`], plus ENOTTY meaning "not a V4L2 node".
+fn classify(path: &Path, op: &'static str, e: io::Error) -> CameraDeviceError {
     if e.raw_os_error() == Some(25) {
-        return CameraError::NotACaptureDevice { path: path.to_path_buf(), card: "not a V4L2 device".into() };
+        return CameraDeviceError::NotACaptureDevice {
+            path: path.to_path_buf(),
+            card: "not a V4L2 device".into(),
+        };
     }
-    CameraError::from_device_io(path, op, e)
+    CameraDeviceError::from_device_io(path, op, e)
 }
 
-fn open_device(path: &Path) -> Result<Device, CameraError> {
+fn open_device(path: &Path) -> Result<Device, CameraDeviceError> {
     if path.as_os_str().as_encoded_bytes().contains(&0) {
-        return Err(CameraError::InvalidConfig(format!("device path {path:?} contains a NUL byte")));
+        return Err(CameraDeviceError::InvalidConfig(format!("device path {path:?} contains a NUL byte")));
     }
     if !path.exists() {
-        return Err(CameraError::DeviceNotFound { path: path.to_path_buf() });
+        return Err(CameraDeviceError::DeviceNotFound { path: path.to_path_buf() });
     }
     guarded(path, "open", || Device::with_path(path))
 }
 
 /// Driver, card, bus and whether the node streams video capture.
-fn capabilities(dev: &Device, path: &Path) -> Result<(String, String, String, bool), CameraError> {
+fn capabilities(dev: &Device, path: &Path) -> Result<(String, String, String, bool), CameraDeviceError> {
     let caps = guarded(path, "VIDIOC_QUERYCAP", || dev.query_caps())?;
     let can = caps.capabilities.contains(CapFlags::VIDEO_CAPTURE)
         && caps.capabilities.contains(CapFlags::STREAMING);
     Ok((caps.driver, caps.card, caps.bus, can))
 }
 
-fn formats_of(dev: &Device, path: &Path) -> Result<Vec<FormatInfo>, CameraError> {
+fn formats_of(dev: &Device, path: &Path) -> Result<Vec<FormatInfo>, CameraDeviceError> {
     let descriptions = guarded(path, "VIDIOC_ENUM_FMT", || dev.enum_formats())?;
     let mut out = Vec::with_capacity(descriptions.len());
     for d in descriptions {
@@ -261,7 +270,7 @@ fn formats_of(dev: &Device, path: &Path) -> Result<Vec<FormatInfo>, CameraError>
 }
 
 /// Describes a device node: identity, capture capability and formats.
-pub fn describe(path: impl AsRef<Path>) -> Result<DeviceDescription, CameraError> {
+pub fn describe(path: impl AsRef<Path>) -> Result<DeviceDescription, CameraDeviceError> {
     let path = path.as_ref();
     let dev = open_device(path)?;
     let (driver, card, bus, can_capture) = capabilities(&dev, path)?;
@@ -270,14 +279,8 @@ pub fn describe(path: impl AsRef<Path>) -> Result<DeviceDescription, CameraError
 }
 
 /// The capture formats of a device node.
-pub fn list_formats(path: impl AsRef<Path>) -> Result<Vec<FormatInfo>, CameraError> {
+pub fn list_formats(path: impl AsRef<Path>) -> Result<Vec<FormatInfo>, CameraDeviceError> {
     describe(path).map(|d| d.formats)
-}
-
-/// [`super::list_devices`] plus a [`describe`] of each node that answers (nodes that
-/// cannot be opened, e.g. busy or without permission, carry the error instead).
-pub fn describe_all() -> io::Result<Vec<(super::VideoDeviceInfo, Result<DeviceDescription, CameraError>)>> {
-    Ok(super::list_devices()?.into_iter().map(|d| (d.clone(), describe(&d.path))).collect())
 }
 
 /// An open, streaming V4L2 capture device, read synchronously.
@@ -348,10 +351,10 @@ enum Dequeued<T> {
 
 impl V4lDevice {
     /// Opens `path`, negotiates format, size and rate, and maps the buffers.
-    pub fn open(path: impl AsRef<Path>, config: &V4lConfig) -> Result<V4lDevice, CameraError> {
+    pub fn open(path: impl AsRef<Path>, config: &V4lConfig) -> Result<V4lDevice, CameraDeviceError> {
         let path = path.as_ref();
         if config.width == 0 || config.height == 0 || config.fps == 0 {
-            return Err(CameraError::InvalidConfig(format!(
+            return Err(CameraDeviceError::InvalidConfig(format!(
                 "{}x{} at {} fps",
                 config.width, config.height, config.fps
             )));
@@ -359,7 +362,7 @@ impl V4lDevice {
         let dev = open_device(path)?;
         let (driver, card, bus, can_capture) = capabilities(&dev, path)?;
         if !can_capture {
-            return Err(CameraError::NotACaptureDevice { path: path.to_path_buf(), card });
+            return Err(CameraDeviceError::NotACaptureDevice { path: path.to_path_buf(), card });
         }
         let offered: Vec<FourCC> =
             guarded(path, "VIDIOC_ENUM_FMT", || dev.enum_formats())?.into_iter().map(|d| d.fourcc).collect();
@@ -369,7 +372,7 @@ impl V4lDevice {
             FormatPreference::Mjpeg => ("MJPG", has(MJPG).then_some(MJPG)),
             FormatPreference::Yuyv => ("YUYV", has(YUYV).then_some(YUYV)),
         };
-        let no_format = |offered: &[FourCC]| CameraError::NoSupportedFormat {
+        let no_format = |offered: &[FourCC]| CameraDeviceError::NoSupportedFormat {
             path: path.to_path_buf(),
             wanted: wanted.to_string(),
             offered: offered.iter().map(|f| fourcc_string(*f)).collect(),
@@ -385,7 +388,7 @@ impl V4lDevice {
         let source_format = if code == MJPG { PixelFormat::Mjpeg } else { PixelFormat::Yuyv };
         if source_format == PixelFormat::Yuyv && (!got.width.is_multiple_of(2) || got.stride < got.width * 2)
         {
-            return Err(CameraError::Unsupported {
+            return Err(CameraDeviceError::Unsupported {
                 what: format!("YUYV {}x{} with stride {}", got.width, got.height, got.stride),
             });
         }
@@ -434,12 +437,12 @@ impl V4lDevice {
 
     /// Waits up to the configured timeout for the next good frame (JPEG unless
     /// `encode_yuyv` is off for a YUYV camera). Streaming starts on the first call.
-    pub fn capture(&mut self) -> Result<Frame, CameraError> {
+    pub fn capture(&mut self) -> Result<Frame, CameraDeviceError> {
         let deadline = Instant::now() + self.config.timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Err(CameraError::Timeout {
+                return Err(CameraDeviceError::Timeout {
                     path: self.negotiated.path.clone(),
                     timeout: self.config.timeout,
                 });
@@ -451,7 +454,7 @@ impl V4lDevice {
     }
 
     /// Waits up to `wait` for one buffer; `Ok(None)` on timeout or a corrupt buffer.
-    pub fn try_capture(&mut self, wait: Duration) -> Result<Option<Frame>, CameraError> {
+    pub fn try_capture(&mut self, wait: Duration) -> Result<Option<Frame>, CameraDeviceError> {
         let n = self.negotiated.clone();
         let (quality, encode) = (self.config.jpeg_quality, self.config.encode_yuyv);
         match self.dequeue(wait, |data, meta| convert(&n, quality, encode, data, meta))? {
@@ -466,7 +469,7 @@ impl V4lDevice {
         &mut self,
         wait: Duration,
         f: impl FnOnce(&[u8], &Metadata) -> T,
-    ) -> Result<Option<Dequeued<T>>, CameraError> {
+    ) -> Result<Option<Dequeued<T>>, CameraDeviceError> {
         self.stream.set_timeout(wait.clamp(Duration::from_millis(1), Duration::from_secs(60)));
         let path = self.negotiated.path.clone();
         let result = catch_unwind(AssertUnwindSafe(|| match CaptureStream::next(&mut self.stream) {
@@ -484,7 +487,7 @@ impl V4lDevice {
         let outcome = match result {
             Ok(r) => r?,
             Err(_) => {
-                return Err(CameraError::Device {
+                return Err(CameraDeviceError::Device {
                     path,
                     op: "VIDIOC_DQBUF",
                     source: io::Error::other("the v4l crate panicked while dequeuing"),
@@ -515,7 +518,7 @@ fn convert(
     encode: bool,
     data: &[u8],
     meta: &Metadata,
-) -> Result<Frame, CameraError> {
+) -> Result<Frame, CameraDeviceError> {
     let (width, height) = (n.width, n.height);
     let header = |format, data| Frame {
         width,
@@ -528,7 +531,7 @@ fn convert(
     match n.source_format {
         PixelFormat::Mjpeg => {
             if !data.starts_with(&[0xFF, 0xD8]) {
-                return Err(CameraError::NotJpeg { len: data.len() });
+                return Err(CameraDeviceError::NotJpeg { len: data.len() });
             }
             Ok(header(PixelFormat::Mjpeg, data.to_vec()))
         }
@@ -541,7 +544,7 @@ fn convert(
             let stride = n.stride as usize;
             let mut packed = Vec::with_capacity(row * height as usize);
             for r in 0..height as usize {
-                let line = data.get(r * stride..r * stride + row).ok_or(CameraError::BadFrameSize {
+                let line = data.get(r * stride..r * stride + row).ok_or(CameraDeviceError::BadFrameSize {
                     width,
                     height,
                     format: PixelFormat::Yuyv,
@@ -552,7 +555,7 @@ fn convert(
             }
             Ok(header(PixelFormat::Yuyv, packed))
         }
-        PixelFormat::Rgb8 => Err(CameraError::Unsupported { what: "RGB3 capture".to_string() }),
+        PixelFormat::Rgb8 => Err(CameraDeviceError::Unsupported { what: "RGB3 capture".to_string() }),
     }
 }
 
@@ -571,10 +574,10 @@ pub struct V4lCamera {
 impl V4lCamera {
     /// Opens and negotiates the device on a new thread named `v4l-<videoN>` and starts
     /// streaming; setup errors (missing, busy, no format…) are returned from here.
-    pub fn spawn(path: impl AsRef<Path>, config: V4lConfig) -> Result<V4lCamera, CameraError> {
+    pub fn spawn(path: impl AsRef<Path>, config: V4lConfig) -> Result<V4lCamera, CameraDeviceError> {
         let path = path.as_ref().to_path_buf();
         let (tx, rx) = frame_queue::<Frame>(config.queue_capacity);
-        let (setup_tx, setup_rx) = sync_channel::<Result<Negotiated, CameraError>>(1);
+        let (setup_tx, setup_rx) = sync_channel::<Result<Negotiated, CameraDeviceError>>(1);
         let stats = Arc::new(SharedStats::default());
         let last_error = Arc::new(Mutex::new(None));
         let stop = Arc::new(AtomicBool::new(false));
@@ -598,7 +601,7 @@ impl V4lCamera {
             }
             let n = dev.negotiated().clone();
             let (quality, encode) = (config.jpeg_quality, config.encode_yuyv);
-            let record = |e: &CameraError| {
+            let record = |e: &CameraDeviceError| {
                 thread_stats.error();
                 if let Ok(mut slot) = thread_error.lock() {
                     *slot = Some(e.to_string());
@@ -618,7 +621,10 @@ impl V4lCamera {
                 match result {
                     Ok(None) => {
                         if last_frame.elapsed() > config.timeout {
-                            record(&CameraError::Timeout { path: n.path.clone(), timeout: config.timeout });
+                            record(&CameraDeviceError::Timeout {
+                                path: n.path.clone(),
+                                timeout: config.timeout,
+                            });
                             last_frame = Instant::now();
                         }
                         continue;
@@ -652,7 +658,7 @@ impl V4lCamera {
                     Err(e) => {
                         record(&e);
                         consecutive_errors += 1;
-                        if matches!(e, CameraError::Disconnected { .. })
+                        if matches!(e, CameraDeviceError::Disconnected { .. })
                             || consecutive_errors >= MAX_CONSECUTIVE_ERRORS
                         {
                             break;
@@ -662,7 +668,7 @@ impl V4lCamera {
                 }
             }
         })
-        .map_err(|source| CameraError::Device {
+        .map_err(|source| CameraDeviceError::Device {
             path: path.clone(),
             op: "spawn capture thread",
             source,
@@ -670,7 +676,7 @@ impl V4lCamera {
         let negotiated = match setup_rx.recv_timeout(SETUP_TIMEOUT) {
             Ok(Ok(n)) => n,
             Ok(Err(e)) => return Err(e),
-            Err(_) => return Err(CameraError::Timeout { path, timeout: SETUP_TIMEOUT }),
+            Err(_) => return Err(CameraDeviceError::Timeout { path, timeout: SETUP_TIMEOUT }),
         };
         Ok(V4lCamera { rx, stats, last_error, worker, negotiated, timestamps })
     }

@@ -353,11 +353,6 @@ impl FaultHandle {
         self.shared.lock().stall_until.is_some_and(|u| u > Instant::now())
     }
 
-    /// Corruption requests not used up yet.
-    pub fn corruptions_pending(&self) -> u64 {
-        self.shared.lock().corrupt
-    }
-
     /// Where the device is (or was last) reachable.
     pub fn endpoint(&self) -> Endpoint {
         self.shared.lock().endpoint.clone()

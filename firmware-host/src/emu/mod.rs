@@ -45,12 +45,17 @@
 
 mod fault;
 pub(crate) mod grip;
-mod link;
-pub(crate) mod serial;
+pub(crate) mod pty;
+mod scene;
+mod stable_link;
 mod truth;
+mod worker;
 
 pub use fault::{Endpoint, FaultError, FaultHandle, FaultStats, PLUG_TIMEOUT};
 pub(crate) use fault::{FaultShared, PlugOp, StoppedOnDrop};
-pub use link::StableLink;
-pub use serial::{LineTiming, SerialEmulator, WIRE_STEP};
+pub use pty::{LineTiming, SerialEmulator, WIRE_STEP};
+pub(crate) use scene::Scene;
+pub use scene::SerialSetup;
+pub use stable_link::StableLink;
 pub use truth::TruthLog;
+pub(crate) use worker::Worker;

@@ -240,11 +240,6 @@ impl Decoder {
         Decoder::default()
     }
 
-    /// A decoder requiring `channels` values per line.
-    pub fn with_channels(channels: u8) -> Self {
-        Decoder { channels: Some(channels), ..Decoder::default() }
-    }
-
     /// The required value count (`None`: any of 1..=8).
     pub fn channels(&self) -> Option<u8> {
         self.channels

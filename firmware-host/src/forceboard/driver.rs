@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 /// Errors from the driver.
 #[derive(Debug, thiserror::Error)]
-pub enum DriverError {
+pub enum ForceDriverError {
     /// The port failed or no line with the requested count arrived in time.
     #[error(transparent)]
     Link(#[from] LinkError),
@@ -31,7 +31,7 @@ pub enum DriverError {
 }
 
 /// Result alias for driver calls.
-pub type Result<T, E = DriverError> = std::result::Result<T, E>;
+pub type Result<T, E = ForceDriverError> = std::result::Result<T, E>;
 
 /// Force-board driver over a byte stream; dereferences to its [`Link`].
 #[derive(Debug)]
@@ -79,7 +79,7 @@ impl<P: Read + Write> ForceDriver<P> {
     /// requires `N` values per line.
     pub fn start(&mut self, channels: u8) -> Result<Reading> {
         if !(1..=MAX_CHANNELS).contains(&channels) {
-            return Err(DriverError::BadChannelCount(channels));
+            return Err(ForceDriverError::BadChannelCount(channels));
         }
         self.link.decoder_mut().set_channels(None);
         self.send(HostCommand::Channels(channels))?;
@@ -99,7 +99,7 @@ impl<P: Read + Write> ForceDriver<P> {
         self.send(HostCommand::Stop)?;
         let started = Instant::now();
         if !self.link.drain(DRAIN_QUIET, Decoder::clear)? {
-            return Err(DriverError::StillStreaming { waited: started.elapsed() });
+            return Err(ForceDriverError::StillStreaming { waited: started.elapsed() });
         }
         self.link.decoder_mut().clear();
         self.streaming = false;

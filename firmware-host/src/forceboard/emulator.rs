@@ -8,7 +8,7 @@
 //! from [`ForceEmulatorConfig::sensor_seed`]); readings are
 //! `offset + F / newtons_per_count + noise`, rounded and clamped to 0..=1023.
 //!
-//! Lines are written whole (or, with [`ForceEmulatorConfig::line`], byte by byte at the
+//! Lines are written whole (or, with [`crate::emu::SerialSetup::line`], byte by byte at the
 //! line's baud after [`super::PROCESSING`]), at a fixed rate ([`ForceEmulatorConfig::rate_hz`], default
 //! [`DEFAULT_RATE_HZ`]). A new `N` takes effect from the next line.
 //! [`crate::emu::FaultHandle::corrupt_next`] replaces the first digit of the next
@@ -23,9 +23,8 @@ use super::calibration::ChannelCalibration;
 use super::codec::{encode_reading, CommandParser, HostCommand};
 use super::{MAX_CHANNELS, MAX_COUNT};
 use crate::emu::grip::GripTracker;
-use crate::emu::serial::{LineTiming, Outbox, SerialDevice, SerialEmulator, Ticker};
-use crate::emu::TruthLog;
-use crate::motion::{MotionConfig, MotionModel};
+use crate::emu::pty::{Outbox, SerialDevice, SerialEmulator, Ticker};
+use crate::emu::{Scene, SerialSetup};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -52,17 +51,9 @@ pub struct ForceEmulatorConfig {
     pub sensor_seed: u64,
     /// Standard deviation of the reading noise, counts.
     pub noise_counts: f64,
-    /// Motion model driving the hand.
-    pub motion: MotionConfig,
-    /// The serial line's timing ([`crate::emu::LineTiming`]; `processing` is typically
-    /// [`super::PROCESSING`]); `None`: bytes at once.
-    pub line: Option<LineTiming>,
-    /// Where to record each streamed line's acquisition instant, by its index since
-    /// streaming started (what the host counts).
-    pub truth: Option<TruthLog>,
-    /// When the scene's motion starts (shared with the other emulators of a session);
-    /// `None`: at spawn. A power cycle restarts the device, not the scene.
-    pub start: Option<Instant>,
+    /// Motion, line timing ([`super::PROCESSING`]), truth log (by line index since
+    /// streaming started) and scene start.
+    pub setup: SerialSetup,
 }
 
 impl Default for ForceEmulatorConfig {
@@ -72,10 +63,7 @@ impl Default for ForceEmulatorConfig {
             peak_force_n: [6.0, 4.5, 3.5, 2.5, 1.5, 0.0, 0.0, 0.0],
             sensor_seed: 11,
             noise_counts: 1.5,
-            motion: MotionConfig::default(),
-            line: None,
-            truth: None,
-            start: None,
+            setup: SerialSetup::default(),
         }
     }
 }
@@ -130,7 +118,7 @@ impl ForceEmulator {
     pub fn spawn(config: ForceEmulatorConfig) -> io::Result<ForceEmulator> {
         let stats = Arc::new(SharedStats::default());
         let calibration = config.calibration();
-        let line = config.line.clone();
+        let line = config.setup.line.clone();
         let device = Device::new(config, stats.clone());
         let inner = SerialEmulator::spawn(device, "forceboard-emu", "forceboard", line)?;
         Ok(ForceEmulator { inner, stats, calibration })
@@ -160,14 +148,11 @@ struct Device {
     calibration: [ChannelCalibration; 8],
     stats: Arc<SharedStats>,
     parser: CommandParser,
-    motion: MotionModel,
+    scene: Scene,
     grip: GripTracker,
     noise: ChaCha8Rng,
     channels: u8,
     stream: Option<Ticker>,
-    /// Lines sent since streaming started (the host's index of the next one).
-    index: u64,
-    scene_start: Instant,
     rate: f64,
 }
 
@@ -175,10 +160,9 @@ impl Device {
     fn new(cfg: ForceEmulatorConfig, stats: Arc<SharedStats>) -> Device {
         let rate =
             if cfg.rate_hz.is_finite() { cfg.rate_hz.clamp(1.0, MAX_RATE_HZ) } else { DEFAULT_RATE_HZ };
-        let scene_start = cfg.start.unwrap_or_else(Instant::now);
         Device {
             calibration: cfg.calibration(),
-            motion: MotionModel::new(cfg.motion.clone()),
+            scene: Scene::new(&cfg.setup, Instant::now()),
             noise: ChaCha8Rng::seed_from_u64(cfg.sensor_seed.wrapping_add(1)),
             grip: GripTracker::default(),
             parser: CommandParser::new(),
@@ -186,17 +170,14 @@ impl Device {
             stats,
             channels: 0,
             stream: None,
-            index: 0,
-            scene_start,
             rate,
         }
     }
 
     /// The counts the board reads at `at`.
     fn measure(&mut self, at: Instant) -> Vec<u16> {
-        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
-        let poses = self.motion.sample(t);
-        let grip = self.grip.update(t, &poses, &self.cfg.motion.subject);
+        let (t, poses) = self.scene.sample(at);
+        let grip = self.grip.update(t, &poses, &self.scene.motion().subject);
         let noise = Normal::new(0.0, self.cfg.noise_counts.max(0.0)).ok();
         (0..usize::from(self.channels))
             .map(|k| {
@@ -218,10 +199,7 @@ impl Device {
         let counts = self.measure(at);
         out.data(encode_reading(&counts), at);
         self.stats.lines.fetch_add(1, Ordering::Relaxed);
-        if let Some(truth) = &self.cfg.truth {
-            truth.record(self.index, at);
-        }
-        self.index += 1;
+        self.scene.log_next(at);
     }
 }
 
@@ -235,10 +213,7 @@ impl SerialDevice for Device {
                     self.channels = n;
                     if self.stream.is_none() {
                         self.stream = Some(Ticker::new(now, self.rate));
-                        self.index = 0;
-                        if let Some(truth) = &self.cfg.truth {
-                            truth.clear();
-                        }
+                        self.scene.restart_count();
                     }
                 }
                 Some(HostCommand::Stop) => self.stream = None,
@@ -269,7 +244,7 @@ impl SerialDevice for Device {
 
     fn power_cycle(&mut self, _now: Instant) {
         self.parser = CommandParser::new();
-        self.motion = MotionModel::new(self.cfg.motion.clone());
+        self.scene.power_cycle();
         self.grip.reset();
         self.channels = 0;
         self.stream = None;

@@ -116,16 +116,6 @@ impl GloveRange {
         Ok(range)
     }
 
-    /// Scales one finger's raw reading: `(M − Vmin) · 255 / R`, clamped to 0..=255.
-    ///
-    /// A finger with an empty or inverted range reads 0.
-    pub fn scale_finger(&self, finger: usize, raw: u8) -> u8 {
-        let (Some(&min), Some(&max)) = (self.min.get(finger), self.max.get(finger)) else {
-            return 0;
-        };
-        scale(raw, min, max)
-    }
-
     /// Scales all five fingers.
     pub fn scale(&self, raw: [u8; 5]) -> [u8; 5] {
         std::array::from_fn(|f| scale(raw[f], self.min[f], self.max[f]))

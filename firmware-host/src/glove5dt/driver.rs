@@ -17,7 +17,7 @@ pub const STOP_ATTEMPTS: usize = 3;
 
 /// Errors from the driver.
 #[derive(Debug, thiserror::Error)]
-pub enum DriverError {
+pub enum GloveDriverError {
     /// The port failed or a reply did not come.
     #[error(transparent)]
     Link(#[from] LinkError),
@@ -34,13 +34,12 @@ pub enum DriverError {
 }
 
 /// Result alias for driver calls.
-pub type Result<T, E = DriverError> = std::result::Result<T, E>;
+pub type Result<T, E = GloveDriverError> = std::result::Result<T, E>;
 
 /// Glove driver over a byte stream; dereferences to its [`Link`].
 #[derive(Debug)]
 pub struct GloveDriver<P> {
     link: Link<P, Decoder>,
-    info: Option<GloveInfo>,
     streaming: bool,
 }
 
@@ -60,12 +59,7 @@ impl<P: Read + Write> GloveDriver<P> {
     }
 
     fn with_link(link: Link<P, Decoder>) -> Self {
-        GloveDriver { link, info: None, streaming: false }
-    }
-
-    /// Info block from the last [`GloveDriver::info`] / [`GloveDriver::configure`].
-    pub fn last_info(&self) -> Option<GloveInfo> {
-        self.info
+        GloveDriver { link, streaming: false }
     }
 
     /// Whether [`GloveDriver::start`] was called without a later stop.
@@ -96,12 +90,10 @@ impl<P: Read + Write> GloveDriver<P> {
     pub fn info(&mut self) -> Result<GloveInfo> {
         self.streaming = false;
         self.send(HostCommand::GetInfo)?;
-        let info = self.link.await_event("info block", |ev| match ev {
+        Ok(self.link.await_event("info block", |ev| match ev {
             Event::Info(info) => Some(info),
             _ => None,
-        })?;
-        self.info = Some(info);
-        Ok(info)
+        })?)
     }
 
     /// Brings the glove to a known state: stops any stream, checks it answers, reads
@@ -131,7 +123,7 @@ impl<P: Read + Write> GloveDriver<P> {
             self.link.decoder_mut().clear();
             match self.ping() {
                 Ok(()) => {}
-                Err(e @ DriverError::Link(LinkError::Timeout { .. })) => {
+                Err(e @ GloveDriverError::Link(LinkError::Timeout { .. })) => {
                     last = Some(e);
                     continue;
                 }
@@ -143,9 +135,9 @@ impl<P: Read + Write> GloveDriver<P> {
                 self.streaming = false;
                 return Ok(());
             }
-            last = Some(DriverError::StillStreaming { attempts: STOP_ATTEMPTS, samples });
+            last = Some(GloveDriverError::StillStreaming { attempts: STOP_ATTEMPTS, samples });
         }
-        Err(last.unwrap_or(DriverError::StillStreaming { attempts: STOP_ATTEMPTS, samples: 0 }))
+        Err(last.unwrap_or(GloveDriverError::StillStreaming { attempts: STOP_ATTEMPTS, samples: 0 }))
     }
 
     /// Reads until the input has been quiet for [`DRAIN_QUIET`] (at most the reply

@@ -21,10 +21,9 @@
 use super::calibration::GloveRange;
 use super::codec::{encode_info, encode_sample, GloveInfo, GloveSample, HostCommand, ACK};
 use crate::emu::grip::GripTracker;
-use crate::emu::serial::{LineTiming, Outbox, SerialDevice, SerialEmulator, Ticker};
-use crate::emu::TruthLog;
+use crate::emu::pty::{Outbox, SerialDevice, SerialEmulator, Ticker};
+use crate::emu::{Scene, SerialSetup};
 use crate::motion::geom::quat_to_euler_deg;
-use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -55,17 +54,9 @@ pub struct GloveEmulatorConfig {
     pub sensor_seed: u64,
     /// Standard deviation of the raw reading noise, counts.
     pub noise_counts: f64,
-    /// Motion model driving the hand.
-    pub motion: MotionConfig,
-    /// The serial line's timing ([`crate::emu::LineTiming`]; `processing` is typically
-    /// [`super::PROCESSING`]); `None`: bytes at once.
-    pub line: Option<LineTiming>,
-    /// Where to record each streamed sample's acquisition instant, by its index since
-    /// streaming started (what the host counts).
-    pub truth: Option<TruthLog>,
-    /// When the scene's motion starts (shared with the other emulators of a session);
-    /// `None`: at spawn. A power cycle restarts the device, not the scene.
-    pub start: Option<Instant>,
+    /// Motion, line timing ([`super::PROCESSING`]), truth log (by sample index since
+    /// streaming started) and scene start.
+    pub setup: SerialSetup,
 }
 
 impl Default for GloveEmulatorConfig {
@@ -77,10 +68,7 @@ impl Default for GloveEmulatorConfig {
             version: (1, 2),
             sensor_seed: 5,
             noise_counts: 1.0,
-            motion: MotionConfig::default(),
-            line: None,
-            truth: None,
-            start: None,
+            setup: SerialSetup::default(),
         }
     }
 }
@@ -144,7 +132,7 @@ impl GloveEmulator {
     pub fn spawn(config: GloveEmulatorConfig) -> io::Result<GloveEmulator> {
         let stats = Arc::new(SharedStats::default());
         let range = config.raw_range();
-        let line = config.line.clone();
+        let line = config.setup.line.clone();
         let device = Device::new(config, stats.clone());
         let inner = SerialEmulator::spawn(device, "glove5dt-emu", "glove5dt", line)?;
         Ok(GloveEmulator { inner, stats, range })
@@ -172,13 +160,10 @@ struct Device {
     cfg: GloveEmulatorConfig,
     range: GloveRange,
     stats: Arc<SharedStats>,
-    motion: MotionModel,
+    scene: Scene,
     grip: GripTracker,
     noise: ChaCha8Rng,
     stream: Option<Ticker>,
-    /// Samples sent since streaming started (the host's index of the next one).
-    index: u64,
-    scene_start: Instant,
     rate: f64,
 }
 
@@ -186,26 +171,22 @@ impl Device {
     fn new(cfg: GloveEmulatorConfig, stats: Arc<SharedStats>) -> Device {
         let rate =
             if cfg.rate_hz.is_finite() { cfg.rate_hz.clamp(1.0, MAX_RATE_HZ) } else { DEFAULT_RATE_HZ };
-        let cfg_start = cfg.start;
         Device {
             range: cfg.raw_range(),
-            motion: MotionModel::new(cfg.motion.clone()),
+            scene: Scene::new(&cfg.setup, Instant::now()),
             noise: ChaCha8Rng::seed_from_u64(cfg.sensor_seed.wrapping_add(1)),
             grip: GripTracker::default(),
             cfg,
             stats,
             stream: None,
-            index: 0,
-            scene_start: cfg_start.unwrap_or_else(Instant::now),
             rate,
         }
     }
 
     /// The sample the glove measures at `at`.
     fn measure(&mut self, at: Instant) -> GloveSample {
-        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
-        let poses = self.motion.sample(t);
-        let grip = self.grip.update(t, &poses, &self.cfg.motion.subject);
+        let (t, poses) = self.scene.sample(at);
+        let grip = self.grip.update(t, &poses, &self.scene.motion().subject);
         let noise = Normal::new(0.0, self.cfg.noise_counts.max(0.0)).ok();
         let flexion = grip.finger_flexion();
         let mut fingers = [0u8; 5];
@@ -241,10 +222,7 @@ impl Device {
     /// Streaming (re)starts: sample indices count from 0 again.
     fn start_stream(&mut self, now: Instant) {
         self.stream = Some(Ticker::new(now, self.rate));
-        self.index = 0;
-        if let Some(truth) = &self.cfg.truth {
-            truth.clear();
-        }
+        self.scene.restart_count();
     }
 }
 
@@ -278,10 +256,7 @@ impl SerialDevice for Device {
             if late {
                 self.stats.dropped.fetch_add(1, Ordering::Relaxed);
             } else if self.emit(due, out) {
-                if let Some(truth) = &self.cfg.truth {
-                    truth.record(self.index, due);
-                }
-                self.index += 1;
+                self.scene.log_next(due);
             }
         });
         self.stream = Some(ticker);
@@ -292,7 +267,7 @@ impl SerialDevice for Device {
     }
 
     fn power_cycle(&mut self, _now: Instant) {
-        self.motion = MotionModel::new(self.cfg.motion.clone());
+        self.scene.power_cycle();
         self.grip.reset();
         self.stream = None;
     }

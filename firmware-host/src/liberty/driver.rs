@@ -14,7 +14,7 @@ use std::io::{Read, Write};
 
 /// Errors from the driver.
 #[derive(Debug, thiserror::Error)]
-pub enum DriverError {
+pub enum LibertyDriverError {
     /// The port failed or a reply did not come.
     #[error(transparent)]
     Link(#[from] LinkError),
@@ -29,7 +29,7 @@ pub enum DriverError {
 }
 
 /// Result alias for driver calls.
-pub type Result<T, E = DriverError> = std::result::Result<T, E>;
+pub type Result<T, E = LibertyDriverError> = std::result::Result<T, E>;
 
 /// Liberty driver over a byte stream; dereferences to its [`Link`].
 #[derive(Debug)]
@@ -57,11 +57,6 @@ impl<P: Read + Write> LibertyDriver<P> {
         }
     }
 
-    /// Station map from the last [`LibertyDriver::station_map`] call.
-    pub fn last_station_map(&self) -> Option<StationMap> {
-        self.station_map
-    }
-
     /// Sends one command.
     pub fn send(&mut self, cmd: &HostCommand) -> Result<()> {
         Ok(self.link.send_bytes(&cmd.to_bytes())?)
@@ -75,7 +70,7 @@ impl<P: Read + Write> LibertyDriver<P> {
             _ => None,
         })?;
         if text.trim().is_empty() {
-            return Err(DriverError::UnexpectedReply {
+            return Err(LibertyDriverError::UnexpectedReply {
                 waiting_for: "who-am-I reply",
                 detail: "empty text".to_string(),
             });
@@ -142,7 +137,7 @@ impl<P: Read + Write> LibertyDriver<P> {
                 _ => None,
             })?;
             if got.iter().any(|r| r.station == rec.station) {
-                return Err(DriverError::UnexpectedReply {
+                return Err(LibertyDriverError::UnexpectedReply {
                     waiting_for: "single record",
                     detail: format!("station {} reported twice", rec.station),
                 });

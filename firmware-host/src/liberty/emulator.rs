@@ -12,11 +12,12 @@
 //! output list `2,4,1`. Station map and who-am-I replies are binary frames in either
 //! format (see [`super::codec`]).
 //!
-//! With [`EmulatorConfig::line`] the pty is paced like the RS-232 line (see
+//! With [`crate::emu::SerialSetup::line`] the pty is paced like the RS-232 line (see
 //! [`crate::emu::LineTiming`]): each record leaves [`super::PROCESSING`] (3.5 ms) after its
 //! sample, at the configured baud. The motion is sampled at seconds since
-//! [`EmulatorConfig::start`] (the session's scene start), the device clock at seconds since
-//! power-on; with [`EmulatorConfig::truth`] each sample's instant is logged by frame count.
+//! [`crate::emu::SerialSetup::start`] (the session's scene start), the device clock at seconds
+//! since power-on; with [`crate::emu::SerialSetup::truth`] each sample's instant is logged by
+//! frame count.
 //!
 //! Output goes through a bounded queue and is written only as far as the slave's
 //! input buffer has room, so a host that stops reading never blocks the thread: the
@@ -39,10 +40,10 @@ use super::codec::{
     HostCommand, Item, OutputFormat, StationMap, StationRecord, Tag, Units, CMD_CONTINUOUS, CMD_SINGLE,
     DEFAULT_ITEMS, HEADER_LEN,
 };
-use crate::emu::serial::{LineTiming, Outbox, SerialDevice, SerialEmulator};
-use crate::emu::TruthLog;
+use crate::emu::pty::{Outbox, SerialDevice, SerialEmulator};
+use crate::emu::{Scene, SerialSetup};
 use crate::motion::geom::{quat_to_dcm, quat_to_euler_deg};
-use crate::motion::{MotionConfig, MotionModel, StationPose};
+use crate::motion::StationPose;
 use std::io;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -75,16 +76,9 @@ pub struct EmulatorConfig {
     pub clock_drift_ppm: f64,
     /// Frame tag to emit (`LY`, `PA` or `LU`).
     pub tag: Tag,
-    /// Motion model driving the poses.
-    pub motion: MotionConfig,
-    /// The serial line's timing ([`crate::emu::LineTiming`]; `processing` is typically
-    /// [`super::PROCESSING`]); `None`: bytes at once.
-    pub line: Option<LineTiming>,
-    /// Where to record each sample's acquisition instant, by frame count.
-    pub truth: Option<TruthLog>,
-    /// When the scene's motion starts (shared with the other emulators of a session);
-    /// `None`: at spawn. A power cycle restarts the device, not the scene.
-    pub start: Option<Instant>,
+    /// Motion driving the poses, line timing ([`super::PROCESSING`]), truth log (by frame
+    /// count) and scene start.
+    pub setup: SerialSetup,
 }
 
 impl Default for EmulatorConfig {
@@ -100,10 +94,7 @@ impl Default for EmulatorConfig {
             serial: "EMU-0001".to_string(),
             clock_drift_ppm: 25.0,
             tag: Tag::Liberty,
-            motion: MotionConfig::default(),
-            line: None,
-            truth: None,
-            start: None,
+            setup: SerialSetup::default(),
         }
     }
 }
@@ -174,7 +165,7 @@ impl LibertyEmulator {
     /// Opens a pty pair, creates the stable link and starts the emulator thread.
     pub fn spawn(config: EmulatorConfig) -> io::Result<LibertyEmulator> {
         let stats = Arc::new(SharedStats::default());
-        let line = config.line.clone();
+        let line = config.setup.line.clone();
         let device = Device::new(config, stats.clone());
         let inner = SerialEmulator::spawn(device, "liberty-emu", "liberty", line)?;
         Ok(LibertyEmulator { inner, stats })
@@ -200,15 +191,14 @@ struct Device {
     cfg: EmulatorConfig,
     stats: Arc<SharedStats>,
     parser: CommandParser,
-    motion: MotionModel,
+    /// The motion, sampled at seconds since the scene's start, and the truth log.
+    scene: Scene,
     format: OutputFormat,
     units: Units,
     items: Vec<Vec<Item>>,
     stream: Option<Schedule>,
     frame_count: u32,
     power_on: Instant,
-    /// The scene's start: motion is sampled at seconds since it.
-    scene_start: Instant,
     period: Duration,
 }
 
@@ -220,8 +210,7 @@ impl Device {
         let items = vec![DEFAULT_ITEMS.to_vec(); cfg.stations.len()];
         let now = Instant::now();
         Device {
-            scene_start: cfg.start.unwrap_or(now),
-            motion: MotionModel::new(cfg.motion.clone()),
+            scene: Scene::new(&cfg.setup, now),
             period: Duration::from_secs_f64(1.0 / (rate * speed)),
             cfg,
             stats,
@@ -286,12 +275,9 @@ impl Device {
             self.frame_count = self.frame_count.wrapping_add(1);
             return;
         }
-        let t = at.saturating_duration_since(self.scene_start).as_secs_f64();
-        let poses = self.motion.sample(t);
+        let (_, poses) = self.scene.sample(at);
         let timestamp = self.device_ms(at);
-        if let Some(truth) = &self.cfg.truth {
-            truth.record(u64::from(self.frame_count), at);
-        }
+        self.scene.log(u64::from(self.frame_count), at);
         for (spec, items) in self.cfg.stations.iter().zip(&self.items) {
             let pose = poses.iter().find(|p| p.role == spec.role);
             let mut rec = record_for(spec.number, pose, self.units);
@@ -345,16 +331,14 @@ impl SerialDevice for Device {
 
     fn power_cycle(&mut self, now: Instant) {
         self.parser = CommandParser::new();
-        self.motion = MotionModel::new(self.cfg.motion.clone());
+        self.scene.power_cycle();
         self.format = OutputFormat::Ascii;
         self.units = Units::Inches;
         self.items = vec![DEFAULT_ITEMS.to_vec(); self.cfg.stations.len()];
         self.stream = None;
         self.frame_count = 0;
         self.power_on = now;
-        if let Some(truth) = &self.cfg.truth {
-            truth.clear();
-        }
+        self.scene.restart_count();
     }
 
     /// Binary frames: payload length + 1; ASCII lines: station `99`.

@@ -4,7 +4,7 @@
 //! The socket is `connect`ed to the glasses' address, so datagrams from anyone else
 //! are dropped by the kernel, and an ICMP port-unreachable (nothing listening: the
 //! glasses' service is down, or the emulator is unplugged) surfaces as
-//! [`DriverError::Unreachable`] from a later [`TobiiDriver::recv`]. The socket stays
+//! [`TobiiDriverError::Unreachable`] from a later [`TobiiDriver::recv`]. The socket stays
 //! usable: keep calling `recv` and data resumes once the device is back (the driver
 //! keeps sending keep-alives).
 
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 /// Errors from the driver.
 #[derive(Debug, thiserror::Error)]
-pub enum DriverError {
+pub enum TobiiDriverError {
     /// A socket call failed.
     #[error("udp socket: {0}")]
     Io(#[from] io::Error),
@@ -30,7 +30,7 @@ pub enum DriverError {
 }
 
 /// Result alias for driver calls.
-pub type Result<T, E = DriverError> = std::result::Result<T, E>;
+pub type Result<T, E = TobiiDriverError> = std::result::Result<T, E>;
 
 /// One received datagram.
 #[derive(Clone, Debug, PartialEq)]
@@ -159,11 +159,11 @@ impl TobiiDriver {
         self.last_keep_alive.map_or(Duration::ZERO, |t| self.interval.saturating_sub(t.elapsed()))
     }
 
-    fn map_err(&self, e: io::Error) -> DriverError {
+    fn map_err(&self, e: io::Error) -> TobiiDriverError {
         if e.kind() == io::ErrorKind::ConnectionRefused {
-            DriverError::Unreachable { device: self.device }
+            TobiiDriverError::Unreachable { device: self.device }
         } else {
-            DriverError::Io(e)
+            TobiiDriverError::Io(e)
         }
     }
 
@@ -214,11 +214,6 @@ impl TobiiDriver {
     pub fn start(&mut self) -> Result<()> {
         self.paused = false;
         self.send_keep_alive()
-    }
-
-    /// Whether keep-alives are being sent.
-    pub fn is_started(&self) -> bool {
-        !self.paused
     }
 
     /// Tells the glasses to stop sending (`"op":"stop"`) and stops the keep-alives

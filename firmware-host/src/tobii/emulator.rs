@@ -33,8 +33,8 @@ use super::codec::{
     PupilSample, KEEP_ALIVE_TIMEOUT, LIVE_DATA,
 };
 use crate::emu::grip::GripTracker;
-use crate::emu::serial::Ticker;
-use crate::emu::{Endpoint, FaultHandle, FaultShared, PlugOp, StoppedOnDrop, TruthLog};
+use crate::emu::pty::Ticker;
+use crate::emu::{Endpoint, FaultHandle, FaultShared, PlugOp, StoppedOnDrop, TruthLog, Worker};
 use crate::motion::geom::{cross, dot, norm, normalize, sub, Vec3};
 use crate::motion::{MotionConfig, MotionModel};
 use rand::{Rng, SeedableRng};
@@ -45,7 +45,6 @@ use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// Default gaze rate.
@@ -159,8 +158,7 @@ pub struct TobiiEmulator {
     addr: SocketAddr,
     faults: Arc<FaultShared>,
     stats: Arc<SharedStats>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    worker: Worker,
 }
 
 impl TobiiEmulator {
@@ -172,8 +170,8 @@ impl TobiiEmulator {
         let stats = Arc::new(SharedStats::default());
         let stop = Arc::new(AtomicBool::new(false));
         let device = Device::new(config, addr, socket, faults.clone(), stats.clone(), stop.clone());
-        let thread = std::thread::Builder::new().name("tobii-emu".to_string()).spawn(move || device.run())?;
-        Ok(TobiiEmulator { addr, faults, stats, stop, thread: Some(thread) })
+        let worker = Worker::spawn("tobii-emu".to_string(), stop, move || device.run())?;
+        Ok(TobiiEmulator { addr, faults, stats, worker })
     }
 
     /// The address the emulator was first bound to (the "glasses' port").
@@ -208,27 +206,7 @@ impl TobiiEmulator {
 
     /// Stops the thread and closes the socket.
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        let Some(thread) = self.thread.take() else {
-            return;
-        };
-        let started = Instant::now();
-        while !thread.is_finished() && started.elapsed() < Duration::from_secs(2) {
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        if thread.is_finished() {
-            let _ = thread.join();
-        }
-    }
-}
-
-impl Drop for TobiiEmulator {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.worker.shutdown();
     }
 }
 

@@ -20,8 +20,8 @@
 //! line: what was on it continues at the baud rate afterwards.
 
 use super::fault::{FaultHandle, FaultShared, PlugOp, StoppedOnDrop};
-use super::link::StableLink;
-use super::Endpoint;
+use super::stable_link::StableLink;
+use super::{Endpoint, Worker};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serialport::{ClearBuffer, SerialPort, TTYPort};
@@ -30,7 +30,6 @@ use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// Bytes of the slave's input buffer the emulator leaves free (n_tty holds 4095).
@@ -144,9 +143,8 @@ pub struct SerialEmulator {
     /// on the master fail with EIO) and used to flush a stuck write on shutdown.
     slave: Arc<Mutex<Option<TTYPort>>>,
     faults: Arc<FaultShared>,
-    stop: Arc<AtomicBool>,
     written: Arc<AtomicU64>,
-    thread: Option<JoinHandle<()>>,
+    worker: Worker,
 }
 
 impl SerialEmulator {
@@ -176,8 +174,8 @@ impl SerialEmulator {
             written: written.clone(),
             outbox: Outbox::default(),
         };
-        let thread = std::thread::Builder::new().name(thread_name.to_string()).spawn(move || runner.run())?;
-        Ok(SerialEmulator { path, link, slave, faults, stop, written, thread: Some(thread) })
+        let worker = Worker::spawn(thread_name.to_string(), stop, move || runner.run())?;
+        Ok(SerialEmulator { path, link, slave, faults, written, worker })
     }
 
     /// Path of the slave tty for the host to open, e.g. `/dev/pts/7`: the pty the
@@ -210,25 +208,17 @@ impl SerialEmulator {
         self.written.load(Ordering::Relaxed)
     }
 
-    /// Sets the stop flag and joins; flushes the slave input if a write is stuck, and
-    /// gives up (detaching the thread) after two seconds rather than deadlock.
+    /// Stops the thread ([`Worker::shutdown`]), flushing the slave's input once it has
+    /// waited 100 ms, in case a write of the thread is stuck on a full pty.
     pub(crate) fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        let Some(thread) = self.thread.take() else {
-            return;
-        };
-        let started = Instant::now();
-        while !thread.is_finished() && started.elapsed() < Duration::from_secs(2) {
-            std::thread::sleep(Duration::from_millis(5));
-            if started.elapsed() > Duration::from_millis(100) {
-                if let Some(slave) = self.slave.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
+        let slave = &self.slave;
+        self.worker.shutdown_nudging(|waited| {
+            if waited > Duration::from_millis(100) {
+                if let Some(slave) = slave.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
                     let _ = slave.clear(ClearBuffer::Input);
                 }
             }
-        }
-        if thread.is_finished() {
-            let _ = thread.join();
-        }
+        });
     }
 }
 
