@@ -3,6 +3,8 @@
 //!
 //! Set `GRASPDB_CAMERA_DUMP=/some/dir` to also write a few rendered JPEGs there.
 
+mod common;
+
 use firmware_host::camera::emulator::{
     EmulatedCamera, EmulatedCameraConfig, EmulatedStereo, FrameTruth, SceneRenderer,
 };
@@ -29,20 +31,9 @@ fn to_image(frame: &Frame) -> image::RgbImage {
     }
 }
 
-/// Config for the threaded (real-time) tests. An unoptimised build needs ~200 ms to
-/// JPEG-encode a 640×480 frame (`jpeg-encoder` at opt-level 0) and ~40 ms to add the
-/// noise, so debug builds stream raw noise-free RGB (~9 ms a frame); release builds
-/// stream the default JPEG.
+/// Config for the threaded (real-time) tests.
 fn live_config() -> EmulatedCameraConfig {
-    if cfg!(debug_assertions) {
-        EmulatedCameraConfig {
-            format: PixelFormat::Rgb8,
-            noise_amplitude: 0,
-            ..EmulatedCameraConfig::default()
-        }
-    } else {
-        EmulatedCameraConfig::default()
-    }
+    common::live_camera_config()
 }
 
 /// Intensity-weighted centroid of all pixels brighter than `threshold` (mean of RGB).

@@ -2,25 +2,15 @@
 //! policy under a slow consumer, and shutdown. Kept apart from `camera_emulator` so the
 //! real-time tests do not share the two cores with the heavy rendering tests.
 
+mod common;
+
 use firmware_host::camera::emulator::{EmulatedCamera, EmulatedCameraConfig, EmulatedStereo};
 use firmware_host::camera::model::StereoRig;
-use firmware_host::camera::PixelFormat;
 use std::time::{Duration, Instant};
 
-/// Config for the threaded (real-time) tests. An unoptimised build needs ~200 ms to
-/// JPEG-encode a 640×480 frame (`jpeg-encoder` at opt-level 0) and ~40 ms to add the
-/// noise, so debug builds stream raw noise-free RGB (~9 ms a frame); release builds
-/// stream the default JPEG.
+/// Config for the threaded (real-time) tests.
 fn live_config() -> EmulatedCameraConfig {
-    if cfg!(debug_assertions) {
-        EmulatedCameraConfig {
-            format: PixelFormat::Rgb8,
-            noise_amplitude: 0,
-            ..EmulatedCameraConfig::default()
-        }
-    } else {
-        EmulatedCameraConfig::default()
-    }
+    common::live_camera_config()
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! Property and unit tests of the sans-IO force-board line codec.
 
+mod common;
+
 use firmware_host::codec::Codec;
 use firmware_host::forceboard::codec::*;
 use proptest::prelude::*;
@@ -7,16 +9,9 @@ use proptest::prelude::*;
 fn decode_chunked(bytes: &[u8], channels: Option<u8>, chunk: usize) -> Vec<Event> {
     let mut dec = Decoder::new();
     dec.set_channels(channels);
-    let mut out = Vec::new();
-    for piece in bytes.chunks(chunk.max(1)) {
-        dec.push(piece);
-        out.extend(std::iter::from_fn(|| dec.next_event()));
+    common::decode_chunked(dec, bytes, chunk, |dec| {
         assert!(dec.buffered() < MAX_LINE_LEN, "at most one partial line is buffered");
-    }
-    dec.finish();
-    out.extend(std::iter::from_fn(|| dec.next_event()));
-    assert_eq!(dec.buffered(), 0);
-    out
+    })
 }
 
 fn readings(events: &[Event]) -> Vec<Vec<u16>> {

@@ -7,13 +7,11 @@
 
 mod common;
 
+use common::{assert_golden_decodes, check_recipe, golden_files, to_value, write_golden, Golden};
 use firmware_host::forceboard::codec::*;
-use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use serde_json::json;
 
-fn dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/conformance/forceboard")
-}
+const DEVICE: &str = "forceboard";
 
 fn counts(n: usize, k: u16) -> Vec<u16> {
     (0..n as u16).map(|c| (k * 97 + c * 131) % 1024).collect()
@@ -84,71 +82,40 @@ fn cases() -> Vec<Case> {
     out
 }
 
-fn to_value<T: serde::Serialize>(v: &T) -> Value {
-    serde_json::from_str(&serde_json::to_string(v).expect("serialise")).expect("reparse")
-}
-
 #[test]
 #[ignore = "rewrites the golden files"]
 fn regenerate_conformance() {
-    std::fs::create_dir_all(dir()).expect("mkdir");
     for c in cases() {
         let doc = json!({ "channels": c.channels, "events": to_value(&c.events) });
-        let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
-        std::fs::write(dir().join(format!("{}.bin", c.name)), &c.bytes).expect("write bin");
-        std::fs::write(dir().join(format!("{}.json", c.name)), text).expect("write json");
+        write_golden(DEVICE, c.name, &c.bytes, &doc);
     }
 }
 
-/// (name, bytes, channels, expected events)
-fn golden() -> Vec<(String, Vec<u8>, Option<u8>, Value)> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir())
-        .expect("conformance dir")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
-        .collect();
-    paths.sort();
-    let out: Vec<_> = paths
-        .into_iter()
-        .map(|bin| {
-            let doc: Value =
-                serde_json::from_str(&std::fs::read_to_string(bin.with_extension("json")).expect("json"))
-                    .expect("parse json");
-            let channels = doc["channels"].as_u64().map(|n| n as u8);
-            let name = bin.file_stem().expect("stem").to_string_lossy().to_string();
-            (name, std::fs::read(&bin).expect("bin"), channels, doc["events"].clone())
-        })
-        .collect();
-    assert!(out.len() >= 3, "golden files missing: run regenerate_conformance");
-    out
+/// The required channel count a golden file is decoded with.
+fn channels(g: &Golden) -> Option<u8> {
+    g.doc["channels"].as_u64().map(|n| n as u8)
 }
 
 #[test]
 fn golden_files_decode() {
-    for (name, bytes, channels, want) in golden() {
-        assert_eq!(to_value(&decode_all(&bytes, channels)), want, "{name}");
-    }
+    assert_golden_decodes(DEVICE, 3, "directly", |g| to_value(&decode_all(&g.bytes, channels(g))));
 }
 
 #[test]
 fn golden_files_match_recipes() {
-    let files = golden();
+    let files = golden_files(DEVICE, 3);
     for c in cases() {
-        let (_, bytes, channels, want) =
-            files.iter().find(|f| f.0 == c.name).unwrap_or_else(|| panic!("{} missing", c.name));
-        assert_eq!(bytes, &c.bytes, "{}: bytes differ from recipe", c.name);
-        assert_eq!(*channels, c.channels);
-        assert_eq!(want, &to_value(&c.events), "{}: json differs from recipe", c.name);
+        let file = check_recipe(&files, c.name, &c.bytes, &to_value(&c.events));
+        assert_eq!(channels(file), c.channels);
     }
 }
 
 /// Streams each golden file through a pty pair and the driver's read path.
 #[test]
 fn golden_files_over_pty() {
-    for (name, bytes, channels, want) in golden() {
+    assert_golden_decodes(DEVICE, 3, "over pty", |g| {
         let mut decoder = Decoder::new();
-        decoder.set_channels(channels);
-        let got = common::over_pty(decoder, &bytes, 13);
-        assert_eq!(to_value(&got), want, "{name} over pty");
-    }
+        decoder.set_channels(channels(g));
+        to_value(&common::over_pty(decoder, &g.bytes, 13))
+    });
 }

@@ -3,12 +3,11 @@
 mod common;
 
 use firmware_host::emu::Endpoint;
-use firmware_host::forceboard::codec::{DecodeError, Event};
+use firmware_host::forceboard::codec::DecodeError;
 use firmware_host::forceboard::driver::ForceDriver;
 use firmware_host::forceboard::emulator::{ForceEmulator, ForceEmulatorConfig};
 use firmware_host::forceboard::BAUD;
-use std::io::ErrorKind;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 type Driver = ForceDriver<serialport::TTYPort>;
 
@@ -16,11 +15,7 @@ fn open_link(emu: &ForceEmulator) -> Driver {
     ForceDriver::open(&emu.link_path().to_string_lossy(), BAUD).expect("open force-board link")
 }
 
-use common::collect;
-
-fn readings(evs: &[(Instant, Event)]) -> usize {
-    evs.iter().filter(|(_, e)| matches!(e, Event::Reading(_))).count()
-}
+use common::{assert_hung_up, collect, data_count as readings, decode_errors, stall_gap};
 
 #[test]
 fn unplug_then_replug_via_link() {
@@ -30,15 +25,7 @@ fn unplug_then_replug_via_link() {
     drv.configure(4).expect("configure");
     assert!(readings(&collect(&mut drv, 0.3)) > 15);
     faults.unplug().expect("unplug");
-    let t = Instant::now();
-    let mut buf = [0u8; 64];
-    let err = loop {
-        match drv.read_available(&mut buf) {
-            Err(e) => break e,
-            Ok(_) => assert!(t.elapsed() < Duration::from_secs(1), "no error within 1 s"),
-        }
-    };
-    assert_eq!(err.kind(), ErrorKind::BrokenPipe, "{err}");
+    assert_hung_up(&mut drv);
     assert!(std::fs::symlink_metadata(emu.link_path()).is_err());
     drop(drv);
 
@@ -72,13 +59,7 @@ fn garbage_and_corrupt_lines_are_counted_and_nothing_else_is_lost() {
     evs.extend(collect(&mut drv, 0.3));
     // Totals since power-on: configure() consumed the first line.
     let sent = emu.stats().lines - 1;
-    let errors: Vec<&DecodeError> = evs
-        .iter()
-        .filter_map(|(_, e)| match e {
-            Event::Error(err) => Some(err),
-            _ => None,
-        })
-        .collect();
+    let errors = decode_errors(&evs);
     assert_eq!(errors.len(), 5, "{errors:?}");
     let bad_numbers = errors.iter().filter(|e| matches!(e, DecodeError::BadNumber { .. })).count();
     assert_eq!(bad_numbers, 5, "{errors:?}");
@@ -97,13 +78,10 @@ fn stall_is_a_gap_then_data_resumes() {
     let mut evs = collect(&mut drv, 0.3);
     faults.stall(Duration::from_millis(250));
     evs.extend(collect(&mut drv, 0.6));
-    let times: Vec<Instant> =
-        evs.iter().filter(|(_, e)| matches!(e, Event::Reading(_))).map(|(t, _)| *t).collect();
-    let longest = times.windows(2).map(|w| w[1] - w[0]).max().unwrap_or_default();
+    let (longest, since_last) = stall_gap(&evs);
     assert!(longest >= Duration::from_millis(50), "longest gap {longest:?} (5 periods = 50 ms)");
     assert!(longest < Duration::from_millis(500), "longest gap {longest:?}");
-    assert!(times.last().expect("readings").elapsed() < Duration::from_millis(100), "data resumed");
-    assert!(evs.iter().all(|(_, e)| !matches!(e, Event::Error(_))), "a stall loses whole lines only");
+    assert!(since_last < Duration::from_millis(100), "data resumed");
     drv.stop().expect("stop");
     drop(drv);
     emu.stop();

@@ -1,5 +1,7 @@
 //! Property and unit tests of the sans-IO 5DT glove codec.
 
+mod common;
+
 use firmware_host::codec::Codec;
 use firmware_host::glove5dt::codec::*;
 use proptest::prelude::*;
@@ -9,15 +11,7 @@ fn decode_chunked(bytes: &[u8], acks: u32, chunk: usize) -> Vec<Event> {
     for _ in 0..acks {
         dec.expect_ack();
     }
-    let mut out = Vec::new();
-    for piece in bytes.chunks(chunk.max(1)) {
-        dec.push(piece);
-        out.extend(std::iter::from_fn(|| dec.next_event()));
-    }
-    dec.finish();
-    out.extend(std::iter::from_fn(|| dec.next_event()));
-    assert_eq!(dec.buffered(), 0, "finish leaves nothing behind");
-    out
+    common::decode_chunked(dec, bytes, chunk, |_| {})
 }
 
 fn samples(events: &[Event]) -> Vec<GloveSample> {

@@ -4,12 +4,11 @@
 mod common;
 
 use firmware_host::emu::{Endpoint, FaultError};
-use firmware_host::glove5dt::codec::{DecodeError, Event, HostCommand};
+use firmware_host::glove5dt::codec::{DecodeError, HostCommand};
 use firmware_host::glove5dt::driver::GloveDriver;
 use firmware_host::glove5dt::emulator::{GloveEmulator, GloveEmulatorConfig};
 use firmware_host::glove5dt::BAUD;
-use std::io::ErrorKind;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 type Driver = GloveDriver<serialport::TTYPort>;
 
@@ -17,11 +16,7 @@ fn open_link(emu: &GloveEmulator) -> Driver {
     GloveDriver::open(&emu.link_path().to_string_lossy(), BAUD).expect("open glove link")
 }
 
-use common::collect;
-
-fn samples(evs: &[(Instant, Event)]) -> usize {
-    evs.iter().filter(|(_, e)| matches!(e, Event::Sample(_))).count()
-}
+use common::{assert_hung_up, collect, data_count as samples, decode_errors, stall_gap};
 
 #[test]
 fn unplug_then_replug_via_link() {
@@ -38,15 +33,7 @@ fn unplug_then_replug_via_link() {
     assert!(std::fs::symlink_metadata(emu.link_path()).is_err(), "link removed");
     assert!(!first.exists(), "pty node gone");
     // The host sees an error right away (serialport reports the hang-up as BrokenPipe).
-    let t = Instant::now();
-    let mut buf = [0u8; 64];
-    let err = loop {
-        match drv.read_available(&mut buf) {
-            Err(e) => break e,
-            Ok(_) => assert!(t.elapsed() < Duration::from_secs(1), "no error within 1 s"),
-        }
-    };
-    assert_eq!(err.kind(), ErrorKind::BrokenPipe, "{err}");
+    assert_hung_up(&mut drv);
     assert!(drv.send(HostCommand::Ping).is_err());
     assert!(
         GloveDriver::open(&emu.link_path().to_string_lossy(), BAUD).is_err(),
@@ -94,13 +81,7 @@ fn garbage_and_corrupt_packets_are_counted_and_nothing_else_is_lost() {
     let stats = faults.stats();
     assert_eq!(stats.packets_corrupted, 3);
     assert_eq!(stats.garbage_bytes, 13);
-    let errors: Vec<&DecodeError> = evs
-        .iter()
-        .filter_map(|(_, e)| match e {
-            Event::Error(err) => Some(err),
-            _ => None,
-        })
-        .collect();
+    let errors = decode_errors(&evs);
     let bad = errors
         .iter()
         .filter(|e| matches!(e, DecodeError::BadChecksum { .. } | DecodeError::Truncated { .. }))
@@ -123,17 +104,12 @@ fn stall_is_a_gap_then_data_resumes() {
     faults.stall(Duration::from_millis(300));
     assert!(faults.is_stalled());
     evs.extend(collect(&mut drv, 0.7));
-    let times: Vec<Instant> =
-        evs.iter().filter(|(_, e)| matches!(e, Event::Sample(_))).map(|(t, _)| *t).collect();
-    let gaps: Vec<Duration> = times.windows(2).map(|w| w[1] - w[0]).collect();
-    let longest = gaps.iter().max().copied().unwrap_or_default();
+    let (longest, since_last) = stall_gap(&evs);
     let period = Duration::from_secs_f64(1.0 / 75.0);
     assert!(longest >= period * 5, "longest gap {longest:?}");
     assert!(longest < Duration::from_millis(600), "longest gap {longest:?}");
-    let last = *times.last().expect("samples");
-    assert!(last.elapsed() < Duration::from_millis(100), "data resumed");
+    assert!(since_last < Duration::from_millis(100), "data resumed");
     assert!(faults.stats().packets_discarded >= 15, "{:?}", faults.stats());
-    assert!(evs.iter().all(|(_, e)| !matches!(e, Event::Error(_))));
     drv.stop().expect("stop");
     drop(drv);
     emu.stop();

@@ -1,5 +1,7 @@
 //! Property and unit tests of the sans-IO Liberty codec.
 
+mod common;
+
 use firmware_host::codec::Codec;
 use firmware_host::liberty::codec::*;
 use proptest::prelude::*;
@@ -7,16 +9,7 @@ use proptest::prelude::*;
 // ---------------------------------------------------------------- helpers
 
 fn decode_chunked(items: &[Item], mode: DecodeMode, bytes: &[u8], chunk: usize) -> Vec<Event> {
-    let mut dec = Decoder::with_mode(items.to_vec(), mode);
-    let mut out = Vec::new();
-    for piece in bytes.chunks(chunk.max(1)) {
-        dec.push(piece);
-        out.extend(std::iter::from_fn(|| dec.next_event()));
-    }
-    dec.finish();
-    out.extend(std::iter::from_fn(|| dec.next_event()));
-    assert_eq!(dec.buffered(), 0, "finish leaves nothing behind");
-    out
+    common::decode_chunked(Decoder::with_mode(items.to_vec(), mode), bytes, chunk, |_| {})
 }
 
 /// Keeps only the fields the output list carries.
@@ -116,15 +109,7 @@ fn any_items() -> impl Strategy<Value = Vec<Item>> {
 
 /// Items without CR LF except one at the end (the shape real configurations use).
 fn crlf_terminated_items() -> impl Strategy<Value = Vec<Item>> {
-    let body = vec![
-        Item::Space,
-        Item::Position,
-        Item::EulerDeg,
-        Item::Dcm,
-        Item::Quaternion,
-        Item::Timestamp,
-        Item::FrameCount,
-    ];
+    let body: Vec<Item> = Item::ALL.into_iter().filter(|&i| i != Item::CrLf).collect();
     prop::collection::vec(prop::sample::select(body), 1..6).prop_map(|mut v| {
         v.push(Item::CrLf);
         v

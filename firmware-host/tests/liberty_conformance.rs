@@ -7,13 +7,11 @@
 
 mod common;
 
+use common::{assert_golden_decodes, check_recipe, golden_files, to_value, write_golden, Golden};
 use firmware_host::liberty::codec::*;
-use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use serde_json::json;
 
-fn dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/conformance/liberty")
-}
+const DEVICE: &str = "liberty";
 
 /// A deterministic sample with exactly representable values.
 fn sample(station: u8, k: u32) -> StationRecord {
@@ -137,83 +135,53 @@ fn mode_name(m: DecodeMode) -> &'static str {
     }
 }
 
-fn to_value<T: serde::Serialize>(v: &T) -> Value {
-    // Through text, so f32 values compare by their shortest decimal form.
-    serde_json::from_str(&serde_json::to_string(v).expect("serialise")).expect("reparse")
-}
-
 #[test]
 #[ignore = "rewrites the golden files"]
 fn regenerate_conformance() {
-    std::fs::create_dir_all(dir()).expect("mkdir");
     for c in cases() {
         let codes: Vec<u8> = c.items.iter().map(|i| i.code()).collect();
         let doc = json!({ "items": codes, "mode": mode_name(c.mode), "events": to_value(&c.events) });
-        let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
-        std::fs::write(dir().join(format!("{}.bin", c.name)), &c.bytes).expect("write bin");
-        std::fs::write(dir().join(format!("{}.json", c.name)), text).expect("write json");
+        write_golden(DEVICE, c.name, &c.bytes, &doc);
     }
 }
 
-/// A golden file with its expectation: (name, bytes, items, mode, expected events).
-type Golden = (String, Vec<u8>, Vec<Item>, DecodeMode, Value);
-
-/// Every `.bin` with its expectation.
-fn golden() -> Vec<Golden> {
-    let mut out = Vec::new();
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir())
-        .expect("conformance dir")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+/// The output list and decode mode a golden file is decoded with.
+fn settings(g: &Golden) -> (Vec<Item>, DecodeMode) {
+    let items: Vec<Item> = g.doc["items"]
+        .as_array()
+        .expect("items")
+        .iter()
+        .map(|v| Item::from_code(v.as_u64().expect("code") as u8).expect("item"))
         .collect();
-    paths.sort();
-    for bin in paths {
-        let doc: Value =
-            serde_json::from_str(&std::fs::read_to_string(bin.with_extension("json")).expect("paired json"))
-                .expect("json");
-        let items: Vec<Item> = doc["items"]
-            .as_array()
-            .expect("items")
-            .iter()
-            .map(|v| Item::from_code(v.as_u64().expect("code") as u8).expect("item"))
-            .collect();
-        let mode = match doc["mode"].as_str().expect("mode") {
-            "Binary" => DecodeMode::Binary,
-            "Ascii" => DecodeMode::Ascii,
-            _ => DecodeMode::Auto,
-        };
-        let name = bin.file_stem().expect("stem").to_string_lossy().to_string();
-        out.push((name, std::fs::read(&bin).expect("bin"), items, mode, doc["events"].clone()));
-    }
-    assert!(out.len() >= 6, "golden files missing: run regenerate_conformance");
-    out
+    let mode = match g.doc["mode"].as_str().expect("mode") {
+        "Binary" => DecodeMode::Binary,
+        "Ascii" => DecodeMode::Ascii,
+        _ => DecodeMode::Auto,
+    };
+    (items, mode)
 }
 
 #[test]
 fn golden_files_decode() {
-    for (name, bytes, items, mode, want) in golden() {
-        let got = to_value(&decode_all(&items, mode, &bytes));
-        assert_eq!(got, want, "{name}");
-    }
+    assert_golden_decodes(DEVICE, 6, "directly", |g| {
+        let (items, mode) = settings(g);
+        to_value(&decode_all(&items, mode, &g.bytes))
+    });
 }
 
 #[test]
 fn golden_files_match_recipes() {
-    let files = golden();
+    let files = golden_files(DEVICE, 6);
     for c in cases() {
-        let (_, bytes, _, _, want) =
-            files.iter().find(|f| f.0 == c.name).unwrap_or_else(|| panic!("{} missing", c.name));
-        assert_eq!(bytes, &c.bytes, "{}: bytes differ from recipe", c.name);
-        assert_eq!(want, &to_value(&c.events), "{}: json differs from recipe", c.name);
+        check_recipe(&files, c.name, &c.bytes, &to_value(&c.events));
     }
 }
 
 /// Streams each golden file through a pty pair and the driver's read path.
 #[test]
 fn golden_files_over_pty() {
-    for (name, bytes, items, mode, want) in golden() {
-        let decoder = Decoder::with_mode(items, mode);
-        let got = common::over_pty(decoder, &bytes, 37);
-        assert_eq!(to_value(&got), want, "{name} over pty");
-    }
+    assert_golden_decodes(DEVICE, 6, "over pty", |g| {
+        let (items, mode) = settings(g);
+        to_value(&common::over_pty(Decoder::with_mode(items, mode), &g.bytes, 37))
+    });
 }

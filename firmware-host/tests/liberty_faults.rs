@@ -7,8 +7,7 @@ use firmware_host::emu::Endpoint;
 use firmware_host::liberty::codec::{payload_len, DecodeError, Event, Units, DRIVER_ITEMS, HEADER_LEN};
 use firmware_host::liberty::driver::LibertyDriver;
 use firmware_host::liberty::emulator::{EmulatorConfig, LibertyEmulator};
-use std::io::ErrorKind;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 type Driver = LibertyDriver<serialport::TTYPort>;
 
@@ -16,11 +15,7 @@ fn open_link(emu: &LibertyEmulator) -> Driver {
     LibertyDriver::open(&emu.link_path().to_string_lossy(), 115_200).expect("open liberty link")
 }
 
-use common::collect;
-
-fn records(evs: &[(Instant, Event)]) -> usize {
-    evs.iter().filter(|(_, e)| matches!(e, Event::Record(_))).count()
-}
+use common::{assert_hung_up, collect, data_count as records, decode_errors, stall_gap};
 
 #[test]
 fn link_points_at_the_pty() {
@@ -44,15 +39,7 @@ fn unplug_then_replug_via_link() {
 
     faults.unplug().expect("unplug");
     assert!(!emu.port_path().exists());
-    let t = Instant::now();
-    let mut buf = [0u8; 64];
-    let err = loop {
-        match drv.read_available(&mut buf) {
-            Err(e) => break e,
-            Ok(_) => assert!(t.elapsed() < Duration::from_secs(1), "no error within 1 s"),
-        }
-    };
-    assert_eq!(err.kind(), ErrorKind::BrokenPipe, "{err}");
+    assert_hung_up(&mut drv);
     assert!(drv.who_am_i().is_err());
     drop(drv);
 
@@ -96,13 +83,7 @@ fn garbage_and_corrupt_frames_are_counted_and_nothing_else_is_lost() {
     drv.send(&firmware_host::liberty::codec::HostCommand::Single).expect("stop");
     evs.extend(collect(&mut drv, 0.3));
     let sent = emu.stats().records - before;
-    let errors: Vec<&DecodeError> = evs
-        .iter()
-        .filter_map(|(_, e)| match e {
-            Event::Error(err) => Some(err),
-            _ => None,
-        })
-        .collect();
+    let errors = decode_errors(&evs);
     // A corrupted frame right after garbage is skipped within the same garbage run (its
     // header is implausible), so count bytes rather than errors.
     let skipped: usize = errors
@@ -134,13 +115,10 @@ fn stall_is_a_gap_then_data_resumes() {
     let mut evs = collect(&mut drv, 0.3);
     faults.stall(Duration::from_millis(200));
     evs.extend(collect(&mut drv, 0.5));
-    let times: Vec<Instant> =
-        evs.iter().filter(|(_, e)| matches!(e, Event::Record(_))).map(|(t, _)| *t).collect();
-    let longest = times.windows(2).map(|w| w[1] - w[0]).max().unwrap_or_default();
+    let (longest, since_last) = stall_gap(&evs);
     assert!(longest >= Duration::from_secs_f64(5.0 / 240.0), "longest gap {longest:?}");
     assert!(longest >= Duration::from_millis(150), "longest gap {longest:?}");
-    assert!(times.last().expect("records").elapsed() < Duration::from_millis(100), "data resumed");
-    assert!(evs.iter().all(|(_, e)| !matches!(e, Event::Error(_))));
+    assert!(since_last < Duration::from_millis(100), "data resumed");
     drv.stop().expect("stop");
     drop(drv);
     emu.stop();
