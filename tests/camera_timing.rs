@@ -22,14 +22,11 @@ use graspdb::paths::DataDir;
 const SECONDS: f64 = 3.0;
 
 fn rig_config(sync: &str, emulator: &str) -> Config {
-    let mut text = String::from("[scene]\nseed = 1\n");
-    for side in ["left", "right"] {
-        text.push_str(&format!(
-            "[[devices]]\nname = \"camera_{side}\"\nkind = \"camera\"\nemulated = true\nrig = \"stereo\"\n\
-             side = \"{side}\"\nfps = 30.0\nsync = \"{sync}\"\n[devices.emulator]\ntruth = true\n{emulator}\n"
-        ));
-    }
-    Config::parse(&text, "test").unwrap()
+    let rig = common::emulated::emulated_stereo_rig(
+        sync,
+        &format!("[devices.emulator]\ntruth = true\n{emulator}\n"),
+    );
+    Config::parse(&format!("[scene]\nseed = 1\n{rig}"), "test").unwrap()
 }
 
 /// What one camera recorded.

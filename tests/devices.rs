@@ -4,6 +4,7 @@
 
 mod common;
 
+use common::emulated::{emulated, index_and_object_tracker};
 use std::time::Duration;
 
 use graspdb::archive;
@@ -13,17 +14,12 @@ use graspdb::config::Config;
 use graspdb::encoding::{CompressedImage, Event, ForceSample, Gaze, GloveSample, JointState};
 use graspdb::paths::DataDir;
 
-const TRACKER: &str = r#"
-[[devices]]
-name = "tracker"
-kind = "liberty"
-emulated = true
-baud = 921600
-stations = [{ number = 1, role = "index" }, { number = 2, role = "object" }]
-"#;
+fn tracker() -> String {
+    index_and_object_tracker("tracker")
+}
 
 fn config(extra: &str, recorder: &str) -> Config {
-    Config::parse(&format!("{recorder}\n{TRACKER}\n{extra}"), "test").unwrap()
+    Config::parse(&format!("{recorder}\n{}\n{extra}", tracker()), "test").unwrap()
 }
 
 fn record(
@@ -115,7 +111,7 @@ fn the_default_set_records_every_sensor_and_every_message_decodes() {
 
 #[test]
 fn glove_unplug_and_replug_is_a_gap_and_the_session_goes_on() {
-    let config = config("[[devices]]\nname = \"glove\"\nkind = \"glove5dt\"\nemulated = true\n", "");
+    let config = config(&emulated("glove", "glove5dt", ""), "");
     let (data, report, _dir) = record(&config, "s02", |s| {
         let faults = s.emulator_faults("glove").expect("emulated glove");
         std::thread::sleep(Duration::from_millis(1200));
@@ -144,10 +140,8 @@ fn glove_unplug_and_replug_is_a_gap_and_the_session_goes_on() {
 
 #[test]
 fn force_board_stall_is_a_gap_then_data_resumes() {
-    let config = config(
-        "[[devices]]\nname = \"force\"\nkind = \"forceboard\"\nemulated = true\nchannels = [{ name = \"a\" }, { name = \"b\" }]\n",
-        "",
-    );
+    let config =
+        config(&emulated("force", "forceboard", "channels = [{ name = \"a\" }, { name = \"b\" }]"), "");
     let (_, report, _dir) = record(&config, "s03", |s| {
         let faults = s.emulator_faults("force").expect("emulated force board");
         std::thread::sleep(Duration::from_millis(1000));
@@ -185,10 +179,7 @@ fn garbage_and_corrupt_frames_are_counted_and_valid_frames_survive() {
 fn a_slow_writer_drops_counted_samples_with_bounded_memory() {
     // A queue of 2 cannot hold one Liberty read's raw + tf samples and the glove's:
     // drops must be counted, the session must still complete.
-    let config = config(
-        "[[devices]]\nname = \"glove\"\nkind = \"glove5dt\"\nemulated = true\n",
-        "[recorder]\nqueue_capacity = 1\n",
-    );
+    let config = config(&emulated("glove", "glove5dt", ""), "[recorder]\nqueue_capacity = 1\n");
     let (_, report, _dir) = record(&config, "s05", |_| std::thread::sleep(Duration::from_secs(2)));
     let drops: u64 = report.streams.iter().map(|s| s.drops).sum();
     assert!(drops > 0, "expected counted drops with a one-sample queue");
@@ -210,11 +201,7 @@ fn glove_range_calibration_is_stored_and_applied_at_record_time() {
     assert!(min.iter().zip(max).all(|(a, b)| b > *a + 16));
 
     let cfg = dir.path().join("glove.toml");
-    std::fs::write(
-        &cfg,
-        format!("{TRACKER}\n[[devices]]\nname = \"glove\"\nkind = \"glove5dt\"\nemulated = true\n"),
-    )
-    .unwrap();
+    std::fs::write(&cfg, format!("{}\n{}", tracker(), emulated("glove", "glove5dt", ""))).unwrap();
     let rec = common::json_of(&common::graspdb(
         dir.path(),
         &[

@@ -7,6 +7,8 @@
 // The helpers below run inside the tests and may panic like them.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -26,14 +28,8 @@ use graspdb::recognition::posture::RgbImage;
 const SECONDS: f64 = 10.0;
 
 fn rig_config() -> Config {
-    let mut text = String::from("[scene]\nseed = 1\n");
-    for side in ["left", "right"] {
-        text.push_str(&format!(
-            "[[devices]]\nname = \"camera_{side}\"\nkind = \"camera\"\nemulated = true\nrig = \"stereo\"\n\
-             side = \"{side}\"\nfps = 30.0\nsync = \"shared_trigger\"\n"
-        ));
-    }
-    Config::parse(&text, "test").unwrap()
+    let rig = common::emulated::emulated_stereo_rig("shared_trigger", "");
+    Config::parse(&format!("[scene]\nseed = 1\n{rig}"), "test").unwrap()
 }
 
 fn decode(jpeg: &[u8]) -> RgbImage {

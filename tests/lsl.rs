@@ -7,6 +7,8 @@
 //! - a pylsl outlet that vanishes and returns is a gap, and recording resumes.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -130,37 +132,13 @@ fn our_inlet_reads_our_outlet_with_a_zero_offset() {
     assert_eq!(outlets.stats()[0].dropped, 0);
 }
 
-const OUTLET_CONFIG: &str = r#"
-[[devices]]
-name = "tracker"
-kind = "liberty"
-emulated = true
-baud = 921600
-rate_hz = 240.0
-stations = [{ number = 1, role = "thumb" }, { number = 2, role = "index" }, { number = 3, role = "object" }]
-
-[[devices]]
-name = "glove"
-kind = "glove5dt"
-emulated = true
-rate_hz = 75.0
-
-[[devices]]
-name = "force"
-kind = "forceboard"
-emulated = true
-rate_hz = 100.0
-channels = [{ name = "thumb" }, { name = "index" }]
-
-[[devices]]
-name = "gaze"
-kind = "tobii"
-emulated = true
-rate_hz = 50.0
-
-[lsl]
-outlets = true
-"#;
+/// Every kind of emulated sensor, and the box's LSL outlets on.
+fn outlet_config() -> String {
+    use common::emulated::{emulated_tracker, glove_force_and_gaze};
+    let tracker =
+        emulated_tracker("tracker", &[(1, "thumb"), (2, "index"), (3, "object")], "rate_hz = 240.0");
+    format!("{tracker}{}\n[lsl]\noutlets = true\n", glove_force_and_gaze(&["thumb", "index"], ""))
+}
 
 #[test]
 fn a_pylsl_inlet_receives_the_boxs_outlets() {
@@ -168,7 +146,7 @@ fn a_pylsl_inlet_receives_the_boxs_outlets() {
     let dir = tempfile::tempdir().unwrap();
     let Some(cfg) = lsl_config(dir.path()) else { return };
     let data = DataDir::create(dir.path().join("data")).unwrap();
-    let config = Config::parse(OUTLET_CONFIG, "test").unwrap();
+    let config = Config::parse(&outlet_config(), "test").unwrap();
     let sources: graspdb::capture::tap::TapSources =
         vec![std::sync::Arc::new(graspdb::lsl::tap::LslOutletSource::new(&config))];
     let request = SessionRequest { scenario: "lsl".into(), subject: "s1".into(), ..Default::default() };

@@ -2,6 +2,8 @@
 //! profiles, the `rosbag2` metadata record; and several trackers on the one `/tf`.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
@@ -98,25 +100,10 @@ fn every_channel_offers_qos_and_the_file_has_a_rosbag2_record() {
     assert_eq!(bag["starting_time"]["nanoseconds_since_epoch"].as_i64(), Some(first as i64));
 }
 
-const TWO_TRACKERS: &str = r#"
-[[devices]]
-name = "tracker"
-kind = "liberty"
-emulated = true
-baud = 921600
-stations = [{ number = 1, role = "index" }, { number = 2, role = "object" }]
-
-[[devices]]
-name = "tracker2"
-kind = "liberty"
-emulated = true
-baud = 921600
-stations = [{ number = 1, role = "index" }, { number = 2, role = "object" }]
-"#;
-
 #[test]
 fn two_trackers_share_tf_with_frames_told_apart() {
-    let config = Config::parse(TWO_TRACKERS, "test").unwrap();
+    let two_trackers = ["tracker", "tracker2"].map(common::emulated::index_and_object_tracker).concat();
+    let config = Config::parse(&two_trackers, "test").unwrap();
     let (report, _dir) = record(&config, 1.5);
     let tf_streams: Vec<_> = report.streams.iter().filter(|s| s.topic.ends_with("/tf")).collect();
     assert_eq!(tf_streams.len(), 1, "one /tf channel: {tf_streams:?}");

@@ -4,6 +4,8 @@
 //! `/<device>/truth`. Every stamp must lie before its `log_time`, and agree with the truth.
 #![allow(clippy::unwrap_used)] // the helpers below unwrap like the #[test] functions do
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -17,42 +19,11 @@ use graspdb::paths::DataDir;
 /// The default set without cameras (their timing is another test's), every emulator
 /// reporting its truth; `emulator` is the rest of each `[devices.emulator]` table.
 fn config(emulator: &str) -> Config {
+    use common::emulated::{emulated_tracker, glove_force_and_gaze, HAND_AND_OBJECT};
     let table = format!("[devices.emulator]\ntruth = true\n{emulator}\n");
-    let text = format!(
-        r#"
-[[devices]]
-name = "tracker"
-kind = "liberty"
-emulated = true
-baud = 921600
-rate_hz = 240.0
-stations = [
-    {{ number = 1, role = "thumb" }}, {{ number = 2, role = "index" }}, {{ number = 3, role = "middle" }},
-    {{ number = 4, role = "ring" }}, {{ number = 5, role = "little" }}, {{ number = 6, role = "object" }},
-]
-{table}
-[[devices]]
-name = "glove"
-kind = "glove5dt"
-emulated = true
-rate_hz = 75.0
-{table}
-[[devices]]
-name = "force"
-kind = "forceboard"
-emulated = true
-rate_hz = 100.0
-channels = [{{ name = "thumb" }}, {{ name = "index" }}, {{ name = "middle" }}, {{ name = "palm" }}]
-{table}
-[[devices]]
-name = "gaze"
-kind = "tobii"
-emulated = true
-rate_hz = 50.0
-{table}
-"#
-    );
-    Config::parse(&text, "timing test").unwrap()
+    let tracker = emulated_tracker("tracker", &HAND_AND_OBJECT, &format!("rate_hz = 240.0\n{table}"));
+    let others = glove_force_and_gaze(&["thumb", "index", "middle", "palm"], &table);
+    Config::parse(&format!("{tracker}{others}"), "timing test").unwrap()
 }
 
 /// One device's stamps against the truth, nanoseconds.

@@ -26,24 +26,14 @@ import time
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from emulator_config import emulated, emulated_tracker
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 PEER = os.path.join(HERE, "lsl_peer.py")
 
-CONFIG = """
-[[devices]]
-name = "tracker"
-kind = "liberty"
-emulated = true
-baud = 921600
-rate_hz = 240.0
-stations = [{ number = 1, role = "thumb" }, { number = 2, role = "index" }, { number = 6, role = "object" }]
-
-[[devices]]
-name = "glove"
-kind = "glove5dt"
-emulated = true
-rate_hz = 75.0
-
+CONFIG = emulated_tracker("tracker", [(1, "thumb"), (2, "index"), (6, "object")], "rate_hz = 240.0") + emulated(
+    "glove", "glove5dt", "rate_hz = 75.0"
+) + """
 [[devices]]
 name = "eeg"
 kind = "lsl"

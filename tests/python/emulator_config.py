@@ -8,11 +8,25 @@ Every `--set KEY=VALUE` goes into the `[devices.emulator]` table of the devices 
 the `--device` options before it (all devices when none was given yet); the value is
 written as TOML as given (`true`, `12`, `12.5`). The result is parsed with `tomllib` before
 it is printed, so a broken file is never written.
+
+Other checks build their configs' emulated devices with `emulated()` (the Rust tests have
+the same helpers in `tests/common/emulated.rs`).
 """
 import argparse
 import re
 import sys
 import tomllib
+
+
+def emulated(name, kind, fields=""):
+    """A `[[devices]]` block for an emulated device `name` of `kind`, then `fields` (TOML lines)."""
+    return f'[[devices]]\nname = "{name}"\nkind = "{kind}"\nemulated = true\n{fields}\n'
+
+
+def emulated_tracker(name, stations, fields=""):
+    """An emulated Liberty at 921600 baud whose `stations` are (number, role) pairs."""
+    listed = ", ".join(f'{{ number = {n}, role = "{role}" }}' for n, role in stations)
+    return emulated(name, "liberty", f"baud = 921600\nstations = [{listed}]\n{fields}")
 
 
 def main():
