@@ -310,7 +310,7 @@ fn detect_in_pairs(
     (left, right): (&CameraStream, &CameraStream),
     examined: &[Vec<(usize, usize)>],
     marker: &MarkerParams,
-) -> Result<Vec<Vec<Option<Result<Pixels, String>>>>, SessionCalibrationError> {
+) -> Result<Vec<Vec<PairOutcome>>, SessionCalibrationError> {
     let mut slots_of: HashMap<(bool, u32), Vec<(usize, usize)>> = HashMap::new();
     for (k, chosen) in examined.iter().enumerate() {
         for (s, &(i, j)) in chosen.iter().enumerate() {
@@ -327,7 +327,7 @@ fn detect_in_pairs(
     /// The left and right image of a pair, as each arrives (or why it cannot be used).
     type Halves = [Option<Result<CompressedImage, String>>; 2];
     let mut waiting: HashMap<(usize, usize), Halves> = HashMap::new();
-    let mut outcomes: Vec<Vec<Option<Result<Pixels, String>>>> =
+    let mut outcomes: Vec<Vec<PairOutcome>> =
         examined.iter().map(|chosen| vec![None; chosen.len()]).collect();
     let detect = |l: &CompressedImage, r: &CompressedImage| -> Result<Pixels, String> {
         let (lw, lh, ld) = grey(l)?;
@@ -358,6 +358,8 @@ fn detect_in_pairs(
 
 /// A marker's detection in the left and the right image.
 type Pixels = (MarkerDetection, MarkerDetection);
+/// What the examination of one pair found (`None`: a frame of it is not in the file).
+type PairOutcome = Option<Result<Pixels, String>>;
 
 /// Runs the procedure of `calibration::session` on a session file.
 pub fn session_correspondences(
