@@ -20,18 +20,18 @@ use graspdb::recognition::posture::scene::{
 use graspdb::recognition::posture::segment::{segment_frame, Segmentation};
 use graspdb::recognition::posture::skin::{GaussianSkinModel, SegmentParams};
 use graspdb::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
-use graspdb::recognition::posture::{PostureModel, PostureParams, RgbImage};
+use graspdb::recognition::posture::{PostureModel, PostureParams, RgbPixels};
 
 /// A skin-coloured hand (palm + fingers, rotated) on a textured background, 640×480.
-fn synthetic_frame(fingers: usize, angle: f64, rng: &mut SplitMix64) -> RgbImage {
+fn synthetic_frame(fingers: usize, angle: f64, rng: &mut SplitMix64) -> RgbPixels {
     synthetic_scene(Some((fingers, angle)), rng)
 }
 
 /// The textured background with (`Some((fingers, angle))`) or without a hand, 640×480.
-fn synthetic_scene(hand_pose: Option<(usize, f64)>, rng: &mut SplitMix64) -> RgbImage {
+fn synthetic_scene(hand_pose: Option<(usize, f64)>, rng: &mut SplitMix64) -> RgbPixels {
     let (fingers, angle) = hand_pose.unwrap_or((0, 0.0));
     let (w, h) = (640usize, 480usize);
-    let mut img = RgbImage::filled(w, h, [0, 0, 0]);
+    let mut img = RgbPixels::filled(w, h, [0, 0, 0]);
     let (c, s) = (angle.cos(), angle.sin());
     for y in 0..h {
         for x in 0..w {
@@ -150,7 +150,7 @@ fn bench(c: &mut Criterion) {
         PostureModel::train(&train.masks[..1500], &train.labels[..1500], names, PostureParams::default())
             .unwrap();
     let mut rng = SplitMix64::new(7);
-    let frames: Vec<RgbImage> =
+    let frames: Vec<RgbPixels> =
         (0..6).map(|i| synthetic_frame(5 - (i % 3) * 2, -0.4 + 0.1 * i as f64, &mut rng)).collect();
     g.throughput(Throughput::Elements(frames.len() as u64));
     g.bench_function("frame_pipeline_640x480", |b| {
@@ -181,7 +181,7 @@ fn bench(c: &mut Criterion) {
     // `scene` (models of `train hand-state`): per frame, the hand mask against the session's
     // background, the region in the guide box, and the model; per session and camera, the
     // background's median of 96 frames (each with a hand box left out), done once
-    let empty: Vec<RgbImage> = (0..BackgroundParams::default().max_frames)
+    let empty: Vec<RgbPixels> = (0..BackgroundParams::default().max_frames)
         .map(|k| {
             let mut rng = SplitMix64::new(100 + k as u64);
             synthetic_scene(None, &mut rng)

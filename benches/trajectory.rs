@@ -11,11 +11,11 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use graspdb::archive::import::{import_trajectory_csv, ImportRequest};
 use graspdb::archive::trajectory::read_trajectory;
 use graspdb::paths::DataDir;
-use graspdb::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 use graspdb::recognition::trajectory::{
     classify, extract_features, segment_reaches, train_trajectories, ClassifyParams, FeatureParams,
     SegmentParams, TrainParams,
 };
+use graspdb::workflows::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 
 fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("temp dir");

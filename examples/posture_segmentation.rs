@@ -16,7 +16,7 @@ use std::time::Instant;
 use graspdb::public_data::{images, skin_uci, DataSet, SIGN_DIGITS, SKIN_UCI};
 use graspdb::recognition::posture::segment::{region_in_frame, repaint_wall, segment_frame, Segmentation};
 use graspdb::recognition::posture::skin::{GaussianSkinModel, SegmentParams};
-use graspdb::recognition::posture::{Mask, PostureModel, PostureParams, RgbImage};
+use graspdb::recognition::posture::{Mask, PostureModel, PostureParams, RgbPixels};
 
 /// The split's boundary: IMG numbers below it are training people.
 const SPLIT: u64 = 5350;
@@ -27,7 +27,7 @@ struct Photo {
     file: PathBuf,
     digit: usize,
     train: bool,
-    rgb: RgbImage,
+    rgb: RgbPixels,
 }
 
 fn img_number(p: &std::path::Path) -> Option<u64> {
@@ -76,8 +76,8 @@ fn accuracy(
 }
 
 /// Nearest-neighbour resize (a stand-in camera frame from a photo).
-fn resize(img: &RgbImage, w: usize, h: usize) -> RgbImage {
-    let mut out = RgbImage::filled(w, h, [0, 0, 0]);
+fn resize(img: &RgbPixels, w: usize, h: usize) -> RgbPixels {
+    let mut out = RgbPixels::filled(w, h, [0, 0, 0]);
     for y in 0..h {
         for x in 0..w {
             out.put(x, y, img.get(x * img.width / w, y * img.height / h));
@@ -151,7 +151,7 @@ fn main() {
         let masks: Vec<Option<Mask>> =
             photos.iter().map(|p| segment_frame(&p.rgb, &skin, method, &seg).ok().map(|r| r.mask)).collect();
         let seg_ms = 1e3 * t.elapsed().as_secs_f64() / photos.len() as f64;
-        let on = |frames: &[Option<RgbImage>]| -> Vec<Option<Mask>> {
+        let on = |frames: &[Option<RgbPixels>]| -> Vec<Option<Mask>> {
             frames
                 .iter()
                 .map(|f| f.as_ref().and_then(|f| segment_frame(f, &skin, method, &seg).ok()).map(|r| r.mask))
@@ -179,7 +179,7 @@ fn main() {
     println!("(accuracy (photos without a hand / test photos); segment ms: per 100x100 photo)");
 
     // speed on 640x480 frames made from test photos
-    let frames: Vec<RgbImage> =
+    let frames: Vec<RgbPixels> =
         photos.iter().filter(|p| !p.train).step_by(40).map(|p| resize(&p.rgb, 640, 480)).collect();
     let train_masks: Vec<Mask> = photos
         .iter()

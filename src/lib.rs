@@ -23,7 +23,6 @@
 
 pub mod api;
 pub mod archive;
-pub mod calibration;
 pub mod capture;
 pub mod catalog;
 pub mod cli;
@@ -37,8 +36,11 @@ pub mod labels;
 pub mod lsl;
 pub mod paths;
 pub mod public_data;
-pub mod recognition;
 pub mod workflows;
+
+/// The pure crates, under the paths the rest of the tree uses.
+pub use calibration;
+pub use recognition;
 
 /// An error and the errors under it, joined by ": " as the CLI prints them ("I/O error from
 /// writing: No space left on device"): what a job, a session note or a log line stores, since

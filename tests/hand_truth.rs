@@ -19,7 +19,7 @@ use graspdb::paths::DataDir;
 use graspdb::recognition::posture::scene::{
     guided_region, hand_mask, BackgroundBuilder, BackgroundParams, HandSegmentParams,
 };
-use graspdb::recognition::posture::RgbImage;
+use graspdb::recognition::posture::RgbPixels;
 
 /// Long enough for the first (top) reach and the second (side) one to close on the object:
 /// a trial of the emulated subject lasts 3.5–5.5 s.
@@ -36,9 +36,9 @@ fn rig_config() -> Config {
     Config::parse(&text, "test").unwrap()
 }
 
-fn decode(jpeg: &[u8]) -> RgbImage {
+fn decode(jpeg: &[u8]) -> RgbPixels {
     let im = image::load_from_memory(jpeg).unwrap().to_rgb8();
-    RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
+    RgbPixels { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
 }
 
 #[test]

@@ -14,7 +14,7 @@ use common::{graspdb, json_of};
 use graspdb::catalog::{Catalog, Job, JobState};
 use graspdb::jobs::{Registry, Runner};
 use graspdb::paths::DataDir;
-use graspdb::recognition::trajectory::cohort::{generate_cohort, CohortParams};
+use graspdb::workflows::trajectory::cohort::{generate_cohort, CohortParams};
 use serde_json::{json, Value};
 
 const EVERY: usize = 25;

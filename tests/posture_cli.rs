@@ -18,7 +18,7 @@ use graspdb::public_data::{images, silhouettes, skin_uci, HAND_SILHOUETTES, KIMI
 use graspdb::recognition::posture::eval::{evaluate_skin, BinaryMetrics};
 use graspdb::recognition::posture::segment::Segmentation;
 use graspdb::recognition::posture::skin::{GaussianSkinModel, SkinClassifier};
-use graspdb::recognition::posture::{Mask, PostureParams, RgbImage};
+use graspdb::recognition::posture::{Mask, PostureParams, RgbPixels};
 use graspdb::workflows::posture::training::{
     evaluate_posture, skin_pixels_from_masks, train_posture, ImageSource, SourceKind, Split,
 };
@@ -108,7 +108,7 @@ fn skin_from_drawn_pixels_masks_and_bad_input() {
     // image + mask pairs
     let pairs = tmp.path().join("pairs");
     std::fs::create_dir_all(&pairs).unwrap();
-    let mut img = RgbImage::filled(40, 30, [40, 90, 140]);
+    let mut img = RgbPixels::filled(40, 30, [40, 90, 140]);
     let mut mask = Mask::new(40, 30);
     for y in 5..25 {
         for x in 10..30 {
@@ -266,7 +266,7 @@ fn colour_training_needs_a_skin_model() {
     let data = tmp.path().join("data");
     let dir = tmp.path().join("imgs/a");
     std::fs::create_dir_all(&dir).unwrap();
-    images::save_png(&RgbImage::filled(8, 8, [200, 150, 120]), &dir.join("x.png")).unwrap();
+    images::save_png(&RgbPixels::filled(8, 8, [200, 150, 120]), &dir.join("x.png")).unwrap();
     let out = graspdb(&data, &["train", "posture", "--images", tmp.path().join("imgs").to_str().unwrap()]);
     fails_with(&out, 1, "no skin model");
 }

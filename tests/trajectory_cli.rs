@@ -13,9 +13,9 @@ use graspdb::archive::import::{import_trajectory_csv, ImportRequest};
 use graspdb::catalog::Catalog;
 use graspdb::encoding::GraspPosterior;
 use graspdb::paths::DataDir;
-use graspdb::recognition::trajectory::cohort::{generate_cohort, CohortParams};
 use graspdb::recognition::trajectory::ClassifyParams;
 use graspdb::recognition::trajectory::Trajectory;
+use graspdb::workflows::trajectory::cohort::{generate_cohort, CohortParams};
 use graspdb::workflows::trajectory::{load_model, recognize_session};
 
 fn write_csv(path: &Path, t: &Trajectory, with_object: bool) {

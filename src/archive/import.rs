@@ -20,7 +20,7 @@ use crate::encoding::{
     CdrWriter, Header, MessageType, TfMessage, TransformStamped, MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
 use crate::paths::DataDir;
-use crate::recognition::trajectory::{Trajectory, FINGERTIP_ROLES, OBJECT_ROLE, WRIST_ROLE};
+use crate::recognition::trajectory::{FINGERTIP_ROLES, OBJECT_ROLE, WRIST_ROLE};
 
 /// The device name of imported tracker data.
 pub const IMPORT_DEVICE: &str = "tracker";
@@ -49,12 +49,6 @@ pub struct TrajectoryCsv {
     pub positions: BTreeMap<String, Vec<[f64; 3]>>,
     /// Orientation w, x, y, z per role (only the roles with `_qw.._qz` columns).
     pub quaternions: BTreeMap<String, Vec<[f64; 4]>>,
-}
-
-impl TrajectoryCsv {
-    pub fn to_trajectory(&self, object: Option<[f64; 3]>) -> Trajectory {
-        Trajectory { t_s: self.t_s.clone(), roles: self.positions.clone(), object }
-    }
 }
 
 /// Largest trajectory CSV read, bytes.

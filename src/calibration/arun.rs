@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::calibration::rigid::RigidTransform;
+use crate::rigid::RigidTransform;
 
 /// Smallest accepted ratio of the second to the first principal spread of a point cloud; below it
 /// the cloud counts as collinear (rotation about the line is undetermined).
@@ -300,7 +300,7 @@ pub fn solve_ransac(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibration::rigid::exp_so3;
+    use crate::rigid::exp_so3;
 
     fn cloud() -> Vec<Vector3<f64>> {
         (0..12)

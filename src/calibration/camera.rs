@@ -13,8 +13,8 @@ use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Matrix4, Vector2, 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::calibration::lm;
-use crate::calibration::rigid::RigidTransform;
+use crate::lm;
+use crate::rigid::RigidTransform;
 
 /// Errors from camera-model operations.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -64,8 +64,24 @@ impl Distortion {
         Ok(Distortion { k1: get(0), k2: get(1), p1: get(2), p2: get(3), k3: get(4) })
     }
 
+    /// From the five coefficients `k1 k2 p1 p2 k3`.
+    pub fn from_coefficients([k1, k2, p1, p2, k3]: [f64; 5]) -> Self {
+        Distortion { k1, k2, p1, p2, k3 }
+    }
+
     pub fn to_vec(&self) -> Vec<f64> {
         vec![self.k1, self.k2, self.p1, self.p2, self.k3]
+    }
+
+    /// Distorted normalised coordinates of `(x, y)`: the plumb-bob formula of the module doc,
+    /// the one implementation the calibration and the emulated cameras share.
+    pub fn distort(&self, [x, y]: [f64; 2]) -> [f64; 2] {
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        [
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        ]
     }
 
     pub fn is_zero(&self) -> bool {
@@ -79,8 +95,7 @@ impl Distortion {
         let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
         // d(radial)/d(r²)
         let dr = self.k1 + r2 * (2.0 * self.k2 + 3.0 * self.k3 * r2);
-        let xd = x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x);
-        let yd = y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y;
+        let [xd, yd] = self.distort([x, y]);
         let dxdx = radial + 2.0 * x * x * dr + 2.0 * self.p1 * y + 6.0 * self.p2 * x;
         let dxdy = 2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
         let dydx = 2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
@@ -114,7 +129,7 @@ pub struct PinholeCamera {
 }
 
 /// ROS `sensor_msgs/CameraInfo` calibration fields (row-major arrays as in the message).
-pub use firmware_host::camera::CameraInfo;
+pub use crate::pinhole::CameraInfo;
 
 impl PinholeCamera {
     /// The camera of a ROS `CameraInfo` (`K`, `D` plumb-bob, and its `R`, `P`).
@@ -266,12 +281,6 @@ impl PinholeCamera {
             return Err(CameraError::UndistortDiverged { u: uv.x, v: uv.y, residual });
         }
         Ok(x)
-    }
-
-    /// Pixel → the pixel the same ray would hit in the distortion-free camera with the same K.
-    pub fn undistort_pixel(&self, uv: &Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
-        let n = self.undistort_to_normalised(uv)?;
-        Ok(Vector2::new(self.fx * n.x + self.skew * n.y + self.cx, self.fy * n.y + self.cy))
     }
 
     /// ROS CameraInfo fields. Uses the stored rectification / projection when present, else
@@ -517,7 +526,7 @@ impl StereoRig {
         let cx = (self.left.cx + self.right.cx) / 2.0;
         let cy = (self.left.cy + self.right.cy) / 2.0;
         let base = centre_right.norm();
-        let rows = |m: &Matrix3<f64>| crate::calibration::serde_mat::mat3_to_rows(m);
+        let rows = |m: &Matrix3<f64>| crate::serde_mat::mat3_to_rows(m);
         Ok(Rectification {
             left_r: rows(&rect_from_left),
             right_r: rows(&rect_from_right),
@@ -561,7 +570,7 @@ fn name_camera(e: CameraError, camera: &'static str) -> CameraError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibration::rigid::exp_so3 as small_rotation;
+    use crate::rigid::exp_so3 as small_rotation;
 
     fn distorted_camera() -> PinholeCamera {
         let mut c = PinholeCamera::new(640, 480, 690.0, 695.0, 318.0, 242.0);
@@ -679,8 +688,8 @@ mod tests {
     fn rectification_makes_rows_agree() {
         let rig = distorted_rig();
         let rect = rig.rectify().unwrap();
-        let r1 = crate::calibration::serde_mat::mat3_from_rows(&rect.left_r);
-        let r2 = crate::calibration::serde_mat::mat3_from_rows(&rect.right_r);
+        let r1 = crate::serde_mat::mat3_from_rows(&rect.left_r);
+        let r2 = crate::serde_mat::mat3_from_rows(&rect.right_r);
         let p = Vector3::new(0.1, 0.05, 0.9);
         let ql = r1 * p;
         let qr = r2 * rig.right_from_left.apply(&p);

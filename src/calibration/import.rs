@@ -7,9 +7,9 @@ use thiserror::Error;
 use yaml_rust2::parser::{Event, Parser};
 use yaml_rust2::{Yaml, YamlLoader};
 
-use crate::calibration::camera::{CameraError, Distortion, PinholeCamera, StereoRig};
-use crate::calibration::rigid::exp_so3;
-use crate::calibration::serde_mat::mat3_from_rows;
+use crate::camera::{CameraError, Distortion, PinholeCamera, StereoRig};
+use crate::rigid::exp_so3;
+use crate::serde_mat::mat3_from_rows;
 
 /// Errors while importing a calibration file.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -102,7 +102,7 @@ fn check_bounds(body: &str, first_line: usize) -> Result<(), ImportError> {
 }
 
 fn load(text: &str) -> Result<Yaml, ImportError> {
-    let text = crate::input::strip_bom(text);
+    let text = crate::text::strip_bom(text);
     // OpenCV writes a non-standard `%YAML:1.0` directive that YAML parsers reject.
     let (body, first_line) = match text.trim_start().strip_prefix("%YAML") {
         Some(rest) => {
@@ -122,7 +122,7 @@ fn load(text: &str) -> Result<Yaml, ImportError> {
 
 /// A YAML value for an error message, cut to a short excerpt.
 fn shown(y: &Yaml) -> String {
-    crate::input::excerpt(&format!("{y:?}"))
+    crate::text::excerpt(&format!("{y:?}"))
 }
 
 /// The first of `keys` present in the mapping, with the name that matched.
@@ -382,7 +382,7 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
     match model.as_str() {
         "plumb_bob" | "rational_polynomial" => {}
         "" if d_all_zero => {}
-        _ => return Err(ImportError::UnsupportedModel(crate::input::excerpt(&model))),
+        _ => return Err(ImportError::UnsupportedModel(crate::text::excerpt(&model))),
     }
     let mut cam = camera_from(width, height, &k, "camera_matrix", d.as_ref(), "distortion_coefficients")?;
     cam.rectification = shaped(&doc, &["rectification_matrix"], 3, 3)?.map(|m| rows3(&m));
@@ -547,7 +547,7 @@ mod tests {
         let long = "z".repeat(100_000);
         let text = OPENCV_MONO.replace("image_width: 640", &format!("image_width: {long}"));
         let e = parse_opencv_camera(&text).unwrap_err().to_string();
-        assert!(e.len() < 300 && e.contains("zzz…"), "{} bytes: {}", e.len(), crate::input::excerpt(&e));
+        assert!(e.len() < 300 && e.contains("zzz…"), "{} bytes: {}", e.len(), crate::text::excerpt(&e));
     }
 
     #[test]

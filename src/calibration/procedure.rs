@@ -16,11 +16,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::calibration::arun::{solve_arun, solve_ransac, ArunError, RansacParams};
-use crate::calibration::camera::{CameraError, StereoRig, TriangulationMethod};
-use crate::calibration::lm;
-use crate::calibration::rigid::{exp_so3, quaternion_wxyz, skew, RigidTransform};
-use crate::calibration::serde_mat::{mat3_to_rows, vec3_to_array};
+use crate::arun::{solve_arun, solve_ransac, ArunError, RansacParams};
+use crate::camera::{CameraError, StereoRig, TriangulationMethod};
+use crate::lm;
+use crate::rigid::{exp_so3, quaternion_wxyz, skew, RigidTransform};
+use crate::serde_mat::{mat3_to_rows, vec3_to_array};
 
 /// One tracker position seen by the stereo pair (metres, raw pixels).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -112,7 +112,7 @@ pub fn parse_correspondences_csv(text: &str) -> Result<Correspondences, CsvError
     if text.len() > MAX_CSV_BYTES {
         return Err(CsvError::TooLarge { bytes: text.len(), max: MAX_CSV_BYTES });
     }
-    let text = crate::input::strip_bom(text);
+    let text = crate::text::strip_bom(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -126,7 +126,7 @@ pub fn parse_correspondences_csv(text: &str) -> Result<Correspondences, CsvError
         header.split(',').map(|s| s.trim().trim_matches('"').to_ascii_lowercase()).collect();
     for (i, n) in names.iter().enumerate() {
         if names[..i].contains(n) {
-            return Err(CsvError::DuplicateColumn { line: hline, name: crate::input::excerpt(n) });
+            return Err(CsvError::DuplicateColumn { line: hline, name: crate::text::excerpt(n) });
         }
     }
     let find = |want: &[&str]| -> (Vec<usize>, Vec<String>) {
@@ -172,13 +172,13 @@ pub fn parse_correspondences_csv(text: &str) -> Result<Correspondences, CsvError
             let v: f64 = fields[i].parse().map_err(|_| CsvError::BadNumber {
                 line,
                 column: names[i].clone(),
-                value: crate::input::excerpt(fields[i]),
+                value: crate::text::excerpt(fields[i]),
             })?;
             if !v.is_finite() {
                 return Err(CsvError::NonFinite {
                     line,
                     column: names[i].clone(),
-                    value: crate::input::excerpt(fields[i]),
+                    value: crate::text::excerpt(fields[i]),
                 });
             }
             Ok(v)
@@ -590,7 +590,7 @@ pub fn calibrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibration::synthetic::{generate_scenario, ScenarioParams};
+    use crate::synthetic::{generate_scenario, ScenarioParams};
 
     const STEREO_CSV: &str = "tracker_x,tracker_y,tracker_z,left_u,left_v,right_u,right_v\n\
         # a comment\n\
@@ -672,7 +672,7 @@ mod tests {
         assert!(msg.len() < 200 && msg.contains("999…"), "{msg}");
     }
 
-    fn stereo_input(s: &crate::calibration::synthetic::Scenario) -> Correspondences {
+    fn stereo_input(s: &crate::synthetic::Scenario) -> Correspondences {
         s.correspondences()
     }
 

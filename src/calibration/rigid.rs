@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 /// `y = rotation · x + translation`. Serialised with the rotation as row-major nested arrays.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RigidTransform {
-    #[serde(with = "crate::calibration::serde_mat::mat3")]
+    #[serde(with = "crate::serde_mat::mat3")]
     pub rotation: Matrix3<f64>,
-    #[serde(with = "crate::calibration::serde_mat::vec3")]
+    #[serde(with = "crate::serde_mat::vec3")]
     pub translation: Vector3<f64>,
 }
 

@@ -20,7 +20,7 @@ pub fn mat3_from_rows(rows: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|r, c| rows[r][c])
 }
 
-/// `#[serde(with = "crate::calibration::serde_mat::mat3")]` for `Matrix3<f64>` fields.
+/// `#[serde(with = "crate::serde_mat::mat3")]` for `Matrix3<f64>` fields.
 pub mod mat3 {
     use nalgebra::Matrix3;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -35,7 +35,7 @@ pub mod mat3 {
     }
 }
 
-/// `#[serde(with = "crate::calibration::serde_mat::vec3")]` for `Vector3<f64>` fields.
+/// `#[serde(with = "crate::serde_mat::vec3")]` for `Vector3<f64>` fields.
 pub mod vec3 {
     use nalgebra::Vector3;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};

@@ -29,8 +29,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::marker::MarkerDetection;
-use crate::calibration::procedure::StereoCorrespondence;
+use crate::marker::MarkerDetection;
+use crate::procedure::StereoCorrespondence;
 
 /// Settings of the session procedure.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -499,7 +499,7 @@ mod tests {
 
     /// Random walks with still stretches, noise and blips, at irregular rates.
     fn random_track(seed: u64) -> MarkerTrack {
-        let mut rng = crate::recognition::posture::rng::SplitMix64::new(seed);
+        let mut rng = graspdb_recognition::posture::rng::SplitMix64::new(seed);
         let mut t = MarkerTrack::default();
         let (mut now, mut pos) = (1_000_000_000u64, [0.1, 0.2, 0.3]);
         let mut moving = false;
@@ -540,7 +540,7 @@ mod tests {
     #[test]
     fn nearest_positions_agree_with_nearest_sample() {
         let track = random_track(7);
-        let mut rng = crate::recognition::posture::rng::SplitMix64::new(9);
+        let mut rng = graspdb_recognition::posture::rng::SplitMix64::new(9);
         let (first, last) = (track.t_ns[0], track.t_ns[track.t_ns.len() - 1]);
         let mut stamps: Vec<u64> =
             (0..500).map(|_| first - 1_000 + rng.below((last - first + 2_000) as usize) as u64).collect();

@@ -14,13 +14,13 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::camera::{Distortion, StereoRig, TriangulationMethod};
-use crate::calibration::procedure::{
+use crate::camera::{Distortion, StereoRig, TriangulationMethod};
+use crate::procedure::{
     calibrate, fit_subset, mean_sd, prepare, reprojection, CalibrationError, CalibrationOptions,
     Correspondences, ErrorVsN, ErrorVsNParams, StereoCorrespondence,
 };
-use crate::calibration::rigid::RigidTransform;
-use crate::calibration::serde_mat::vec3_to_array;
+use crate::rigid::RigidTransform;
+use crate::serde_mat::vec3_to_array;
 
 /// Scenario settings; `Default` is the reference scenario described in the module docs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

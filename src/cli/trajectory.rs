@@ -13,10 +13,10 @@ use super::Output;
 use crate::archive::import::{import_trajectory_csv, ImportRequest};
 use crate::catalog::{Catalog, Session};
 use crate::paths::DataDir;
-use crate::recognition::trajectory::cohort::CohortParams;
 use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation};
 use crate::recognition::trajectory::svg::colour;
 use crate::recognition::trajectory::{ClassifyParams, LosoReport, Model};
+use crate::workflows::trajectory::cohort::CohortParams;
 
 use crate::workflows::trajectory::training;
 use crate::workflows::trajectory::{load_model, recognize_session};

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::recognition::posture::{Mask, RgbImage};
+use crate::recognition::posture::{Mask, RgbPixels};
 
 use super::{io_err, DatasetError};
 
@@ -35,13 +35,13 @@ pub fn load_mask(path: &Path, threshold: u8, fg: Foreground) -> Result<Mask, Dat
 }
 
 /// Loads an image file as 8-bit RGB.
-pub fn load_rgb(path: &Path) -> Result<RgbImage, DatasetError> {
+pub fn load_rgb(path: &Path) -> Result<RgbPixels, DatasetError> {
     let im = open(path)?.to_rgb8();
-    Ok(RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() })
+    Ok(RgbPixels { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() })
 }
 
 /// Encodes an RGB buffer as PNG bytes.
-pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, DatasetError> {
+pub fn encode_png(img: &RgbPixels) -> Result<Vec<u8>, DatasetError> {
     img.validate()?;
     let mut out = std::io::Cursor::new(Vec::new());
     let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone()).ok_or_else(
@@ -56,7 +56,7 @@ pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, DatasetError> {
 }
 
 /// Writes an RGB buffer as a PNG file.
-pub fn save_png(img: &RgbImage, path: &Path) -> Result<(), DatasetError> {
+pub fn save_png(img: &RgbPixels, path: &Path) -> Result<(), DatasetError> {
     let bytes = encode_png(img)?;
     std::fs::write(path, bytes).map_err(io_err(path))
 }
@@ -180,11 +180,6 @@ pub fn mask_pairs(dir: &Path) -> Result<Vec<(PathBuf, PathBuf)>, DatasetError> {
     Ok(pairs)
 }
 
-/// MPEG-7 CE-Shape-1 style folder (`<class>-<n>.<ext>`).
-pub fn mpeg7_folder(dir: &Path) -> Result<ImageSet, DatasetError> {
-    flat_folder(dir, &['-'])
-}
-
 /// Kimia-99 (`trainimage<class>_<i>.png`): 99 masks with labels 0–8.
 pub fn kimia99(dir: &Path) -> Result<(ImageSet, Vec<Mask>), DatasetError> {
     let set = flat_folder(dir, &['_'])?;
@@ -203,11 +198,6 @@ pub fn kimia99(dir: &Path) -> Result<(ImageSet, Vec<Mask>), DatasetError> {
     Ok((set, masks))
 }
 
-/// Loads every file of a set as a mask.
-pub fn load_masks(set: &ImageSet, threshold: u8, fg: Foreground) -> Result<Vec<Mask>, DatasetError> {
-    set.files.iter().map(|f| load_mask(f, threshold, fg)).collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,13 +210,37 @@ mod tests {
         assert!(masks.iter().all(|m| m.width == 128 && m.count() > 100));
     }
 
+    /// Ordered pairs of Kimia-99 shapes (every fifth of the 99, so 400 pairs, quick in debug
+    /// builds): the divide-and-conquer shift search of `recognition::posture::matching` against
+    /// the plain search on real silhouettes (random and tied matrices are checked there).
+    #[test]
+    fn kimia99_search_equals_plain_search() {
+        use crate::recognition::posture::matching::{best_shift, best_shift_plain, cost_matrix};
+        use crate::recognition::posture::{idsc, IdscParams};
+        let Some(dir) = super::super::KIMIA99.or_skip() else { return };
+        let (_, masks) = kimia99(&dir).unwrap();
+        let p = IdscParams::default();
+        let descs: Vec<_> = masks.iter().step_by(5).map(|m| idsc::describe(m, &p).unwrap()).collect();
+        let mut worst = 0f64;
+        for a in &descs {
+            for b in &descs {
+                let c = cost_matrix(a, b).unwrap();
+                let x = best_shift(&c, a.n_points(), b.n_points(), 0.6);
+                let y = best_shift_plain(&c, a.n_points(), b.n_points(), 0.6);
+                worst = worst.max((x.0 - y.0).abs());
+                assert!((x.0 - y.0).abs() < 1e-9 && x.2 == y.2, "{x:?} vs {y:?}");
+            }
+        }
+        eprintln!("{0} x {0} pairs, largest cost difference {worst:e}", descs.len());
+    }
+
     #[test]
     fn png_round_trip_and_folders() {
         let dir = std::env::temp_dir().join(format!("posture-ds-test-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(dir.join("a")).unwrap();
         std::fs::create_dir_all(dir.join("b")).unwrap();
-        let mut img = RgbImage::filled(4, 3, [0, 0, 0]);
+        let mut img = RgbPixels::filled(4, 3, [0, 0, 0]);
         img.put(1, 1, [255, 255, 255]);
         save_png(&img, &dir.join("a/x.png")).unwrap();
         save_png(&img, &dir.join("b/y.png")).unwrap();

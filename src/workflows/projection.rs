@@ -19,7 +19,7 @@ use crate::catalog::{Calibration, Catalog, CatalogError};
 use crate::paths::DataDir;
 use crate::public_data::DatasetError;
 use crate::recognition::posture::draw::{draw_polygon, draw_text};
-use crate::recognition::posture::RgbImage;
+use crate::recognition::posture::RgbPixels;
 
 /// What to draw.
 #[derive(Debug, Clone)]
@@ -199,7 +199,7 @@ pub fn project(
     let decoded = image::load_from_memory(&frame.data)
         .map_err(|source| ProjectionError::Decode { what: format!("{} frame {k}", cam.image_topic), source })?
         .to_rgb8();
-    let mut img = RgbImage {
+    let mut img = RgbPixels {
         width: decoded.width() as usize,
         height: decoded.height() as usize,
         data: decoded.into_raw(),

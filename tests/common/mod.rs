@@ -107,7 +107,7 @@ pub fn write_drawn_hands(dir: &Path, per_class: usize, offset: usize) {
 
 /// A mask as a white-on-black PNG.
 pub fn save_mask_png(m: &graspdb::recognition::posture::Mask, path: &Path) {
-    let mut img = graspdb::recognition::posture::RgbImage::filled(m.width, m.height, [0, 0, 0]);
+    let mut img = graspdb::recognition::posture::RgbPixels::filled(m.width, m.height, [0, 0, 0]);
     for y in 0..m.height {
         for x in 0..m.width {
             if m.get(x, y) {

@@ -17,8 +17,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::N_KEYPOINTS;
-use crate::recognition::posture::rng::SplitMix64;
-use crate::recognition::posture::Mask;
+use crate::posture::rng::SplitMix64;
+use crate::posture::Mask;
 
 /// Pose family.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -52,9 +52,9 @@ pub mod body;
 
 use serde::{Deserialize, Serialize};
 
-use crate::recognition::posture::contour::{outer_contour, sample_shape};
-use crate::recognition::posture::idsc::{describe_sampled, IdscParams};
-use crate::recognition::posture::{Mask, PostureError};
+use crate::posture::contour::{outer_contour, sample_shape};
+use crate::posture::idsc::{describe_sampled, IdscParams};
+use crate::posture::{Mask, PostureError};
 
 /// The keypoints, in the order of all `[_; N_KEYPOINTS]` arrays. Left / right are as seen in the image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

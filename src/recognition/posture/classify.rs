@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::features::{bag_of_words, canonical_arcs, canonical_start, sqrt_hists, Codebook, FeatureKind};
 use super::idsc::{describe, IdscDescriptor, IdscParams};
-use super::image::{largest_component, Connectivity, Mask, RgbImage};
+use super::image::{largest_component, Connectivity, Mask, RgbPixels};
 use super::orientation::{orientation, Orientation};
 use super::rng::SplitMix64;
 use super::segment::{segment_frame, Segmentation};
@@ -302,7 +302,7 @@ impl PostureModel {
     /// hand, then [`Self::predict_region`].
     pub fn predict_frame(
         &self,
-        frame: &RgbImage,
+        frame: &RgbPixels,
         skin: &GaussianSkinModel,
         method: Segmentation,
     ) -> Result<FrameResult, PostureError> {

@@ -6,7 +6,7 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
 use super::classify::FrameResult;
-use super::image::{Mask, RgbImage};
+use super::image::{Mask, RgbPixels};
 
 /// Colours and sizes of the overlay.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,7 +92,14 @@ fn glyph(c: char) -> [u8; 7] {
 }
 
 /// Draws `text` with its top-left corner at `(x, y)`; returns the x after the text.
-pub fn draw_text(img: &mut RgbImage, x: usize, y: usize, text: &str, colour: [u8; 3], scale: usize) -> usize {
+pub fn draw_text(
+    img: &mut RgbPixels,
+    x: usize,
+    y: usize,
+    text: &str,
+    colour: [u8; 3],
+    scale: usize,
+) -> usize {
     let s = scale.max(1);
     let mut cx = x;
     for ch in text.chars() {
@@ -117,7 +124,7 @@ pub fn draw_text(img: &mut RgbImage, x: usize, y: usize, text: &str, colour: [u8
 }
 
 /// Bresenham line (clipped).
-pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], colour: [u8; 3]) {
+pub fn draw_line(img: &mut RgbPixels, a: [f64; 2], b: [f64; 2], colour: [u8; 3]) {
     let (mut x0, mut y0) = (a[0].round() as i64, a[1].round() as i64);
     let (x1, y1) = (b[0].round() as i64, b[1].round() as i64);
     let dx = (x1 - x0).abs();
@@ -146,7 +153,7 @@ pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], colour: [u8; 3]) 
 }
 
 /// Tints the pixels of `mask` (same size as `img`).
-pub fn tint_mask(img: &mut RgbImage, mask: &Mask, tint: [u8; 3], alpha: f64) {
+pub fn tint_mask(img: &mut RgbPixels, mask: &Mask, tint: [u8; 3], alpha: f64) {
     if mask.width != img.width || mask.height != img.height {
         return;
     }
@@ -162,14 +169,14 @@ pub fn tint_mask(img: &mut RgbImage, mask: &Mask, tint: [u8; 3], alpha: f64) {
 }
 
 /// Draws a closed polyline.
-pub fn draw_polygon(img: &mut RgbImage, pts: &[[f64; 2]], colour: [u8; 3]) {
+pub fn draw_polygon(img: &mut RgbPixels, pts: &[[f64; 2]], colour: [u8; 3]) {
     for k in 0..pts.len() {
         draw_line(img, pts[k], pts[(k + 1) % pts.len()], colour);
     }
 }
 
 /// The explanatory overlay of a classified frame: a copy of `frame` with a legend bar on top.
-pub fn draw_frame_result(frame: &RgbImage, r: &FrameResult, style: &DrawStyle) -> RgbImage {
+pub fn draw_frame_result(frame: &RgbPixels, r: &FrameResult, style: &DrawStyle) -> RgbPixels {
     draw_explained(frame, Ok(r), None, style)
 }
 
@@ -183,11 +190,11 @@ const MIN_DRAW_WIDTH: usize = 400;
 /// with `truth` a second line with the true class (green when right, red when wrong); with
 /// `Err(why)` (no hand) the frame and the reason. Narrow frames are enlarged first.
 pub fn draw_explained(
-    frame: &RgbImage,
+    frame: &RgbPixels,
     result: Result<&FrameResult, &str>,
     truth: Option<&str>,
     style: &DrawStyle,
-) -> RgbImage {
+) -> RgbPixels {
     let s = style.text_scale.max(1);
     let k = MIN_DRAW_WIDTH.checked_div(frame.width).unwrap_or(1).max(1);
     let lines = if truth.is_some() { 2 } else { 1 };
@@ -212,7 +219,7 @@ pub fn draw_explained(
             style.axis,
         );
     }
-    let mut out = RgbImage::filled(w, h + bar, style.legend_bg);
+    let mut out = RgbPixels::filled(w, h + bar, style.legend_bg);
     out.data[bar * w * 3..].copy_from_slice(&body.data);
     let first = match result {
         Ok(r) => {
@@ -239,12 +246,12 @@ pub fn draw_explained(
 }
 
 /// Nearest-neighbour enlargement by a whole factor.
-fn enlarge(img: &RgbImage, k: usize) -> RgbImage {
+fn enlarge(img: &RgbPixels, k: usize) -> RgbPixels {
     if k <= 1 {
         return img.clone();
     }
     let (w, h) = (img.width * k, img.height * k);
-    let mut out = RgbImage::filled(w, h, [0, 0, 0]);
+    let mut out = RgbPixels::filled(w, h, [0, 0, 0]);
     for y in 0..h {
         for x in 0..w {
             out.put(x, y, img.get(x / k, y / k));
@@ -269,7 +276,7 @@ fn enlarge_mask(m: &Mask, k: usize) -> Mask {
 /// A confusion matrix as an image: `confusion[true][predicted]`, each cell shaded by its share
 /// of the row (white → blue), with its count; rows and columns labelled with the class names
 /// (their first 6 characters), the diagonal framed in green.
-pub fn draw_confusion(class_names: &[String], confusion: &[Vec<usize>], style: &DrawStyle) -> RgbImage {
+pub fn draw_confusion(class_names: &[String], confusion: &[Vec<usize>], style: &DrawStyle) -> RgbPixels {
     let s = style.text_scale.max(1);
     let n = class_names.len().min(confusion.len()).max(1);
     let max = confusion.iter().flatten().copied().max().unwrap_or(0);
@@ -279,7 +286,7 @@ pub fn draw_confusion(class_names: &[String], confusion: &[Vec<usize>], style: &
     let left = label_chars * 6 * s + 8;
     let top = 2 * (10 * s) + 8;
     let (w, h) = (left + n * cell + 4, top + n * cell + 4);
-    let mut out = RgbImage::filled(w, h, [255, 255, 255]);
+    let mut out = RgbPixels::filled(w, h, [255, 255, 255]);
     let dark = [20, 20, 20];
     draw_text(&mut out, 3, 2, "TRUE \\ PRED", dark, s);
     let short = |c: &String| c.chars().take(6).collect::<String>();
@@ -314,8 +321,8 @@ pub fn draw_confusion(class_names: &[String], confusion: &[Vec<usize>], style: &
 }
 
 /// A binary mask as a black/white RGB image with an optional contour drawn in `colour`.
-pub fn mask_to_rgb(mask: &Mask, contour: Option<(&[[f64; 2]], [u8; 3])>) -> RgbImage {
-    let mut img = RgbImage::filled(mask.width, mask.height, [0, 0, 0]);
+pub fn mask_to_rgb(mask: &Mask, contour: Option<(&[[f64; 2]], [u8; 3])>) -> RgbPixels {
+    let mut img = RgbPixels::filled(mask.width, mask.height, [0, 0, 0]);
     for (i, &m) in mask.data.iter().enumerate() {
         if m {
             img.data[3 * i..3 * i + 3].copy_from_slice(&[255, 255, 255]);
@@ -333,7 +340,7 @@ mod tests {
 
     #[test]
     fn text_and_lines_stay_inside() {
-        let mut img = RgbImage::filled(20, 10, [0, 0, 0]);
+        let mut img = RgbPixels::filled(20, 10, [0, 0, 0]);
         let end = draw_text(&mut img, 0, 0, "A1%", [255, 255, 255], 1);
         assert_eq!(end, 18);
         assert!(img.data.contains(&255));
@@ -345,7 +352,7 @@ mod tests {
 
     #[test]
     fn failed_frames_are_enlarged_and_say_why() {
-        let frame = RgbImage::filled(100, 50, [10, 10, 10]);
+        let frame = RgbPixels::filled(100, 50, [10, 10, 10]);
         let out = draw_explained(&frame, Err("no skin"), Some("five"), &DrawStyle::default());
         // enlarged 4× (400 px wide), two legend lines of 20 px + 4
         assert_eq!((out.width, out.height), (400, 200 + 44));

@@ -338,9 +338,9 @@ mod tests {
         let p = IdscParams::default();
         let orig = describe(&m, &p).unwrap();
         let b = describe(&m.flipped_horizontally(), &p).unwrap();
-        let mp = crate::recognition::posture::matching::MatchParams { mirror: false, ..Default::default() };
+        let mp = crate::posture::matching::MatchParams { mirror: false, ..Default::default() };
         let dist = |x: &IdscDescriptor, y: &IdscDescriptor| {
-            crate::recognition::posture::matching::shape_distance(x, y, &mp).unwrap().cost
+            crate::posture::matching::shape_distance(x, y, &mp).unwrap().cost
         };
         let via_mirror = dist(&orig.mirrored(), &b);
         let plain = dist(&orig, &b);

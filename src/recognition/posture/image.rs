@@ -4,15 +4,16 @@ use serde::{Deserialize, Serialize};
 
 use super::PostureError;
 
-/// An 8-bit RGB image, row-major, interleaved `R, G, B` (3 bytes per pixel).
+/// The pixels of an 8-bit RGB image, row-major, interleaved `R, G, B` (3 bytes per pixel):
+/// plain data, not the `image` crate's `RgbImage` (the decoders convert into it).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RgbImage {
+pub struct RgbPixels {
     pub width: usize,
     pub height: usize,
     pub data: Vec<u8>,
 }
 
-impl RgbImage {
+impl RgbPixels {
     /// A `width`×`height` image filled with one colour.
     pub fn filled(width: usize, height: usize, rgb: [u8; 3]) -> Self {
         let mut data = Vec::with_capacity(width * height * 3);
@@ -228,6 +229,32 @@ pub fn largest_component(mask: &Mask, conn: Connectivity) -> Option<Mask> {
     Some(Mask { width: mask.width, height: mask.height, data: labels.iter().map(|&l| l == id).collect() })
 }
 
+/// Flood fill on the 4-neighbourhood of a `w`×`h` raster: pops pixels from `stack` and pushes
+/// each neighbour `j` of a popped `i` (left, right, up, down) for which `admit(i, j)` says yes
+/// (`admit` marks it reached, so each pixel is admitted once), until the stack is empty.
+pub fn flood4(w: usize, h: usize, stack: &mut Vec<usize>, mut admit: impl FnMut(usize, usize) -> bool) {
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let mut go = |j: usize| {
+            if admit(i, j) {
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            go(i - 1);
+        }
+        if x + 1 < w {
+            go(i + 1);
+        }
+        if y > 0 {
+            go(i - w);
+        }
+        if y + 1 < h {
+            go(i + w);
+        }
+    }
+}
+
 /// Fills background regions not connected (4-connectivity) to the image border.
 pub fn fill_holes(mask: &Mask) -> Mask {
     let (w, h) = (mask.width, mask.height);
@@ -251,27 +278,11 @@ pub fn fill_holes(mask: &Mask) -> Mask {
             }
         }
     }
-    while let Some(p) = stack.pop() {
-        let (x, y) = (p % w, p / w);
-        let mut go = |q: usize| {
-            if !mask.data[q] && !outside[q] {
-                outside[q] = true;
-                stack.push(q);
-            }
-        };
-        if x > 0 {
-            go(p - 1);
-        }
-        if x + 1 < w {
-            go(p + 1);
-        }
-        if y > 0 {
-            go(p - w);
-        }
-        if y + 1 < h {
-            go(p + w);
-        }
-    }
+    flood4(w, h, &mut stack, |_, q| {
+        let admit = !mask.data[q] && !outside[q];
+        outside[q] |= admit;
+        admit
+    });
     Mask { width: w, height: h, data: outside.iter().map(|&o| !o).collect() }
 }
 

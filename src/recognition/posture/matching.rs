@@ -949,28 +949,6 @@ mod tests {
         }
     }
 
-    /// Every ordered Kimia-99 pair: the divide-and-conquer search against the plain search (slow
-    /// in debug builds): `cargo test --release --lib kimia99_search -- --ignored`.
-    #[test]
-    #[ignore]
-    fn kimia99_search_equals_plain_search() {
-        let Some(dir) = crate::public_data::KIMIA99.or_skip() else { return };
-        let (_, masks) = crate::public_data::images::kimia99(&dir).unwrap();
-        let p = super::super::IdscParams::default();
-        let descs: Vec<_> = masks.iter().map(|m| super::super::idsc::describe(m, &p).unwrap()).collect();
-        let mut worst = 0f64;
-        for a in &descs {
-            for b in &descs {
-                let c = cost_matrix(a, b).unwrap();
-                let x = best_shift(&c, a.n_points(), b.n_points(), 0.6);
-                let y = best_shift_plain(&c, a.n_points(), b.n_points(), 0.6);
-                worst = worst.max((x.0 - y.0).abs());
-                assert!((x.0 - y.0).abs() < 1e-9 && x.2 == y.2, "{x:?} vs {y:?}");
-            }
-        }
-        eprintln!("99 x 99 pairs, largest cost difference {worst:e}");
-    }
-
     #[test]
     fn cost_matrix_equals_the_direct_formula() {
         let p = super::super::IdscParams::default();

@@ -19,7 +19,7 @@
 //!   it gives (the emulated sessions' open/closed evaluation);
 //! * [`packed`] — the model's large number arrays as little-endian bytes in binary formats.
 //!
-//! Images are plain data ([`image::RgbImage`], [`image::Mask`]); models are serde-serialisable.
+//! Images are plain data ([`image::RgbPixels`], [`image::Mask`]); models are serde-serialisable.
 
 pub mod classify;
 pub mod contour;
@@ -40,7 +40,7 @@ pub mod svm;
 
 pub use classify::{PostureModel, PostureParams, Prediction};
 pub use idsc::{IdscDescriptor, IdscParams};
-pub use image::{Mask, RgbImage};
+pub use image::{Mask, RgbPixels};
 pub use matching::{MatchParams, MatchResult};
 
 /// Errors of the posture algorithms.

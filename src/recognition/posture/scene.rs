@@ -23,7 +23,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::image::{dilate3x3, label_components, Connectivity, Mask, RgbImage};
+use super::image::{dilate3x3, label_components, Connectivity, Mask, RgbPixels};
 use super::skin::{HandRegion, SegmentParams, SkinClassifier};
 use super::PostureError;
 
@@ -99,7 +99,7 @@ pub struct BackgroundBuilder {
 /// A session's background.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Background {
-    pub image: RgbImage,
+    pub image: RgbPixels,
     /// Frames it was made of.
     pub frames: usize,
     /// Pixels with fewer than `min_clear` samples free of the hand (the median of the frames
@@ -128,7 +128,7 @@ impl BackgroundBuilder {
 
     /// Takes a frame and the box its hand may cover (`None`: no hand in it), which is grown by
     /// `keep_out_margin`; a frame beyond `max_frames` is ignored.
-    pub fn add(&mut self, frame: &RgbImage, hand: Option<PixelBox>) -> Result<(), PostureError> {
+    pub fn add(&mut self, frame: &RgbPixels, hand: Option<PixelBox>) -> Result<(), PostureError> {
         frame.validate()?;
         if frame.width != self.width || frame.height != self.height {
             return Err(PostureError::InvalidParam(format!(
@@ -180,7 +180,7 @@ impl BackgroundBuilder {
                 }
             }
         }
-        Ok(Background { image: RgbImage { width: w, height: h, data: out }, frames: n, uncovered })
+        Ok(Background { image: RgbPixels { width: w, height: h, data: out }, frames: n, uncovered })
     }
 }
 
@@ -221,7 +221,7 @@ impl Default for HandSegmentParams {
 
 /// Pixels that differ from the background and look like skin.
 pub fn hand_mask(
-    frame: &RgbImage,
+    frame: &RgbPixels,
     background: &Background,
     p: &HandSegmentParams,
 ) -> Result<Mask, PostureError> {
@@ -318,8 +318,8 @@ mod tests {
     const WOOD: [u8; 3] = [138, 112, 88];
     const SKIN: [u8; 3] = [204, 152, 122];
 
-    fn scene(hand_at: Option<(usize, usize)>) -> RgbImage {
-        let mut img = RgbImage::filled(80, 60, WOOD);
+    fn scene(hand_at: Option<(usize, usize)>) -> RgbPixels {
+        let mut img = RgbPixels::filled(80, 60, WOOD);
         for y in 0..20 {
             for x in 0..80 {
                 img.put(x, y, [112, 118, 128]);
@@ -368,7 +368,7 @@ mod tests {
         }
         let bad = plain.build().unwrap();
         assert_eq!(hand_mask(&frame, &bad, &HandSegmentParams::default()).unwrap().count(), 0);
-        assert!(b.add(&RgbImage::filled(4, 4, WOOD), None).is_err());
+        assert!(b.add(&RgbPixels::filled(4, 4, WOOD), None).is_err());
     }
 
     #[test]

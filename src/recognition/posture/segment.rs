@@ -27,7 +27,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use super::image::{dilate3x3, fill_holes, largest_component, Connectivity, Mask, RgbImage};
+use super::image::{dilate3x3, fill_holes, flood4, largest_component, Connectivity, Mask, RgbPixels};
 use super::skin::{chromaticity, segment_hand, GaussianSkinModel, HandRegion, SegmentParams};
 use super::PostureError;
 
@@ -132,7 +132,7 @@ impl Default for AdaptiveParams {
 
 /// The hand region of a colour frame by `method` (default adaptive settings).
 pub fn segment_frame(
-    img: &RgbImage,
+    img: &RgbPixels,
     skin: &GaussianSkinModel,
     method: Segmentation,
     p: &SegmentParams,
@@ -329,7 +329,7 @@ struct Work {
 }
 
 impl Work {
-    fn new(img: &RgbImage, skin: &GaussianSkinModel, work_side: usize) -> Self {
+    fn new(img: &RgbPixels, skin: &GaussianSkinModel, work_side: usize) -> Self {
         let factor = img.width.max(img.height).div_ceil(work_side.max(16)).max(1);
         let (w, h) = ((img.width / factor).max(1), (img.height / factor).max(1));
         let n = w * h;
@@ -503,27 +503,11 @@ fn wall_flood(wk: &Work, wall_score: &[(f64, f64)], ap: &AdaptiveParams) -> Vec<
             && (wk.chroma[a][0] - wk.chroma[b][0]).abs() <= ap.flood_chroma_step
             && (wk.chroma[a][1] - wk.chroma[b][1]).abs() <= ap.flood_chroma_step
     };
-    while let Some(i) = stack.pop() {
-        let (x, y) = (i % w, i / w);
-        let mut go = |j: usize| {
-            if !reached[j] && similar(i, j) {
-                reached[j] = true;
-                stack.push(j);
-            }
-        };
-        if x > 0 {
-            go(i - 1);
-        }
-        if x + 1 < w {
-            go(i + 1);
-        }
-        if y > 0 {
-            go(i - w);
-        }
-        if y + 1 < h {
-            go(i + w);
-        }
-    }
+    flood4(w, h, &mut stack, |i, j| {
+        let admit = !reached[j] && similar(i, j);
+        reached[j] |= admit;
+        admit
+    });
     reached
 }
 
@@ -648,7 +632,7 @@ fn upsample(m: &Mask, factor: usize, width: usize, height: usize) -> Mask {
 
 /// The adaptive segmentation (`wrist`: with the forearm cut), and the models it fitted.
 pub fn segment_adaptive_explained(
-    img: &RgbImage,
+    img: &RgbPixels,
     skin: &GaussianSkinModel,
     wrist: bool,
     p: &SegmentParams,
@@ -685,7 +669,7 @@ pub fn segment_adaptive_explained(
 
 /// [`segment_adaptive_explained`] without the models.
 pub fn segment_adaptive(
-    img: &RgbImage,
+    img: &RgbPixels,
     skin: &GaussianSkinModel,
     wrist: bool,
     p: &SegmentParams,
@@ -740,7 +724,7 @@ pub fn region_in_frame(r: &HandRegion) -> Mask {
 /// `keep` mask whose chromaticity is within 3 standard deviations of the border ring's (the
 /// wall's) becomes `colour` scaled by the pixel's luma over the ring's median luma. A stand-in
 /// for a frame taken against a wall of that colour; sleeves and shadows of another colour stay.
-pub fn repaint_wall(img: &RgbImage, keep: &Mask, colour: [u8; 3]) -> Result<RgbImage, PostureError> {
+pub fn repaint_wall(img: &RgbPixels, keep: &Mask, colour: [u8; 3]) -> Result<RgbPixels, PostureError> {
     img.validate()?;
     keep.validate()?;
     if (keep.width, keep.height) != (img.width, img.height) {
@@ -803,8 +787,8 @@ mod tests {
     }
 
     /// A hand-like blob (palm disc and a forearm to the bottom edge) on a shaded wall.
-    fn scene(wall: [u8; 3], w: usize, h: usize) -> (RgbImage, Mask) {
-        let mut img = RgbImage::filled(w, h, [0, 0, 0]);
+    fn scene(wall: [u8; 3], w: usize, h: usize) -> (RgbPixels, Mask) {
+        let mut img = RgbPixels::filled(w, h, [0, 0, 0]);
         let mut truth = Mask::new(w, h);
         let (cx, cy, r) = (w as f64 * 0.5, h as f64 * 0.4, h as f64 * 0.18);
         for y in 0..h {

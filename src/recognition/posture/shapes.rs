@@ -101,7 +101,7 @@ fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recognition::posture::image::{largest_component, Connectivity};
+    use crate::posture::image::{largest_component, Connectivity};
 
     #[test]
     fn shapes_are_single_regions_inside_the_image() {

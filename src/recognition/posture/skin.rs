@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::image::{dilate3x3, largest_component, Connectivity, Mask, RgbImage};
+use super::image::{dilate3x3, largest_component, Connectivity, Mask, RgbPixels};
 use super::PostureError;
 
 /// A pixel with its ground truth.
@@ -108,7 +108,7 @@ fn check_prior(prior: f64) -> Result<f64, PostureError> {
 }
 
 /// Pixels of image/mask pairs as labelled pixels (mask `true` = skin).
-pub fn pixels_from_images(pairs: &[(RgbImage, Mask)]) -> Result<Vec<LabelledPixel>, PostureError> {
+pub fn pixels_from_images(pairs: &[(RgbPixels, Mask)]) -> Result<Vec<LabelledPixel>, PostureError> {
     let mut out = Vec::new();
     for (img, mask) in pairs {
         img.validate()?;
@@ -141,11 +141,6 @@ impl GaussianSkinModel {
         let threshold = check_prior(prior_skin)?;
         let (s, n) = split(pixels);
         Ok(Self { skin: Gaussian2::fit(&s)?, non_skin: Gaussian2::fit(&n)?, prior_skin, threshold })
-    }
-
-    /// Trains from image + mask pairs.
-    pub fn train_from_images(pairs: &[(RgbImage, Mask)], prior_skin: f64) -> Result<Self, PostureError> {
-        Self::train(&pixels_from_images(pairs)?, prior_skin)
     }
 
     /// `ln p(c|skin) − ln p(c|non-skin)`.
@@ -249,7 +244,7 @@ pub struct HandRegion {
 }
 
 /// Per-pixel skin decisions.
-pub fn skin_mask(img: &RgbImage, model: &dyn SkinClassifier) -> Result<Mask, PostureError> {
+pub fn skin_mask(img: &RgbPixels, model: &dyn SkinClassifier) -> Result<Mask, PostureError> {
     img.validate()?;
     let data = img.data.chunks_exact(3).map(|p| model.is_skin([p[0], p[1], p[2]])).collect();
     Ok(Mask { width: img.width, height: img.height, data })
@@ -257,7 +252,7 @@ pub fn skin_mask(img: &RgbImage, model: &dyn SkinClassifier) -> Result<Mask, Pos
 
 /// Skin → dilation → largest region → crop.
 pub fn segment_hand(
-    img: &RgbImage,
+    img: &RgbPixels,
     model: &dyn SkinClassifier,
     p: &SegmentParams,
 ) -> Result<HandRegion, PostureError> {
@@ -331,14 +326,14 @@ mod tests {
     fn segmentation_degenerate_cases() {
         let g = GaussianSkinModel::train(&toy_pixels(), 0.5).unwrap();
         let p = SegmentParams::default();
-        let bg = RgbImage::filled(40, 30, [50, 100, 170]);
+        let bg = RgbPixels::filled(40, 30, [50, 100, 170]);
         assert_eq!(segment_hand(&bg, &g, &p), Err(PostureError::NoSkin));
-        let all = RgbImage::filled(40, 30, [215, 150, 120]);
+        let all = RgbPixels::filled(40, 30, [215, 150, 120]);
         assert_eq!(segment_hand(&all, &g, &p), Err(PostureError::AllSkin));
         let mut one = bg.clone();
         one.put(5, 5, [215, 150, 120]);
         assert!(matches!(segment_hand(&one, &g, &p), Err(PostureError::TooSmall { .. })));
-        let bad = RgbImage { width: 3, height: 3, data: vec![0; 5] };
+        let bad = RgbPixels { width: 3, height: 3, data: vec![0; 5] };
         assert!(matches!(segment_hand(&bad, &g, &p), Err(PostureError::BadDimensions { .. })));
         let mut blob = bg.clone();
         for y in 5..25 {

@@ -305,7 +305,7 @@ pub fn softmax_argmax(d: &[f64], t: f64) -> (usize, Vec<f64>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recognition::posture::rng::SplitMix64;
+    use crate::posture::rng::SplitMix64;
 
     #[test]
     fn separates_three_blobs_and_is_deterministic() {

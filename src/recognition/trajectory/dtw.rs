@@ -1,7 +1,7 @@
 //! Baseline: dynamic time warping, 1-nearest neighbour, on the normalised resampled paths.
 //!
 //! Each reach's normalised path (the equal-chord points of
-//! [`TrajectoryFeatures::path`](crate::recognition::trajectory::TrajectoryFeatures)) is resampled
+//! [`TrajectoryFeatures::path`](crate::trajectory::TrajectoryFeatures)) is resampled
 //! to [`DtwParams::points`] points equally spaced in arc length, optionally extended by a fourth
 //! coordinate `orientation_weight · angle/90°` (fingertip-plane angle to the vertical; 0 when
 //! unknown). The local cost is the Euclidean distance between points; the DTW distance is the
@@ -10,8 +10,8 @@
 //! Sakoe–Chiba band. A query takes the label of the training path at the smallest distance (the
 //! first one on ties).
 
-use crate::recognition::trajectory::features::TrajectoryFeatures;
-use crate::recognition::trajectory::TrajectoryError;
+use crate::trajectory::features::TrajectoryFeatures;
+use crate::trajectory::TrajectoryError;
 use serde::{Deserialize, Serialize};
 
 /// Baseline choices.

@@ -4,12 +4,12 @@
 //! pooled over all folds. A trial whose features cannot be extracted is listed in
 //! [`LosoReport::failures`] and left out of every figure.
 
-use crate::recognition::trajectory::dtw::{DtwModel, DtwParams};
-use crate::recognition::trajectory::features::{extract_features, FeatureParams, TrajectoryFeatures};
-use crate::recognition::trajectory::model::{
+use crate::trajectory::dtw::{DtwModel, DtwParams};
+use crate::trajectory::features::{extract_features, FeatureParams, TrajectoryFeatures};
+use crate::trajectory::model::{
     argmax, classify, train, Classification, ClassifyParams, Decision, TrainParams,
 };
-use crate::recognition::trajectory::{Trajectory, TrajectoryError};
+use crate::trajectory::{Trajectory, TrajectoryError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 
@@ -270,16 +270,23 @@ fn finish_report(
     }
 }
 
-/// Leave-one-subject-out evaluation of the Bayesian recogniser.
-pub fn evaluate_loso(
-    trials: &[EvalTrial],
-    features: &FeatureParams,
-    train_params: &TrainParams,
-    classify_params: &ClassifyParams,
-) -> Result<LosoReport, TrajectoryError> {
-    let (prepared, failures) = prepare(trials, features)?;
-    let classes: Vec<String> =
-        prepared.iter().map(|p| p.trial.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+/// What a trained fold says about one test trial: the fields of [`TrialOutcome`] that depend on
+/// the method.
+struct Verdict {
+    predicted: String,
+    decision: Option<Decision>,
+    posteriors: Vec<Vec<f64>>,
+    orientation_used: bool,
+}
+
+/// The leave-one-subject-out loop of every method: for each subject, `train` on the others'
+/// reaches, then `test` each of that subject's reaches with the trained model; the outcomes are
+/// pooled in subject order.
+fn loso<M>(
+    prepared: &[Prepared<'_>],
+    mut train: impl FnMut(&[(&str, &TrajectoryFeatures)]) -> Result<M, TrajectoryError>,
+    mut test: impl FnMut(&M, &TrajectoryFeatures) -> Result<Verdict, TrajectoryError>,
+) -> Result<Vec<TrialOutcome>, TrajectoryError> {
     let subjects: BTreeSet<&str> = prepared.iter().map(|p| p.trial.subject.as_str()).collect();
     let mut outcomes = Vec::with_capacity(prepared.len());
     for s in &subjects {
@@ -288,22 +295,51 @@ pub fn evaluate_loso(
             .filter(|p| p.trial.subject != *s)
             .map(|p| (p.trial.label.as_str(), &p.features))
             .collect();
-        let model = train(&training, features, train_params)?;
+        let model = train(&training)?;
         for p in prepared.iter().filter(|p| p.trial.subject == *s) {
-            let c = classify(&model, &p.features, classify_params)?;
+            let v = test(&model, &p.features)?;
             outcomes.push(TrialOutcome {
                 id: p.trial.id.clone(),
                 subject: p.trial.subject.clone(),
                 label: p.trial.label.clone(),
-                predicted: c.final_label.clone(),
-                decision: c.decision.clone(),
-                posteriors: c.posteriors.clone(),
-                orientation_used: c.orientation_used,
+                predicted: v.predicted,
+                decision: v.decision,
+                posteriors: v.posteriors,
+                orientation_used: v.orientation_used,
             });
         }
     }
+    Ok(outcomes)
+}
+
+/// The class labels of the usable trials, sorted.
+fn classes_of(prepared: &[Prepared<'_>]) -> Vec<String> {
+    prepared.iter().map(|p| p.trial.label.clone()).collect::<BTreeSet<_>>().into_iter().collect()
+}
+
+/// Leave-one-subject-out evaluation of the Bayesian recogniser.
+pub fn evaluate_loso(
+    trials: &[EvalTrial],
+    features: &FeatureParams,
+    train_params: &TrainParams,
+    classify_params: &ClassifyParams,
+) -> Result<LosoReport, TrajectoryError> {
+    let (prepared, failures) = prepare(trials, features)?;
+    let outcomes = loso(
+        &prepared,
+        |training| train(training, features, train_params),
+        |model, f| {
+            let c = classify(model, f, classify_params)?;
+            Ok(Verdict {
+                predicted: c.final_label,
+                decision: c.decision,
+                posteriors: c.posteriors,
+                orientation_used: c.orientation_used,
+            })
+        },
+    )?;
     let method = format!("bayes-{:?}", classify_params.likelihood).to_lowercase();
-    Ok(finish_report(&method, classes, outcomes, failures, features.parts, true))
+    Ok(finish_report(&method, classes_of(&prepared), outcomes, failures, features.parts, true))
 }
 
 /// Leave-one-subject-out evaluation of the DTW 1-NN baseline on the same splits.
@@ -313,32 +349,20 @@ pub fn evaluate_dtw_loso(
     params: &DtwParams,
 ) -> Result<LosoReport, TrajectoryError> {
     let (prepared, failures) = prepare(trials, features)?;
-    let classes: Vec<String> =
-        prepared.iter().map(|p| p.trial.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
-    let subjects: BTreeSet<&str> = prepared.iter().map(|p| p.trial.subject.as_str()).collect();
-    let mut outcomes = Vec::with_capacity(prepared.len());
-    for s in &subjects {
-        let training: Vec<(&str, &TrajectoryFeatures)> = prepared
-            .iter()
-            .filter(|p| p.trial.subject != *s)
-            .map(|p| (p.trial.label.as_str(), &p.features))
-            .collect();
-        let model = DtwModel::train(&training, params)?;
-        for p in prepared.iter().filter(|p| p.trial.subject == *s) {
-            let r = model.classify(&p.features)?;
-            outcomes.push(TrialOutcome {
-                id: p.trial.id.clone(),
-                subject: p.trial.subject.clone(),
-                label: p.trial.label.clone(),
-                predicted: r.label,
+    let outcomes = loso(
+        &prepared,
+        |training| DtwModel::train(training, params),
+        |model, f| {
+            Ok(Verdict {
+                predicted: model.classify(f)?.label,
                 decision: None,
                 posteriors: Vec::new(),
-                orientation_used: params.orientation_weight > 0.0 && p.features.orientation_available,
-            });
-        }
-    }
+                orientation_used: params.orientation_weight > 0.0 && f.orientation_available,
+            })
+        },
+    )?;
     let method = if params.orientation_weight > 0.0 { "dtw-1nn-path+orientation" } else { "dtw-1nn-path" };
-    Ok(finish_report(method, classes, outcomes, failures, features.parts, false))
+    Ok(finish_report(method, classes_of(&prepared), outcomes, failures, features.parts, false))
 }
 
 #[cfg(test)]

@@ -21,7 +21,7 @@
 //!
 //! **Curvature feature of a step** `a → b` (path points): with the transverse offsets
 //! `(l, v) = (r sin θ, r cos θ)` of the cylindrical coordinates about the start→object axis (see
-//! [`crate::recognition::trajectory::normalize`]), the step's transverse displacement is
+//! [`crate::trajectory::normalize`]), the step's transverse displacement is
 //! `(Δl, Δv)`. If `|(Δl, Δv)| < |b − a| · sin(dead_zone_deg)` — the step runs within
 //! `dead_zone_deg` of the axis direction — it is [`CurvatureFeature::NonMovement`] (no bending);
 //! otherwise the direction `atan2(Δv, Δl)` falls into one of eight 45° sectors centred on left
@@ -37,9 +37,9 @@
 //! because orientation is a physical property of the hand. Each step records the orientation held
 //! at the sample that produced it; steps before any valid plane have none.
 
-use crate::recognition::trajectory::normalize::{hand_samples, Cylindrical, Frame, HandPoint, HandSample};
-use crate::recognition::trajectory::v3;
-use crate::recognition::trajectory::{Trajectory, TrajectoryError};
+use crate::trajectory::normalize::{hand_samples, Cylindrical, Frame, HandPoint, HandSample};
+use crate::trajectory::v3;
+use crate::trajectory::{Trajectory, TrajectoryError};
 use serde::{Deserialize, Serialize};
 
 /// Number of curvature features.
@@ -447,11 +447,6 @@ impl FeatureExtractor {
         completed
     }
 
-    /// Current part (0-based; `parts` once all are completed).
-    pub fn current_part(&self) -> usize {
-        self.part
-    }
-
     /// Features so far.
     pub fn features(&self) -> &TrajectoryFeatures {
         &self.features
@@ -467,7 +462,7 @@ impl FeatureExtractor {
 }
 
 /// Extracts the features of one reach (the whole trajectory; cut it with
-/// [`crate::recognition::trajectory::segment_reaches`] first if it holds rest or several reaches).
+/// [`crate::trajectory::segment_reaches`] first if it holds rest or several reaches).
 pub fn extract_features(
     traj: &Trajectory,
     params: &FeatureParams,

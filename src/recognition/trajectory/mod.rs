@@ -21,13 +21,10 @@
 //! 6. [`dtw`] — a dynamic-time-warping 1-nearest-neighbour baseline on the same normalised paths;
 //! 7. [`eval`] — leave-one-subject-out evaluation returning serialisable reports;
 //! 8. [`svg`] — drawings (learned tables as heatmaps, paths, posteriors) as SVG text;
-//! 9. [`cohort`] — a synthetic cohort from the project's motion model (the only module that
-//!    depends on `firmware_host`).
 //!
 //! Input is plain data ([`Trajectory`]); models and reports are serde-serialisable. Units: seconds
 //! and metres, world z up.
 
-pub mod cohort;
 pub mod dtw;
 pub mod eval;
 pub mod features;
@@ -169,34 +166,8 @@ pub enum TrajectoryError {
     PartMismatch { expected: usize, got: usize },
 }
 
-/// Small 3-vector helpers.
-pub(crate) mod v3 {
-    pub type V = [f64; 3];
-    pub fn sub(a: V, b: V) -> V {
-        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-    }
-    pub fn add(a: V, b: V) -> V {
-        [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-    }
-    pub fn scale(a: V, k: f64) -> V {
-        [a[0] * k, a[1] * k, a[2] * k]
-    }
-    pub fn dot(a: V, b: V) -> f64 {
-        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-    }
-    pub fn cross(a: V, b: V) -> V {
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    }
-    pub fn norm(a: V) -> f64 {
-        dot(a, a).sqrt()
-    }
-    pub fn dist(a: V, b: V) -> f64 {
-        norm(sub(a, b))
-    }
-    pub fn lerp(a: V, b: V, s: f64) -> V {
-        add(a, scale(sub(b, a), s))
-    }
-}
+/// Small 3-vector helpers (the calibration crate's, on the same `[f64; 3]` arrays).
+pub(crate) use calibration::vec3 as v3;
 
 #[cfg(test)]
 mod tests {

@@ -26,10 +26,10 @@
 //! and renormalised, so a single misleading part cannot make a class impossible. The decision is
 //! the first part at which the largest posterior reaches [`ClassifyParams::decision_threshold`].
 
-use crate::recognition::trajectory::features::{
+use crate::trajectory::features::{
     extract_features, FeatureParams, PartCounts, TrajectoryFeatures, N_CURVATURE, N_ORIENTATION,
 };
-use crate::recognition::trajectory::{Trajectory, TrajectoryError};
+use crate::trajectory::{Trajectory, TrajectoryError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 
@@ -283,15 +283,6 @@ impl Model {
     pub fn uses_orientation(&self, f: &TrajectoryFeatures, params: &ClassifyParams) -> bool {
         params.use_orientation && self.orientation_trained && f.orientation_available
     }
-
-    /// Classifies a trajectory (one reach) by extracting its features with the model's parameters.
-    pub fn classify_trajectory(
-        &self,
-        traj: &Trajectory,
-        params: &ClassifyParams,
-    ) -> Result<Classification, TrajectoryError> {
-        classify(self, &extract_features(traj, &self.features)?, params)
-    }
 }
 
 fn normalise(p: &mut [f64]) {
@@ -377,8 +368,8 @@ pub fn classify(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation};
-    use crate::recognition::trajectory::normalize::Frame;
+    use crate::trajectory::features::{CurvatureFeature, HandOrientation};
+    use crate::trajectory::normalize::Frame;
 
     fn feats(up_first: bool, side: bool, parts: usize) -> TrajectoryFeatures {
         let mut p = vec![PartCounts::default(); parts];

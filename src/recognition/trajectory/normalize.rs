@@ -17,10 +17,8 @@
 //! (distance from the axis) and `θ = atan2(q₂, q₃)` (angle around the axis, `0` = up, `+π/2` =
 //! left), so `q₂ = r sin θ` (lateral) and `q₃ = r cos θ` (vertical).
 
-use crate::recognition::trajectory::v3::{self, V};
-use crate::recognition::trajectory::{
-    Trajectory, TrajectoryError, FINGERTIP_ROLES, OBJECT_ROLE, PLANE_ROLES, WRIST_ROLE,
-};
+use crate::trajectory::v3::{self, Vec3 as V};
+use crate::trajectory::{Trajectory, TrajectoryError, FINGERTIP_ROLES, OBJECT_ROLE, PLANE_ROLES, WRIST_ROLE};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 

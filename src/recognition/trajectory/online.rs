@@ -7,15 +7,15 @@
 //! speed window (50 ms by default). Each completed part updates the posterior with
 //! [`Model::update`]; at the movement's end the remaining parts are completed and the final
 //! [`Classification`] is reported, flagged `accepted` when the movement meets the reach criteria.
-//! For the same samples this gives exactly what [`segment_reaches`](crate::recognition::trajectory::segment_reaches)
-//! followed by [`classify`](crate::recognition::trajectory::classify) gives (tested).
+//! For the same samples this gives exactly what [`segment_reaches`](crate::trajectory::segment_reaches)
+//! followed by [`classify`](crate::trajectory::classify) gives (tested).
 
-use crate::recognition::trajectory::features::FeatureExtractor;
-use crate::recognition::trajectory::model::{summarise, Classification, ClassifyParams, Decision, Model};
-use crate::recognition::trajectory::normalize::{hand_sample, HandSample};
-use crate::recognition::trajectory::segment::{reach_criteria, DetectorEvent, ReachDetector, SegmentParams};
-use crate::recognition::trajectory::v3;
-use crate::recognition::trajectory::TrajectoryError;
+use crate::trajectory::features::{FeatureExtractor, PartCounts};
+use crate::trajectory::model::{argmax, summarise, Classification, ClassifyParams, Decision, Model};
+use crate::trajectory::normalize::{hand_sample, HandSample};
+use crate::trajectory::segment::{reach_criteria, DetectorEvent, ReachDetector, SegmentParams};
+use crate::trajectory::v3;
+use crate::trajectory::TrajectoryError;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -49,7 +49,6 @@ pub struct OnlineRecogniser {
     model: Model,
     segment: SegmentParams,
     classify: ClassifyParams,
-    object: Option<[f64; 3]>,
     detector: ReachDetector,
     buffer: VecDeque<(usize, HandSample)>,
     next_index: usize,
@@ -60,7 +59,7 @@ pub struct OnlineRecogniser {
 
 impl OnlineRecogniser {
     /// A recogniser for `model`; the hand point for the speed is the model's
-    /// ([`crate::recognition::trajectory::FeatureParams::hand`]), whatever `segment.hand` says.
+    /// ([`crate::trajectory::FeatureParams::hand`]), whatever `segment.hand` says.
     pub fn new(
         model: Model,
         segment: SegmentParams,
@@ -77,7 +76,6 @@ impl OnlineRecogniser {
             model,
             segment,
             classify,
-            object: None,
             buffer: VecDeque::new(),
             next_index: 0,
             fed: None,
@@ -86,19 +84,9 @@ impl OnlineRecogniser {
         })
     }
 
-    /// Sets a fixed object position, used when samples carry no `"object"` role.
-    pub fn set_object(&mut self, object: Option<[f64; 3]>) {
-        self.object = object;
-    }
-
     /// The model's class labels (order of the posteriors).
     pub fn classes(&self) -> &[String] {
         &self.model.classes
-    }
-
-    /// True while a reach is being recognised.
-    pub fn in_reach(&self) -> bool {
-        self.active.is_some()
     }
 
     /// Feeds one sample (time, role → position). A non-finite value or a time not after the
@@ -108,7 +96,7 @@ impl OnlineRecogniser {
         t_s: f64,
         positions: &BTreeMap<String, [f64; 3]>,
     ) -> Result<Vec<OnlineEvent>, TrajectoryError> {
-        let s = hand_sample(t_s, positions, &self.model.features.hand, self.object)?;
+        let s = hand_sample(t_s, positions, &self.model.features.hand, None)?;
         if self.last_t.is_some_and(|l| t_s <= l) {
             return Err(TrajectoryError::TimeNotIncreasing { index: self.next_index });
         }
@@ -217,28 +205,37 @@ impl OnlineRecogniser {
 
     fn complete(&self, a: &mut Active, parts: &[usize], t_s: f64, out: &mut Vec<OnlineEvent>) {
         for &k in parts {
-            let Some(counts) = a.extractor.features().parts.get(k) else { continue };
+            let features = a.extractor.features();
+            let Some(counts) = features.parts.get(k).cloned() else { continue };
             // orientation is used only once the data have shown a usable plane, as in batch mode
-            let orientation = a.orientation && a.extractor.features().orientation_available;
-            a.posterior = self.model.update(&a.posterior, counts, k, orientation, &self.classify);
-            a.posteriors.push(a.posterior.clone());
-            let g = crate::recognition::trajectory::model::argmax(&a.posterior);
-            let decision = (!a.decided && a.posterior[g] >= self.classify.decision_threshold).then(|| {
-                a.decided = true;
-                Decision {
-                    class: g,
-                    label: self.model.classes[g].clone(),
-                    part: k + 1,
-                    probability: a.posterior[g],
-                }
-            });
-            out.push(OnlineEvent::PartCompleted {
-                part: k + 1,
-                t_s,
-                posterior: a.posterior.clone(),
-                decision,
-            });
+            let orientation = a.orientation && features.orientation_available;
+            out.push(self.update_part(a, &counts, k, orientation, t_s));
         }
+    }
+
+    /// Part `k` (0-based) completed with `counts`: the posterior updated, kept, and reported, with
+    /// the decision when it is the first to reach the threshold.
+    fn update_part(
+        &self,
+        a: &mut Active,
+        counts: &PartCounts,
+        k: usize,
+        orientation: bool,
+        t_s: f64,
+    ) -> OnlineEvent {
+        a.posterior = self.model.update(&a.posterior, counts, k, orientation, &self.classify);
+        a.posteriors.push(a.posterior.clone());
+        let g = argmax(&a.posterior);
+        let decision = (!a.decided && a.posterior[g] >= self.classify.decision_threshold).then(|| {
+            a.decided = true;
+            Decision {
+                class: g,
+                label: self.model.classes[g].clone(),
+                part: k + 1,
+                probability: a.posterior[g],
+            }
+        });
+        OnlineEvent::PartCompleted { part: k + 1, t_s, posterior: a.posterior.clone(), decision }
     }
 
     fn end(&mut self, index: usize, out: &mut Vec<OnlineEvent>) {
@@ -254,26 +251,7 @@ impl OnlineRecogniser {
         for &k in &rest {
             let orientation = active.orientation && features.orientation_available;
             if let Some(counts) = features.parts.get(k) {
-                active.posterior =
-                    self.model.update(&active.posterior, counts, k, orientation, &self.classify);
-                active.posteriors.push(active.posterior.clone());
-                let g = crate::recognition::trajectory::model::argmax(&active.posterior);
-                let decision = (!active.decided && active.posterior[g] >= self.classify.decision_threshold)
-                    .then(|| {
-                        active.decided = true;
-                        Decision {
-                            class: g,
-                            label: self.model.classes[g].clone(),
-                            part: k + 1,
-                            probability: active.posterior[g],
-                        }
-                    });
-                out.push(OnlineEvent::PartCompleted {
-                    part: k + 1,
-                    t_s,
-                    posterior: active.posterior.clone(),
-                    decision,
-                });
+                out.push(self.update_part(&mut active, counts, k, orientation, t_s));
             }
         }
         let observed = features.parts.iter().map(|c| c.steps() > 0).collect();
@@ -286,10 +264,10 @@ impl OnlineRecogniser {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recognition::trajectory::features::{extract_features, FeatureParams};
-    use crate::recognition::trajectory::model::{classify, train, TrainParams};
-    use crate::recognition::trajectory::segment::segment_reaches;
-    use crate::recognition::trajectory::Trajectory;
+    use crate::trajectory::features::{extract_features, FeatureParams};
+    use crate::trajectory::model::{classify, train, TrainParams};
+    use crate::trajectory::segment::segment_reaches;
+    use crate::trajectory::Trajectory;
 
     /// Rest, an arched reach (height `up`, lateral `lat`) to an object at (0.35, 0, 0.02), hold,
     /// return, rest; fingertips rolled by `roll_deg` during the reach; 10 Hz tremor.

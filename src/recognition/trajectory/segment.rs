@@ -18,9 +18,9 @@
 //! [`SegmentParams::max_end_ratio`] of its initial distance (it went *to* the object: the return
 //! movement and grip adjustments are not reaches).
 
-use crate::recognition::trajectory::normalize::{hand_samples, HandPoint, HandSample};
-use crate::recognition::trajectory::v3;
-use crate::recognition::trajectory::{Trajectory, TrajectoryError};
+use crate::trajectory::normalize::{hand_samples, HandPoint, HandSample};
+use crate::trajectory::v3;
+use crate::trajectory::{Trajectory, TrajectoryError};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 

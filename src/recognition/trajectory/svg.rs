@@ -5,11 +5,22 @@
 //! * [`trajectory_svg`] — top and side views of a normalised path with part boundaries;
 //! * [`posterior_svg`] — the posterior over parts as a line chart with the decision threshold.
 
-use crate::recognition::trajectory::features::{CurvatureFeature, HandOrientation, TrajectoryFeatures};
-use crate::recognition::trajectory::model::{Classification, Model};
+use crate::trajectory::features::{CurvatureFeature, HandOrientation, TrajectoryFeatures};
+use crate::trajectory::model::{Classification, Model};
 use std::fmt::Write;
 
 /// Escapes text for XML.
+/// The opening `<svg>` element of a `width`×`height` drawing and its white background.
+fn svg_start(width: f64, height: f64) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" font-family="sans-serif">"#
+    );
+    let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    out
+}
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
@@ -145,12 +156,7 @@ pub fn model_heatmaps_svg(model: &Model) -> String {
     let curv_w = 78.0 + parts * 34.0;
     let width = curv_w + 70.0 + 78.0 + parts * 34.0 + 80.0;
     let height = 40.0 + row_h * model.classes.len() as f64 + 10.0;
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" font-family="sans-serif">"#
-    );
-    let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let mut out = svg_start(width, height);
     let _ = writeln!(
         out,
         r#"<text x="10" y="22" font-size="15" font-weight="bold">Learned tables P(C | G, part) and P(O | G, part), alpha = {}</text>"#,
@@ -176,14 +182,9 @@ pub fn model_heatmaps_svg(model: &Model) -> String {
 /// coloured by part, the first point of each part circled and numbered, start and object marked.
 pub fn trajectory_svg(f: &TrajectoryFeatures, title: &str) -> String {
     let (pw, ph, margin) = (420.0, 260.0, 45.0);
-    let mut out = String::new();
     let width = 2.0 * (pw + margin) + margin;
     let height = ph + 2.0 * margin + 40.0;
-    let _ = writeln!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" font-family="sans-serif">"#
-    );
-    let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let mut out = svg_start(width, height);
     let _ = writeln!(
         out,
         r#"<text x="10" y="20" font-size="14" font-weight="bold">{} (d0 = {:.3} m, normalised units)</text>"#,
@@ -312,14 +313,7 @@ pub fn posterior_svg(c: &Classification, threshold: f64, title: &str) -> String 
     let n = c.posteriors.len();
     let sx = |k: usize| l + k as f64 / n.max(1) as f64 * w;
     let sy = |p: f64| t + h - p.clamp(0.0, 1.0) * h;
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.0}" height="{:.0}" font-family="sans-serif">"#,
-        l + w + 130.0,
-        t + h + 55.0
-    );
-    let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let mut out = svg_start(l + w + 130.0, t + h + 55.0);
     let _ = writeln!(out, r#"<text x="10" y="22" font-size="14" font-weight="bold">{}</text>"#, esc(title));
     let _ = writeln!(out, r##"<rect x="{l}" y="{t}" width="{w}" height="{h}" fill="none" stroke="#888"/>"##);
     for p in [0.0, 0.25, 0.5, 0.75, 1.0] {
@@ -409,10 +403,10 @@ pub fn posterior_svg(c: &Classification, threshold: f64, title: &str) -> String 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recognition::trajectory::features::PartCounts;
-    use crate::recognition::trajectory::model::{classify, train, ClassifyParams, TrainParams};
-    use crate::recognition::trajectory::normalize::Frame;
-    use crate::recognition::trajectory::FeatureParams;
+    use crate::trajectory::features::PartCounts;
+    use crate::trajectory::model::{classify, train, ClassifyParams, TrainParams};
+    use crate::trajectory::normalize::Frame;
+    use crate::trajectory::FeatureParams;
 
     #[test]
     fn svgs_are_well_formed_enough() {

@@ -42,7 +42,7 @@ use crate::recognition::posture::scene::{
 };
 use crate::recognition::posture::segment::Segmentation;
 use crate::recognition::posture::skin::{region_from_mask, skin_mask, HandRegion};
-use crate::recognition::posture::{Mask, PostureError, PostureModel, PostureParams, RgbImage};
+use crate::recognition::posture::{Mask, PostureError, PostureModel, PostureParams, RgbPixels};
 use crate::workflows::projection::{calibration_in_force, CameraGeometry};
 
 /// ROS type of the emulated cameras' hand truth.
@@ -420,7 +420,7 @@ struct Segmented<'a> {
     stamp_ns: u64,
     sequence: u32,
     truth: &'a HandTruth,
-    frame: RgbImage,
+    frame: RgbPixels,
     guide: Option<PixelBox>,
     region: std::result::Result<HandRegion, PostureError>,
 }
@@ -573,7 +573,7 @@ impl SessionScene {
     }
 
     /// The hand region of a frame of image topic `topic` stamped `stamp_ns`.
-    pub fn region(&self, topic: &str, stamp_ns: u64, frame: &RgbImage) -> Result<HandRegion, PostureError> {
+    pub fn region(&self, topic: &str, stamp_ns: u64, frame: &RgbPixels) -> Result<HandRegion, PostureError> {
         let device = device_of(topic);
         let bg = self.backgrounds.get(device).ok_or_else(|| {
             PostureError::InvalidParam(format!("no background of {device}: none of its frames decoded"))
@@ -977,7 +977,7 @@ fn glove_at(glove: &[(u64, f64)], stamp_ns: u64) -> Option<f64> {
 }
 
 /// A frame with its hand region tinted, the guide box and the classes written on it.
-fn overlay(s: &Segmented<'_>, truth: usize, predicted: Option<usize>) -> RgbImage {
+fn overlay(s: &Segmented<'_>, truth: usize, predicted: Option<usize>) -> RgbPixels {
     let mut img = s.frame.clone();
     if let Ok(r) = &s.region {
         let mut full = Mask::new(img.width, img.height);

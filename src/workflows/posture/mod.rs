@@ -27,7 +27,7 @@ use crate::public_data::{images, DatasetError};
 use crate::recognition::posture::draw::{draw_frame_result, DrawStyle};
 use crate::recognition::posture::segment::Segmentation;
 use crate::recognition::posture::skin::GaussianSkinModel;
-use crate::recognition::posture::{PostureModel, RgbImage};
+use crate::recognition::posture::{PostureModel, RgbPixels};
 
 /// Catalog kind of skin models.
 pub const SKIN_KIND: &str = "skin";
@@ -434,7 +434,7 @@ fn predict(
     opts: &RecognizeOptions,
     topic: &str,
     stamp_ns: u64,
-    rgb: &RgbImage,
+    rgb: &RgbPixels,
 ) -> Result<crate::recognition::posture::classify::FrameResult, crate::recognition::posture::PostureError> {
     match (&opts.scene, opts.segmentation, skin) {
         (Some(scene), Segmentation::Scene, _) => model.predict_region(scene.region(topic, stamp_ns, rgb)?),
@@ -444,19 +444,19 @@ fn predict(
     }
 }
 
-pub fn decode_frame(cdr: &[u8]) -> Result<RgbImage, String> {
+pub fn decode_frame(cdr: &[u8]) -> Result<RgbPixels, String> {
     decode_frame_parts(cdr).and_then(|(_, rgb)| rgb)
 }
 
 /// A `CompressedImage` message: its header, and the decoded image or why the image (not the
 /// message) does not decode. `Err` when the message itself does not decode.
-pub fn decode_frame_parts(cdr: &[u8]) -> Result<(Header, Result<RgbImage, String>), String> {
+pub fn decode_frame_parts(cdr: &[u8]) -> Result<(Header, Result<RgbPixels, String>), String> {
     let msg = CompressedImage::decode(cdr).map_err(|e| format!("CompressedImage does not decode: {e}"))?;
     let rgb = image::load_from_memory(&msg.data)
         .map_err(|e| format!("{} image does not decode: {e}", msg.format))
         .map(|img| {
             let im = img.to_rgb8();
-            RgbImage { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
+            RgbPixels { width: im.width() as usize, height: im.height() as usize, data: im.into_raw() }
         });
     Ok((msg.header, rgb))
 }

@@ -18,7 +18,7 @@ use crate::recognition::posture::draw::{draw_explained, mask_to_rgb, DrawStyle};
 use crate::recognition::posture::eval::{classification_report, ClassificationReport};
 use crate::recognition::posture::segment::{segment_frame, whole_mask_region, Segmentation};
 use crate::recognition::posture::skin::{pixels_from_images, GaussianSkinModel, LabelledPixel};
-use crate::recognition::posture::{Mask, PostureError, PostureModel, PostureParams, RgbImage};
+use crate::recognition::posture::{Mask, PostureError, PostureModel, PostureParams, RgbPixels};
 
 /// Errors of training and evaluation.
 #[derive(Debug, thiserror::Error)]
@@ -298,7 +298,7 @@ fn explain_input(
     skin: Option<&GaussianSkinModel>,
     file: &str,
     mask: Option<&Mask>,
-) -> Result<(RgbImage, Result<FrameResult, String>), TrainingError> {
+) -> Result<(RgbPixels, Result<FrameResult, String>), TrainingError> {
     let model = &stored.model;
     if src.is_colour() {
         let skin = skin.ok_or_else(|| input("colour images need a skin model".into()))?;

@@ -1,8 +1,10 @@
 //! Reach-to-grasp recognition over archived sessions: a session's `/tf` as a trajectory
 //! (`archive::trajectory`), cut into reaches and classified part by part with a stored model.
 //! Used by `graspdb recognize|train trajectory` and the `trajectory` job kind; training and
-//! leave-one-subject-out evaluation are in `training`.
+//! leave-one-subject-out evaluation are in `training`, the synthetic cohort from the
+//! emulator's motion model in `cohort`.
 
+pub mod cohort;
 pub mod training;
 
 use std::collections::BTreeMap;

@@ -6,10 +6,10 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde_json::json;
 
+use super::cohort::{cut_reaches, generate_cohort, CohortParams};
 use super::{session_reaches, Result, TrajectoryWorkflowError as Error, MODEL_KIND};
 use crate::catalog::{Catalog, Session, SessionQuery, SessionState};
 use crate::paths::DataDir;
-use crate::recognition::trajectory::cohort::{cut_reaches, generate_cohort, CohortParams};
 use crate::recognition::trajectory::{
     evaluate_dtw_loso, evaluate_loso, extract_features, train, ClassifyParams, DtwParams, EvalTrial,
     FeatureParams, LosoReport, Model, SegmentParams, TrainParams, TrajectoryFeatures,

@@ -11,6 +11,8 @@
 //!
 //! * [`camera`] — pinhole + plumb-bob cameras, stereo rigs, projection, undistortion,
 //!   triangulation (DLT + Levenberg–Marquardt), CameraInfo export, simple rectification.
+//! * [`pinhole`] — the same camera as plain arrays, as the emulated cameras render through it
+//!   (the device crate re-exports it), and the ROS `CameraInfo` fields.
 //! * [`import`] — OpenCV `FileStorage` YAML and ROS `camera_info` YAML readers.
 //! * [`marker`] — bright round blob detection with sub-pixel centroid.
 //! * [`arun`] — rigid fit (Arun / SVD) and a seeded RANSAC wrapper.
@@ -19,6 +21,8 @@
 //! * [`session`] — still positions, frame pairing and averaging for a recorded calibration
 //!   session (the file reading is `archive::calibration`).
 //! * [`synthetic`] — seeded ground-truth scenarios and the evaluation report.
+//! * [`text`] — excerpts of outside text for error messages, the byte-order mark.
+//! * [`vec3`] — small helpers on `[f64; 3]` vectors and `[[f64; 3]; 3]` matrices.
 
 pub mod arun;
 pub mod camera;
@@ -26,11 +30,14 @@ pub mod import;
 pub mod lag;
 mod lm;
 pub mod marker;
+pub mod pinhole;
 pub mod procedure;
 pub mod rigid;
 pub mod serde_mat;
 pub mod session;
 pub mod synthetic;
+pub mod text;
+pub mod vec3;
 
 pub use arun::{solve_arun, solve_ransac, ArunError, ArunSolution, RansacParams, RansacSolution};
 pub use camera::{

@@ -1,8 +1,8 @@
 //! A synthetic evaluation cohort from the project's motion model (`firmware_host::motion`).
 //!
-//! This is the only module of the trajectory recogniser that depends on `firmware_host`. Subject
-//! `s` gets `SubjectParams::sample(seed ^ s)` with its deviations from the average subject scaled
-//! by [`CohortParams::spread`] (1 = the model's own between-subject variability); each subject
+//! It lives in the trajectory workflow, not in the pure recognition crate, because it drives the
+//! device emulators' motion model. Subject `s` gets `SubjectParams::sample(seed ^ s)` with its
+//! deviations from the average subject scaled by [`CohortParams::spread`] (1 = the model's own between-subject variability); each subject
 //! performs [`CohortParams::trials_per_class`] trials of every class, generated with
 //! `firmware_host::motion::trial` at [`CohortParams::rate_hz`]. Each trial (rest, reach, grasp,
 //! hold, return) becomes a [`Trajectory`]; [`cut_reaches`] cuts the reach with the recogniser's own
