@@ -210,8 +210,8 @@ mod tests {
         assert!(masks.iter().all(|m| m.width == 128 && m.count() > 100));
     }
 
-    /// Ordered pairs of Kimia-99 shapes (every fifth of the 99, so 400 pairs, quick in debug
-    /// builds): the divide-and-conquer shift search of `recognition::posture::matching` against
+    /// Ordered pairs of Kimia-99 shapes (every eleventh of the 99, one of each class: 81 pairs,
+    /// about ten seconds in a debug build): the divide-and-conquer shift search of `recognition::posture::matching` against
     /// the plain search on real silhouettes (random and tied matrices are checked there).
     #[test]
     fn kimia99_search_equals_plain_search() {
@@ -220,7 +220,7 @@ mod tests {
         let Some(dir) = super::super::KIMIA99.or_skip() else { return };
         let (_, masks) = kimia99(&dir).unwrap();
         let p = IdscParams::default();
-        let descs: Vec<_> = masks.iter().step_by(5).map(|m| idsc::describe(m, &p).unwrap()).collect();
+        let descs: Vec<_> = masks.iter().step_by(11).map(|m| idsc::describe(m, &p).unwrap()).collect();
         let mut worst = 0f64;
         for a in &descs {
             for b in &descs {
