@@ -211,8 +211,9 @@ mod tests {
     }
 
     /// Ordered pairs of Kimia-99 shapes (every eleventh of the 99, one of each class: 81 pairs,
-    /// about ten seconds in a debug build): the divide-and-conquer shift search of `recognition::posture::matching` against
-    /// the plain search on real silhouettes (random and tied matrices are checked there).
+    /// seconds in a debug build): the divide-and-conquer shift search of
+    /// `recognition::posture::matching` against the plain search on real silhouettes (random and
+    /// tied matrices are checked there).
     #[test]
     fn kimia99_search_equals_plain_search() {
         use crate::recognition::posture::matching::{best_shift, best_shift_plain, cost_matrix};
