@@ -5,8 +5,13 @@
 //! Keys are identifiers (they become MCAP metadata names and JSON paths in catalog
 //! queries); values are one line of text, as they end up in CSV and TSV files, tables in
 //! the terminal and the dashboard. Annotation labels follow the value rule.
+//!
+//! One key has a meaning of its own: `grasp` names the approach of the emulated reach
+//! ([`grasp`]); the API refuses a session with another value, and the recorder reads it.
 
 use std::collections::BTreeMap;
+
+use firmware_host::motion::Approach;
 
 /// The most labels a session carries.
 pub const MAX_LABELS: usize = 32;
@@ -34,6 +39,23 @@ pub enum LabelError {
     TooMany { count: usize },
     #[error("label key {0:?} is given twice")]
     Duplicate(String),
+    #[error("label {GRASP}={value}: {reason}")]
+    Grasp { value: String, reason: String },
+}
+
+/// The label that names the approach of a reach.
+pub const GRASP: &str = "grasp";
+
+/// The approach the `grasp` label names (`top` or `side`); None without the label.
+pub fn grasp(labels: &BTreeMap<String, String>) -> Result<Option<Approach>, LabelError> {
+    labels
+        .get(GRASP)
+        .map(|value| {
+            value
+                .parse::<Approach>()
+                .map_err(|e| LabelError::Grasp { value: value.clone(), reason: e.to_string() })
+        })
+        .transpose()
 }
 
 /// A label key: ASCII letters, digits and `_ . : -`, starting with a letter or digit.
@@ -152,5 +174,14 @@ mod tests {
         assert_eq!(collect(&more), Err(LabelError::TooMany { count: MAX_LABELS + 1 }));
         let twice = vec![("g".to_string(), "a".to_string()), ("g".to_string(), "b".to_string())];
         assert_eq!(collect(&twice), Err(LabelError::Duplicate("g".into())));
+    }
+
+    #[test]
+    fn grasp_names_an_approach() {
+        let with = |v: &str| BTreeMap::from([(GRASP.to_string(), v.to_string())]);
+        assert_eq!(grasp(&BTreeMap::new()), Ok(None));
+        assert_eq!(grasp(&with("side")), Ok(Some(Approach::Side)));
+        let e = grasp(&with("diagonal")).unwrap_err();
+        assert!(e.to_string().starts_with("label grasp=diagonal: "), "{e}");
     }
 }

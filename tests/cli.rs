@@ -1,4 +1,5 @@
-//! The command line at the process boundary: record, sessions, decode, errors.
+//! The command line at the process boundary: record, sessions (list, show, export-bids),
+//! decode, errors.
 
 mod common;
 
@@ -105,6 +106,51 @@ fn sessions_list_filters_by_label_and_pages_with_after() {
     assert!(!String::from_utf8(last.stdout).unwrap().contains("more:"));
     let bad = common::graspdb(dir.path(), &["sessions", "list", "--label", "grasp"]);
     assert_eq!(bad.status.code(), Some(2), "{}", String::from_utf8_lossy(&bad.stderr));
+}
+
+/// `sessions export-bids` writes one session as a BIDS-Motion dataset folder: the files the
+/// API's `format=bids-motion` tar holds for it, its own `run-1`; a folder with something in
+/// it is refused.
+#[test]
+fn sessions_export_bids_writes_a_dataset_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--json", "record", "--scenario", "mug-top", "--subject", "s01", "--duration", "2s"];
+    let rec = common::json_of(&common::graspdb(dir.path(), &args));
+    let id = rec["session"].as_str().unwrap().to_string();
+    let out_dir = dir.path().join("bids");
+    let out_arg = out_dir.to_str().unwrap();
+    let folder =
+        common::json_of(&common::graspdb(dir.path(), &["--json", "sessions", "export-bids", &id, out_arg]));
+    let files: Vec<&str> = folder["files"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+    for f in &files {
+        assert!(out_dir.join(f).is_file(), "{f} listed but not written");
+    }
+    assert!(!out_dir.join(".spool").exists(), "the spool is removed");
+    let description: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("dataset_description.json")).unwrap()).unwrap();
+    assert_eq!(description["BIDSVersion"], "1.10.0");
+    assert_eq!(
+        std::fs::read_to_string(out_dir.join("participants.tsv")).unwrap(),
+        "participant_id\nsub-s01\n"
+    );
+    let ses =
+        files.iter().find_map(|f| f.strip_prefix("sub-s01/ses-").and_then(|r| r.split('/').next())).unwrap();
+    let stem = format!("sub-s01/ses-{ses}/motion/sub-s01_ses-{ses}_task-mugtop_tracksys-tracker_run-1");
+    let motion = std::fs::read_to_string(out_dir.join(format!("{stem}_motion.tsv"))).unwrap();
+    assert!(motion.lines().count() > 240, "{} rows", motion.lines().count());
+    let scans =
+        std::fs::read_to_string(out_dir.join(format!("sub-s01/ses-{ses}/sub-s01_ses-{ses}_scans.tsv")))
+            .unwrap();
+    assert!(
+        scans.lines().any(|l| l.contains("tracksys-tracker_run-1_motion.tsv\t") && l.ends_with(&id)),
+        "{scans}"
+    );
+    let bytes: u64 = files.iter().map(|f| std::fs::metadata(out_dir.join(f)).unwrap().len()).sum();
+    assert_eq!(folder["bytes"].as_u64(), Some(bytes));
+
+    let again = common::graspdb(dir.path(), &["sessions", "export-bids", &id, out_arg]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("not an empty folder"), "{again:?}");
 }
 
 #[test]

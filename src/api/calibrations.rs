@@ -10,7 +10,7 @@ use axum::{Json, Router};
 use serde::Deserialize;
 use utoipa::{IntoParams, ToSchema};
 
-use super::sessions::CalibrationOut;
+use super::contract::{out, CalibrationOut};
 use super::{validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 use crate::archive::calibration::SessionCalibrationOptions;
 use crate::calibration::session::SessionCalibrationParams;
@@ -112,7 +112,7 @@ pub async fn list(
     ApiQuery(q): ApiQuery<ListQuery>,
 ) -> Result<Json<Vec<CalibrationOut>>, ApiError> {
     let all = state.db(move |c| Ok(c.list_calibrations(q.kind.as_deref())?)).await?;
-    Ok(Json(all.into_iter().map(Into::into).collect()))
+    Ok(Json(out(&all)))
 }
 
 /// One calibration.
@@ -123,7 +123,7 @@ pub async fn show(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
 ) -> Result<Json<CalibrationOut>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.calibration(id)?)).await?.into()))
+    Ok(Json((&state.db(move |c| Ok(c.calibration(id)?)).await?).into()))
 }
 
 fn request_of(body: NewCalibrationRun) -> Result<Request, ApiError> {

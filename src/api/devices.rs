@@ -6,9 +6,8 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::contract::{self, SessionStateOut, StreamLiveOut};
 use super::{ApiError, AppState};
-use crate::capture::supervisor::StreamLive;
-use crate::catalog::SessionState;
 
 /// Recording, or idle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -38,14 +37,14 @@ pub struct DeviceStatus {
     pub decode_errors: u64,
     pub gaps: u64,
     /// The live streams (recording only).
-    pub streams: Vec<StreamLive>,
+    pub streams: Vec<StreamLiveOut>,
     /// As the catalog last saw it.
     pub model: Option<String>,
     pub serial: Option<String>,
     #[schema(value_type = Option<i64>)]
     pub last_seen_ns: Option<u64>,
     pub last_session: Option<String>,
-    pub last_session_state: Option<SessionState>,
+    pub last_session_state: Option<SessionStateOut>,
 }
 
 pub fn routes() -> Router<AppState> {
@@ -72,7 +71,7 @@ pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<DeviceStatus
     for (d, hist) in sup.config().devices.iter().zip(history) {
         let (kind, port) = (d.kind.name(), d.kind.address().unwrap_or("emulated").to_string());
         let live = sup.device_live(&d.name);
-        let data: Vec<StreamLive> = live.as_ref().map(|l| l.streams.to_vec()).unwrap_or_default();
+        let data: Vec<StreamLiveOut> = live.as_ref().map(|l| contract::out(&l.streams)).unwrap_or_default();
         let data_streams = || data.iter().filter(|s| is_data_stream(&s.topic));
         let rate_hz = data_streams().map(|s| s.rate_hz).fold(0.0, f64::max);
         let status = DeviceStatus {
@@ -94,7 +93,7 @@ pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<DeviceStatus
             serial: hist.as_ref().map(|h| h.serial.clone()),
             last_seen_ns: hist.as_ref().and_then(|h| h.last_seen_ns),
             last_session: hist.as_ref().and_then(|h| h.last_session.clone()),
-            last_session_state: hist.as_ref().and_then(|h| h.last_session_state),
+            last_session_state: hist.as_ref().and_then(|h| h.last_session_state).map(Into::into),
             streams: data,
         };
         out.push(status);

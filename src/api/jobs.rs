@@ -8,31 +8,16 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::common::session_query;
+use super::contract::{out, JobOut, JobResultOut, JobStateOut, SessionStateOut};
 use super::error::ErrorBody;
-use super::{schemas, validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
-use crate::catalog::{Job, JobResult, JobState, SessionState};
-
-/// One outcome of a job (per session).
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct JobResultOut {
-    pub session_id: Option<String>,
-    #[schema(value_type = Object)]
-    pub result: serde_json::Value,
-    #[schema(value_type = i64)]
-    pub created_ns: u64,
-}
-
-impl From<JobResult> for JobResultOut {
-    fn from(r: JobResult) -> Self {
-        Self { session_id: r.session_id, result: r.result, created_ns: r.created_ns }
-    }
-}
+use super::schemas::{self, MAX_IDS};
+use super::{validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
 
 /// A job with its results.
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
 pub struct JobDetail {
     #[serde(flatten)]
-    pub job: Job,
+    pub job: JobOut,
     /// Items that could not be processed.
     pub errors: Vec<String>,
     pub results: Vec<JobResultOut>,
@@ -51,7 +36,7 @@ pub struct JobQuery {
         pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$"
     )]
     pub label: Option<String>,
-    pub state: Option<SessionState>,
+    pub state: Option<SessionStateOut>,
 }
 
 /// A job over given sessions.
@@ -95,14 +80,14 @@ pub struct JobKindOut {
 /// A page of jobs, newest first.
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
 pub struct JobPage {
-    pub items: Vec<Job>,
+    pub items: Vec<JobOut>,
     pub next_cursor: Option<i64>,
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct JobListQuery {
-    pub state: Option<JobState>,
+    pub state: Option<JobStateOut>,
     /// `next_cursor` of the previous page.
     pub cursor: Option<i64>,
     /// 1 to 500 (default 50).
@@ -123,16 +108,14 @@ fn invalid_job(e: serde_json::Error) -> ApiError {
 
 /// Sessions a query may match.
 const MAX_SESSIONS: usize = 10_000;
-/// Session ids a body may list (1000 ids are ~40 KiB of the 64 KiB body limit).
-pub const MAX_IDS: usize = 1000;
 
 /// Queues a job over sessions (given, or matched by a query). 202: it runs in the background.
 #[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs", request_body = NewJob,
-    responses((status = 202, description = "Queued", body = Job)))]
+    responses((status = 202, description = "Queued", body = JobOut)))]
 pub async fn submit(
     State(state): State<AppState>,
     ApiJson(raw): ApiJson<serde_json::Value>,
-) -> Result<(StatusCode, Json<Job>), ApiError> {
+) -> Result<(StatusCode, Json<JobOut>), ApiError> {
     let has = |k: &str| raw.get(k).is_some();
     let body = match (has("session_ids"), has("query")) {
         (true, true) | (false, false) => {
@@ -174,7 +157,7 @@ pub async fn submit(
     let mut catalog_query = match &query {
         Some(q) => {
             let mut cq = session_query(q.scenario.as_ref(), q.subject.as_ref(), q.label.as_ref())?;
-            cq.state = q.state;
+            cq.state = q.state.map(Into::into);
             cq.limit = Some(MAX_SESSIONS as u32 + 1);
             Some(cq)
         }
@@ -209,7 +192,7 @@ pub async fn submit(
         })
         .await?;
     state.inner.jobs.wake();
-    Ok((StatusCode::ACCEPTED, Json(job)))
+    Ok((StatusCode::ACCEPTED, Json((&job).into())))
 }
 
 /// Jobs, newest first.
@@ -223,12 +206,12 @@ pub async fn list(
     if !(1..=500).contains(&limit) {
         return Err(ApiError::bad_request("limit must be 1 to 500"));
     }
-    let st = q.state;
+    let st = q.state.map(Into::into);
     let mut jobs = state.db(move |c| Ok(c.list_jobs(st, q.cursor, limit + 1)?)).await?;
     let more = jobs.len() > limit as usize;
     jobs.truncate(limit as usize);
     let next_cursor = if more { jobs.last().map(|j| j.id) } else { None };
-    Ok(Json(JobPage { items: jobs.into_iter().collect(), next_cursor }))
+    Ok(Json(JobPage { items: out(&jobs), next_cursor }))
 }
 
 /// The job kinds this server runs.
@@ -267,14 +250,17 @@ pub async fn show(
             })
         })
         .collect();
-    Ok(Json(JobDetail { job, errors, results: results.into_iter().map(Into::into).collect() }))
+    Ok(Json(JobDetail { job: (&job).into(), errors, results: out(&results) }))
 }
 
 /// Cancels a queued or running job (a running one stops before its next session).
 #[utoipa::path(delete, path = "/api/v1/jobs/{id}", tag = "jobs",
     params(("id" = i64, Path, description = "Job id")),
-    responses((status = 200, description = "Cancelled", body = Job),
+    responses((status = 200, description = "Cancelled", body = JobOut),
               (status = 409, description = "Already finished", body = ErrorBody)))]
-pub async fn cancel(State(state): State<AppState>, ApiPath(id): ApiPath<i64>) -> Result<Json<Job>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.cancel_job(id)?)).await?))
+pub async fn cancel(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<i64>,
+) -> Result<Json<JobOut>, ApiError> {
+    Ok(Json((&state.db(move |c| Ok(c.cancel_job(id)?)).await?).into()))
 }

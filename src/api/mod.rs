@@ -25,6 +25,7 @@ pub mod auth;
 mod body;
 mod calibrations;
 mod common;
+mod contract;
 mod dashboard;
 mod devices;
 pub mod error;

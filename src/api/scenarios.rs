@@ -7,8 +7,9 @@ use axum::{Json, Router};
 use serde::Deserialize;
 use utoipa::ToSchema;
 
+use super::contract::{out, ScenarioOut};
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, AppState};
-use crate::catalog::{Scenario, ScenarioPatch};
+use crate::catalog::ScenarioPatch;
 
 /// A new scenario. Only `name` is required.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -66,12 +67,12 @@ fn check_devices(set: &[String]) -> Result<(), ApiError> {
 
 /// Creates a scenario.
 #[utoipa::path(post, path = "/api/v1/scenarios", tag = "scenarios", request_body = NewScenario,
-    responses((status = 201, description = "Created", body = Scenario),
+    responses((status = 201, description = "Created", body = ScenarioOut),
               (status = 409, description = "The name is taken", body = super::error::ErrorBody)))]
 pub async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewScenario>,
-) -> Result<(StatusCode, Json<Scenario>), ApiError> {
+) -> Result<(StatusCode, Json<ScenarioOut>), ApiError> {
     validate::name("scenario name", &body.name)?;
     validate::text("task", &body.task)?;
     validate::text("object", &body.object)?;
@@ -79,38 +80,38 @@ pub async fn create(
     let s = state
         .db(move |c| Ok(c.create_scenario(&body.name, &body.task, &body.object, &body.device_set)?))
         .await?;
-    Ok((StatusCode::CREATED, Json(s)))
+    Ok((StatusCode::CREATED, Json((&s).into())))
 }
 
 /// Every scenario, by name.
 #[utoipa::path(get, path = "/api/v1/scenarios", tag = "scenarios",
-    responses((status = 200, description = "Scenarios", body = Vec<Scenario>)))]
-pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<Scenario>>, ApiError> {
+    responses((status = 200, description = "Scenarios", body = Vec<ScenarioOut>)))]
+pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<ScenarioOut>>, ApiError> {
     let all = state.db(|c| Ok(c.list_scenarios()?)).await?;
-    Ok(Json(all.into_iter().collect()))
+    Ok(Json(out(&all)))
 }
 
 /// One scenario.
 #[utoipa::path(get, path = "/api/v1/scenarios/{id}", tag = "scenarios",
     params(("id" = i64, Path, description = "Scenario id")),
-    responses((status = 200, description = "The scenario", body = Scenario)))]
+    responses((status = 200, description = "The scenario", body = ScenarioOut)))]
 pub async fn show(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
-) -> Result<Json<Scenario>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.scenario(id)?)).await?))
+) -> Result<Json<ScenarioOut>, ApiError> {
+    Ok(Json((&state.db(move |c| Ok(c.scenario(id)?)).await?).into()))
 }
 
 /// Changes a scenario (new sessions use the new device set).
 #[utoipa::path(patch, path = "/api/v1/scenarios/{id}", tag = "scenarios", request_body = UpdateScenario,
     params(("id" = i64, Path, description = "Scenario id")),
-    responses((status = 200, description = "The changed scenario", body = Scenario),
+    responses((status = 200, description = "The changed scenario", body = ScenarioOut),
               (status = 409, description = "The new name is taken", body = super::error::ErrorBody)))]
 pub async fn update(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
     ApiJson(body): ApiJson<UpdateScenario>,
-) -> Result<Json<Scenario>, ApiError> {
+) -> Result<Json<ScenarioOut>, ApiError> {
     if let Some(n) = &body.name {
         validate::name("scenario name", n)?;
     }
@@ -124,5 +125,5 @@ pub async fn update(
     }
     let patch =
         ScenarioPatch { name: body.name, task: body.task, object: body.object, device_set: body.device_set };
-    Ok(Json(state.db(move |c| Ok(c.update_scenario(id, &patch)?)).await?))
+    Ok(Json((&state.db(move |c| Ok(c.update_scenario(id, &patch)?)).await?).into()))
 }

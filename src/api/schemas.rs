@@ -11,6 +11,8 @@ use utoipa::openapi::RefOr;
 pub const NAME: &str = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$";
 /// Session ids.
 pub const UUID: &str = "^[0-9a-fA-F]{8}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{4}-[0-9a-fA-F]{12}$";
+/// Session ids a job body may list (1000 ids are ~40 KiB of the 64 KiB body limit).
+pub const MAX_IDS: usize = 1000;
 /// Label keys.
 pub const LABEL_KEY: &str = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}$";
 /// One-line text without control characters, line separators or bidirectional controls
@@ -63,11 +65,7 @@ pub fn device_set_opt() -> Schema {
 
 /// A non-empty list of session ids (at most 1000: the body limit is 64 KiB).
 pub fn session_ids() -> Schema {
-    ArrayBuilder::new()
-        .items(string(UUID))
-        .min_items(Some(1))
-        .max_items(Some(crate::api::jobs::MAX_IDS))
-        .into()
+    ArrayBuilder::new().items(string(UUID)).min_items(Some(1)).max_items(Some(MAX_IDS)).into()
 }
 
 /// The job kinds this build runs (from the registry).

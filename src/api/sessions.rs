@@ -17,64 +17,18 @@ use tokio::io::{AsyncReadExt, AsyncSeekExt};
 use utoipa::{IntoParams, ToSchema};
 
 use super::common::{integral, session_file, session_query, DerivedPath, EntityRef, SessionPath};
+use super::contract::{
+    out, AnnotationOut, CalibrationOut, DerivedFileOut, EventOut, JobOut, LiveOut, SessionOut,
+    SessionStateOut, StreamOut, SyncCheckOut,
+};
 use super::error::ErrorBody;
 use super::{schemas, validate, ApiError, ApiJson, ApiPath, ApiQuery, AppState};
-use crate::capture::supervisor::LiveStatus;
 use crate::capture::SessionRequest;
-use crate::catalog::{
-    AnnotationRow, Calibration, Catalog, Job, SessionEvent, SessionState, SessionSummary, StreamStats,
-    SyncCheckRow,
-};
+use crate::catalog::{AnnotationRow, Catalog, SessionState, SessionSummary};
 
 pub const DEFAULT_PAGE: u32 = 50;
 pub const MAX_PAGE: u32 = 500;
 const MAX_DURATION_SECS: f64 = 86_400.0;
-
-/// A session as listed.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct SessionOut {
-    pub id: String,
-    pub scenario: String,
-    pub subject: String,
-    pub state: SessionState,
-    pub labels: BTreeMap<String, String>,
-    #[schema(value_type = i64)]
-    pub started_ns: u64,
-    #[schema(value_type = Option<i64>)]
-    pub stopped_ns: Option<u64>,
-    pub duration_secs: Option<f64>,
-    /// File size (the last checkpoint while recording).
-    #[schema(value_type = i64)]
-    pub bytes: u64,
-    /// SHA-256 of the finished file (the download's ETag).
-    pub sha256: Option<String>,
-    /// Messages over all streams.
-    pub messages: u64,
-    /// Relative to the data directory.
-    pub mcap_path: String,
-    pub error: Option<String>,
-}
-
-impl From<SessionSummary> for SessionOut {
-    fn from(s: SessionSummary) -> Self {
-        let x = s.session;
-        Self {
-            duration_secs: x.stopped_ns.map(|t| (t - x.started_ns) as f64 / 1e9),
-            id: x.id,
-            scenario: x.scenario,
-            subject: x.subject,
-            state: x.state,
-            labels: x.labels,
-            started_ns: x.started_ns,
-            stopped_ns: x.stopped_ns,
-            bytes: x.bytes,
-            sha256: x.sha256,
-            messages: s.messages,
-            mcap_path: x.mcap_path,
-            error: x.error,
-        }
-    }
-}
 
 /// A page of sessions, newest first.
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
@@ -82,78 +36,6 @@ pub struct SessionPage {
     pub items: Vec<SessionOut>,
     /// Pass as `cursor` for the next page; null on the last page.
     pub next_cursor: Option<String>,
-}
-
-/// Per-stream counters.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct StreamOut {
-    pub topic: String,
-    pub device: String,
-    pub message_type: String,
-    pub messages: u64,
-    pub bytes: u64,
-    pub drops: u64,
-    pub decode_errors: u64,
-    pub gaps: u64,
-    pub first_log_ns: Option<u64>,
-    pub last_log_ns: Option<u64>,
-    /// Mean rate between the first and last message.
-    pub rate_hz: f64,
-    /// The stream's final clock model (device clock streams).
-    #[schema(value_type = Option<Object>)]
-    pub clock: Option<serde_json::Value>,
-}
-
-impl From<StreamStats> for StreamOut {
-    fn from(s: StreamStats) -> Self {
-        Self {
-            rate_hz: s.rate_hz(),
-            topic: s.topic,
-            device: s.device,
-            message_type: s.message_type,
-            messages: s.messages,
-            bytes: s.bytes,
-            drops: s.drops,
-            decode_errors: s.decode_errors,
-            gaps: s.gaps,
-            first_log_ns: s.first_log_ns,
-            last_log_ns: s.last_log_ns,
-            clock: s.clock,
-        }
-    }
-}
-
-/// A calibration in force for a session.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct CalibrationOut {
-    pub id: i64,
-    pub kind: String,
-    pub device: String,
-    pub subject: Option<String>,
-    pub version: i64,
-    pub valid: bool,
-    #[schema(value_type = Object)]
-    pub params: serde_json::Value,
-    #[schema(value_type = Object)]
-    pub quality: serde_json::Value,
-    #[schema(value_type = i64)]
-    pub created_ns: u64,
-}
-
-impl From<Calibration> for CalibrationOut {
-    fn from(c: Calibration) -> Self {
-        Self {
-            id: c.id,
-            kind: c.kind,
-            device: c.device,
-            subject: c.subject,
-            version: c.version,
-            valid: c.valid,
-            params: c.params,
-            quality: c.quality,
-            created_ns: c.created_ns,
-        }
-    }
 }
 
 /// One session with everything about it.
@@ -165,54 +47,18 @@ pub struct SessionDetail {
     /// Calibrations in force when it was recorded.
     pub calibrations: Vec<CalibrationOut>,
     /// Gaps and faults.
-    pub events: Vec<SessionEvent>,
-    pub annotations: Vec<AnnotationRow>,
+    pub events: Vec<EventOut>,
+    pub annotations: Vec<AnnotationOut>,
     /// Jobs run on it, newest first.
-    pub jobs: Vec<Job>,
+    pub jobs: Vec<JobOut>,
     /// Files derived from it by recognition jobs or the CLI (download:
     /// `GET /sessions/{id}/derived/{file_id}`).
     pub derived: Vec<DerivedFileOut>,
     /// The last sync check of each stream: how late its stamps are against the tracker
     /// (`graspdb sync check`, job kind `sync_check`).
-    pub sync: Vec<SyncCheckRow>,
+    pub sync: Vec<SyncCheckOut>,
     /// Live figures while recording.
-    pub live: Option<LiveStatus>,
-}
-
-/// A file derived from the session (e.g. per-frame hand postures as an MCAP channel).
-#[derive(Debug, Serialize, Deserialize, ToSchema)]
-pub struct DerivedFileOut {
-    pub id: i64,
-    /// What produced it: `posture`, …
-    pub kind: String,
-    /// The job that wrote it; null when written by the CLI.
-    pub job_id: Option<i64>,
-    pub model_id: Option<i64>,
-    /// Relative to the data directory.
-    pub path: String,
-    /// Its MCAP channels.
-    pub topics: Vec<String>,
-    pub messages: u64,
-    pub bytes: u64,
-    pub sha256: String,
-    pub created_ns: u64,
-}
-
-impl From<crate::catalog::DerivedFile> for DerivedFileOut {
-    fn from(f: crate::catalog::DerivedFile) -> Self {
-        Self {
-            id: f.id,
-            kind: f.kind,
-            job_id: f.job_id,
-            model_id: f.model_id,
-            path: f.path,
-            topics: f.topics,
-            messages: f.messages,
-            bytes: f.bytes,
-            sha256: f.sha256,
-            created_ns: f.created_ns,
-        }
-    }
+    pub live: Option<LiveOut>,
 }
 
 fn optional_u64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u64>, D::Error> {
@@ -269,7 +115,7 @@ pub struct ListQuery {
     /// Subject code.
     #[param(pattern = "^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")]
     pub subject: Option<String>,
-    pub state: Option<SessionState>,
+    pub state: Option<SessionStateOut>,
     /// `key=value`: sessions with this label.
     #[param(
         pattern = "^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}=[^\\x00-\\x1f\\x7f-\\x9f\\u2028\\u2029\\u202a-\\u202e\\u2066-\\u2069]{1,200}$"
@@ -311,7 +157,7 @@ pub async fn list(
         return Err(ApiError::bad_request(format!("limit must be 1 to {MAX_PAGE}")));
     }
     let mut query = session_query(q.scenario.as_ref(), q.subject.as_ref(), q.label.as_ref())?;
-    query.state = q.state;
+    query.state = q.state.map(Into::into);
     // The query takes times since the epoch; a bound before it holds for every session
     // (after) or for none (before), as 0 does.
     let since_epoch = |t: Option<i64>| t.map(|t| u64::try_from(t).unwrap_or(0));
@@ -323,7 +169,7 @@ pub async fn list(
     let more = rows.len() > limit as usize;
     rows.truncate(limit as usize);
     let next_cursor = if more { rows.last().map(|s| s.session.id.clone()) } else { None };
-    Ok(Json(SessionPage { items: rows.into_iter().map(Into::into).collect(), next_cursor }))
+    Ok(Json(SessionPage { items: rows.iter().map(Into::into).collect(), next_cursor }))
 }
 
 fn summary(c: &Catalog, id: &str) -> Result<SessionSummary, ApiError> {
@@ -337,22 +183,21 @@ pub async fn detail(state: &AppState, id: String) -> Result<SessionDetail, ApiEr
     let live = state.supervisor().live(&id);
     let mut detail = state
         .db(move |c| {
-            let session = summary(c, &id)?.into();
             Ok(SessionDetail {
-                session,
-                streams: c.session_streams(&id)?.into_iter().map(Into::into).collect(),
-                calibrations: c.session_calibrations(&id)?.into_iter().map(Into::into).collect(),
-                events: c.session_events(&id)?.into_iter().collect(),
-                annotations: c.annotations(&id)?.into_iter().collect(),
-                jobs: c.jobs_for_session(&id)?.into_iter().collect(),
-                derived: c.derived_files(&id)?.into_iter().map(Into::into).collect(),
-                sync: c.sync_checks(&id)?,
+                session: (&summary(c, &id)?).into(),
+                streams: out(&c.session_streams(&id)?),
+                calibrations: out(&c.session_calibrations(&id)?),
+                events: out(&c.session_events(&id)?),
+                annotations: out(&c.annotations(&id)?),
+                jobs: out(&c.jobs_for_session(&id)?),
+                derived: out(&c.derived_files(&id)?),
+                sync: out(&c.sync_checks(&id)?),
                 live: None,
             })
         })
         .await?;
-    if detail.session.state == SessionState::Recording {
-        detail.live = live;
+    if detail.session.state == SessionStateOut::Recording {
+        detail.live = live.as_ref().map(Into::into);
     }
     Ok(detail)
 }
@@ -436,13 +281,13 @@ pub async fn stop(
 /// Puts an annotation into a recording session (MCAP `/events` and the catalog).
 #[utoipa::path(post, path = "/api/v1/sessions/{id}/annotations", tag = "sessions", request_body = NewAnnotation,
     params(SessionPath),
-    responses((status = 201, description = "Recorded", body = AnnotationRow),
+    responses((status = 201, description = "Recorded", body = AnnotationOut),
               (status = 409, description = "Not recording", body = ErrorBody)))]
 pub async fn annotate(
     State(state): State<AppState>,
     ApiPath(SessionPath { id }): ApiPath<SessionPath>,
     ApiJson(body): ApiJson<NewAnnotation>,
-) -> Result<(StatusCode, Json<AnnotationRow>), ApiError> {
+) -> Result<(StatusCode, Json<AnnotationOut>), ApiError> {
     let id = validate::session_id(&id)?;
     let label = body.label;
     validate::annotation_label(&label)?;
@@ -465,13 +310,16 @@ pub async fn annotate(
     let created = crate::catalog::now_ns();
     Ok((
         StatusCode::CREATED,
-        Json(AnnotationRow {
-            id: a.id,
-            time_ns: a.time_ns,
-            label: a.label,
-            source: "api".into(),
-            created_ns: created,
-        }),
+        Json(
+            (&AnnotationRow {
+                id: a.id,
+                time_ns: a.time_ns,
+                label: a.label,
+                source: "api".into(),
+                created_ns: created,
+            })
+                .into(),
+        ),
     ))
 }
 
@@ -503,7 +351,7 @@ pub async fn live(
             }
             let live = state.supervisor().live(&id).filter(|_| !*closing.borrow());
             if let Some(live) = live {
-                return Some(match Event::default().event("counters").json_data(live) {
+                return Some(match Event::default().event("counters").json_data(LiveOut::from(&live)) {
                     Ok(e) => (Ok(e), (state, id, closing, n + 1, false)),
                     // Never an empty `data:`: the client gets an `error` event, and the
                     // stream ends (it would fail the same way each second).

@@ -7,8 +7,8 @@ use axum::{Json, Router};
 use serde::Deserialize;
 use utoipa::ToSchema;
 
+use super::contract::{out, SubjectOut};
 use super::{validate, ApiError, ApiJson, ApiPath, AppState};
-use crate::catalog::Subject;
 
 /// A new subject. Only `code` is required; never put a name in it.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -37,52 +37,55 @@ pub fn routes() -> Router<AppState> {
 
 /// Registers a subject.
 #[utoipa::path(post, path = "/api/v1/subjects", tag = "subjects", request_body = NewSubject,
-    responses((status = 201, description = "Created", body = Subject),
+    responses((status = 201, description = "Created", body = SubjectOut),
               (status = 409, description = "The code is taken", body = super::error::ErrorBody)))]
 pub async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewSubject>,
-) -> Result<(StatusCode, Json<Subject>), ApiError> {
+) -> Result<(StatusCode, Json<SubjectOut>), ApiError> {
     validate::name("subject code", &body.code)?;
     validate::text("notes", &body.notes)?;
     let s = state.db(move |c| Ok(c.create_subject(&body.code, &body.notes)?)).await?;
-    Ok((StatusCode::CREATED, Json(s)))
+    Ok((StatusCode::CREATED, Json((&s).into())))
 }
 
 /// Every subject, by code.
 #[utoipa::path(get, path = "/api/v1/subjects", tag = "subjects",
-    responses((status = 200, description = "Subjects", body = Vec<Subject>)))]
-pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<Subject>>, ApiError> {
+    responses((status = 200, description = "Subjects", body = Vec<SubjectOut>)))]
+pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<SubjectOut>>, ApiError> {
     let all = state.db(|c| Ok(c.list_subjects()?)).await?;
-    Ok(Json(all.into_iter().collect()))
+    Ok(Json(out(&all)))
 }
 
 /// One subject.
 #[utoipa::path(get, path = "/api/v1/subjects/{id}", tag = "subjects",
     params(("id" = i64, Path, description = "Subject id")),
-    responses((status = 200, description = "The subject", body = Subject)))]
+    responses((status = 200, description = "The subject", body = SubjectOut)))]
 pub async fn show(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
-) -> Result<Json<Subject>, ApiError> {
-    Ok(Json(state.db(move |c| Ok(c.subject(id)?)).await?))
+) -> Result<Json<SubjectOut>, ApiError> {
+    Ok(Json((&state.db(move |c| Ok(c.subject(id)?)).await?).into()))
 }
 
 /// Changes a subject.
 #[utoipa::path(patch, path = "/api/v1/subjects/{id}", tag = "subjects", request_body = UpdateSubject,
     params(("id" = i64, Path, description = "Subject id")),
-    responses((status = 200, description = "The changed subject", body = Subject),
+    responses((status = 200, description = "The changed subject", body = SubjectOut),
               (status = 409, description = "The new code is taken", body = super::error::ErrorBody)))]
 pub async fn update(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<i64>,
     ApiJson(body): ApiJson<UpdateSubject>,
-) -> Result<Json<Subject>, ApiError> {
+) -> Result<Json<SubjectOut>, ApiError> {
     if let Some(c) = &body.code {
         validate::name("subject code", c)?;
     }
     if let Some(n) = &body.notes {
         validate::text("notes", n)?;
     }
-    Ok(Json(state.db(move |c| Ok(c.update_subject(id, body.code.as_deref(), body.notes.as_deref())?)).await?))
+    Ok(Json(
+        (&state.db(move |c| Ok(c.update_subject(id, body.code.as_deref(), body.notes.as_deref())?)).await?)
+            .into(),
+    ))
 }

@@ -44,13 +44,12 @@ pub fn session_id(value: &str) -> Result<String, ApiError> {
         })
 }
 
-/// Session labels: the rule of [`crate::labels`], and `grasp` must name an approach.
+/// Session labels: the rule of [`crate::labels`], and `grasp` must name an approach
+/// ([`crate::labels::grasp`]).
 pub fn labels(labels: &BTreeMap<String, String>) -> Result<(), ApiError> {
-    crate::labels::check(labels).map_err(|e| ApiError::unprocessable(e.to_string()))?;
-    if let Some(g) = labels.get("grasp") {
-        g.parse::<firmware_host::motion::Approach>()
-            .map_err(|e| ApiError::unprocessable(format!("label grasp={g}: {e}")))?;
-    }
+    let refused = |e: crate::labels::LabelError| ApiError::unprocessable(e.to_string());
+    crate::labels::check(labels).map_err(refused)?;
+    crate::labels::grasp(labels).map_err(refused)?;
     Ok(())
 }
 

@@ -6,21 +6,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::read::{scan, ReadError};
+use super::read::scan;
+use super::ExportError;
 use crate::encoding::rosbag2::{BagMetadata, BagTopic};
-
-/// Errors writing a rosbag2 folder.
-#[derive(Debug, thiserror::Error)]
-pub enum Rosbag2Error {
-    #[error(transparent)]
-    Read(#[from] ReadError),
-    #[error("{path}: {detail}")]
-    Unusable { path: PathBuf, detail: String },
-    #[error("{path} exists and is not an empty folder")]
-    NotEmpty { path: PathBuf },
-    #[error("cannot write {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-}
 
 /// What was written.
 #[derive(Debug, Clone, Serialize)]
@@ -36,14 +24,14 @@ pub struct Rosbag2Folder {
 /// Writes `folder` (created; it may exist only as an empty folder) with the session `file`
 /// in it and a `metadata.yaml` of the file's channels and counts as read now, so a file
 /// without a `rosbag2` record (recovered, or older) gets one too.
-pub fn export_folder(file: &Path, folder: &Path) -> Result<Rosbag2Folder, Rosbag2Error> {
+pub fn export_folder(file: &Path, folder: &Path) -> Result<Rosbag2Folder, ExportError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| Rosbag2Error::Io { path, source }
+        move |source| ExportError::Io { path, source }
     };
     let summary = scan(file)?;
     if let Some(damage) = &summary.damage {
-        return Err(Rosbag2Error::Unusable {
+        return Err(ExportError::Unusable {
             path: file.to_path_buf(),
             detail: format!("damaged ({damage}); recover it first"),
         });
@@ -51,17 +39,9 @@ pub fn export_folder(file: &Path, folder: &Path) -> Result<Rosbag2Folder, Rosbag
     let name = file
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
-        .ok_or_else(|| Rosbag2Error::Unusable { path: file.to_path_buf(), detail: "no file name".into() })?;
-    match std::fs::read_dir(folder) {
-        Ok(mut entries) => {
-            if entries.next().is_some() {
-                return Err(Rosbag2Error::NotEmpty { path: folder.to_path_buf() });
-            }
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            std::fs::create_dir_all(folder).map_err(io(folder))?
-        }
-        Err(e) => return Err(io(folder)(e)),
+        .ok_or_else(|| ExportError::Unusable { path: file.to_path_buf(), detail: "no file name".into() })?;
+    if !super::empty_folder(folder).map_err(io(folder))? {
+        return Err(ExportError::NotEmpty { path: folder.to_path_buf() });
     }
     let first = summary.channels.iter().filter_map(|c| c.first_log_ns).min().unwrap_or(0);
     let last = summary.channels.iter().filter_map(|c| c.last_log_ns).max().unwrap_or(first);

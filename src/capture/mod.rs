@@ -543,14 +543,10 @@ fn calibration_metadata(c: &Calibration) -> BTreeMap<String, String> {
 /// The motion every emulated device of this session observes.
 fn scene_motion(config: &Config, request: &SessionRequest) -> Result<MotionConfig, CaptureError> {
     // Without a `grasp` label the reaches alternate, top first: one session shows both.
-    let alternate_approach = !request.labels.contains_key("grasp");
-    let approach = match request.labels.get("grasp").map(String::as_str) {
-        None => Approach::Top,
-        Some(text) => text.parse::<Approach>().map_err(|e| CaptureError::Device {
-            device: "scene".into(),
-            message: format!("label grasp={text}: {e}"),
-        })?,
-    };
+    let chosen = crate::labels::grasp(&request.labels)
+        .map_err(|e| CaptureError::Device { device: "scene".into(), message: e.to_string() })?;
+    let alternate_approach = chosen.is_none();
+    let approach = chosen.unwrap_or(Approach::Top);
     let scene_err = |message: String| CaptureError::Device { device: "scene".into(), message };
     let wand = match request.labels.get(SCENE_LABEL).map(String::as_str) {
         None | Some("reach") => None,

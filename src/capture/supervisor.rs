@@ -21,8 +21,6 @@ use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
-
 use super::{ActiveSession, Annotation, CaptureError, SessionReport, SessionRequest};
 use crate::catalog::StreamStats;
 use crate::config::Config;
@@ -93,38 +91,26 @@ struct Inner {
     next_reservation: u64,
 }
 
-/// Live figures of one stream (also the API's `StreamLiveOut`).
-#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq, utoipa::ToSchema)]
-#[schema(as = StreamLiveOut, description = "Live figures of one stream of a recording session.")]
-pub struct StreamLive {
-    pub topic: String,
-    pub device: String,
-    pub message_type: String,
-    pub messages: u64,
-    pub bytes: u64,
-    pub drops: u64,
-    pub decode_errors: u64,
-    pub gaps: u64,
-    /// Over the last seconds (up to 5 s).
+/// One stream of a recording session: its counters so far, and its rate over the last
+/// seconds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveStream {
+    pub counters: StreamStats,
+    /// Messages per second over the last seconds (up to 5 s).
     pub rate_hz: f64,
 }
 
-/// Live figures of a session being recorded (also the API's `LiveOut`).
-#[derive(Debug, Clone, Serialize, serde::Deserialize, utoipa::ToSchema)]
-#[schema(
-    as = LiveOut,
-    description = "Live figures of a recording session (also each `counters` event of `/live`)."
-)]
+/// Live figures of a session being recorded.
+#[derive(Debug, Clone)]
 pub struct LiveStatus {
     pub session: String,
     pub devices: Vec<String>,
     pub started_ns: u64,
     pub elapsed_secs: f64,
-    // Seconds left of the requested duration, if one was given.
+    /// Seconds left of the requested duration, if one was given.
     pub remaining_secs: Option<f64>,
-    pub streams: Vec<StreamLive>,
-    /// The writer's error (a full disk, a file-size limit): the session is being stopped,
-    /// and the `end` event that follows gives its final state.
+    pub streams: Vec<LiveStream>,
+    /// The writer's error (a full disk, a file-size limit): the session is being stopped.
     pub error: Option<String>,
 }
 
@@ -335,7 +321,7 @@ impl Supervisor {
             _ => return None,
         };
         let mut status = self.live(&id)?;
-        status.streams.retain(|s| s.device == device);
+        status.streams.retain(|s| s.counters.device == device);
         Some(status)
     }
 
@@ -457,7 +443,7 @@ fn live_status(running: &Running) -> LiveStatus {
         lock(&running.session).as_ref().map(|s| (s.live(), s.writer_error())).unwrap_or_default();
     let history = lock(&running.history);
     let streams = current
-        .iter()
+        .into_iter()
         .map(|s| {
             let rate_hz = history
                 .front()
@@ -469,17 +455,7 @@ fn live_status(running: &Running) -> LiveStatus {
                     (dt > 0.0).then(|| after.saturating_sub(before) as f64 / dt)
                 })
                 .unwrap_or_else(|| s.rate_hz());
-            StreamLive {
-                topic: s.topic.clone(),
-                device: s.device.clone(),
-                message_type: s.message_type.clone(),
-                messages: s.messages,
-                bytes: s.bytes,
-                drops: s.drops,
-                decode_errors: s.decode_errors,
-                gaps: s.gaps,
-                rate_hz,
-            }
+            LiveStream { counters: s, rate_hz }
         })
         .collect();
     LiveStatus {
@@ -588,7 +564,7 @@ mod tests {
         assert!(matches!(sup.start(&req, &[], None), Err(SupervisorError::Busy { .. })));
         std::thread::sleep(Duration::from_millis(1500));
         let live = sup.live(&a.id).unwrap();
-        assert!(live.streams.iter().any(|s| s.messages > 0), "{live:?}");
+        assert!(live.streams.iter().any(|s| s.counters.messages > 0), "{live:?}");
         let report = sup.stop(&a.id).unwrap();
         assert_eq!(report.state, crate::catalog::SessionState::Complete);
         assert!(matches!(sup.stop(&a.id), Err(SupervisorError::NotRecording(_))));

@@ -2,14 +2,12 @@
 
 use rusqlite::{params, OptionalExtension, Row};
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::time::{get_u64, get_u64_opt, u};
 use super::{json_column, now_ns, Catalog, CatalogError, Result, SessionState};
 
-/// A grasping task with its object and the devices it records (also the API's `ScenarioOut`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = ScenarioOut, description = "A scenario.")]
+/// A grasping task with its object and the devices it records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
     pub id: i64,
     pub name: String,
@@ -17,7 +15,6 @@ pub struct Scenario {
     pub object: String,
     /// Devices its sessions record; empty: every configured device.
     pub device_set: Vec<String>,
-    #[schema(value_type = i64)]
     pub created_ns: u64,
 }
 
@@ -30,14 +27,12 @@ pub struct ScenarioPatch {
     pub device_set: Option<Vec<String>>,
 }
 
-/// A registered participant, known by a code (never a name); the API's `SubjectOut`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = SubjectOut, description = "A subject.")]
+/// A registered participant, known by a code (never a name).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Subject {
     pub id: i64,
     pub code: String,
     pub notes: String,
-    #[schema(value_type = i64)]
     pub created_ns: u64,
 }
 

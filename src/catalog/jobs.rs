@@ -3,15 +3,13 @@
 
 use rusqlite::{params, OptionalExtension, Row};
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::time::{get_u64, get_u64_opt, u};
 use super::{json_column, now_ns, Catalog, CatalogError, Result};
 
 /// Where a job is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-#[schema(as = JobStateOut)]
 pub enum JobState {
     Queued,
     Running,
@@ -50,26 +48,21 @@ impl std::str::FromStr for JobState {
     }
 }
 
-/// A job row (also the API's `JobOut`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = JobOut, description = "A job.")]
+/// A job row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Job {
     pub id: i64,
     pub kind: String,
     pub state: JobState,
     /// What was submitted: `session_ids` (resolved), `query`, `params`.
-    #[schema(value_type = Object)]
     pub params: serde_json::Value,
     /// 0 to 1.
     pub progress: f64,
     pub items_done: i64,
     pub items_total: i64,
     pub error: Option<String>,
-    #[schema(value_type = i64)]
     pub created_ns: u64,
-    #[schema(value_type = Option<i64>)]
     pub started_ns: Option<u64>,
-    #[schema(value_type = Option<i64>)]
     pub finished_ns: Option<u64>,
 }
 

@@ -5,15 +5,13 @@ use std::collections::BTreeMap;
 
 use rusqlite::{params, OptionalExtension, Row};
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::time::{get_u64, get_u64_opt, u, u_opt};
 use super::{json_column, now_ns, Catalog, CatalogError, Result};
 
 /// Where a session is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-#[schema(as = SessionStateOut)]
 pub enum SessionState {
     Recording,
     Complete,
@@ -106,17 +104,13 @@ impl StreamStats {
     }
 }
 
-/// A gap or fault recorded during a session (also the API's `EventOut`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = EventOut, description = "A gap or fault during a session.")]
+/// A gap or fault recorded during a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionEvent {
     pub kind: String,
     pub device: String,
-    #[schema(value_type = i64)]
     pub start_ns: u64,
-    #[schema(value_type = i64)]
     pub end_ns: u64,
-    #[schema(value_type = Object)]
     pub detail: serde_json::Value,
 }
 
@@ -491,16 +485,13 @@ impl Catalog {
     }
 }
 
-/// A label at a time in a session ("grasp onset"); the API's `AnnotationOut`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = AnnotationOut, description = "A label at a time in a session.")]
+/// A label at a time in a session ("grasp onset").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AnnotationRow {
     pub id: i64,
-    #[schema(value_type = i64)]
     pub time_ns: u64,
     pub label: String,
     pub source: String,
-    #[schema(value_type = i64)]
     pub created_ns: u64,
 }
 

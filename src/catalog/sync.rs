@@ -2,7 +2,6 @@
 
 use rusqlite::params;
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::time::{get_u64, get_u64_opt, u, u_opt};
 use super::{json_column, now_ns, Catalog, Result};
@@ -23,9 +22,8 @@ pub struct NewSyncCheck<'a> {
     pub job_id: Option<i64>,
 }
 
-/// A stored sync-check result (also the API's `SyncCheckOut`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = SyncCheckOut, description = "The last sync check of one stream of a session: how late its stamps are against the tracker.")]
+/// A stored sync-check result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SyncCheckRow {
     pub session_id: String,
     /// The topic checked, e.g. `/camera_left/image`.
@@ -39,18 +37,13 @@ pub struct SyncCheckRow {
     /// How late the stream's stamps are, ns (subtract to align); null unless `ok`.
     pub lag_ns: Option<i64>,
     /// Standard error of the lag, ns.
-    #[schema(value_type = Option<i64>)]
     pub uncertainty_ns: Option<u64>,
     /// Samples the reference covers.
-    #[schema(value_type = i64)]
     pub samples: u64,
     /// Samples in the final fit.
-    #[schema(value_type = i64)]
     pub used: u64,
     /// The whole estimate, the calibration and the parameters used.
-    #[schema(value_type = Object)]
     pub detail: serde_json::Value,
-    #[schema(value_type = i64)]
     pub checked_ns: u64,
     /// The job that ran it; null when run by the CLI.
     pub job_id: Option<i64>,

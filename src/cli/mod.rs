@@ -113,7 +113,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Sessions(cmd) => {
             let (data, recovered) = open_data_dir_recovering(&cli)?;
-            sessions::run(cmd, &data, recovered, &out)
+            sessions::run(cmd, &data, cli.config.as_deref(), recovered, &out)
         }
         Command::Calibrate(cmd) => {
             let data = open_data_dir(&cli)?;

@@ -1,4 +1,4 @@
-//! `graspdb sessions list | show | recover | export-rosbag2`.
+//! `graspdb sessions list | show | recover | export-rosbag2 | export-bids`.
 
 use clap::Subcommand;
 use serde::Serialize;
@@ -40,6 +40,14 @@ pub enum SessionsCommand {
         /// The folder to create (or an empty one).
         dir: std::path::PathBuf,
     },
+    /// Write a session's tracker and glove streams as a BIDS-Motion dataset folder (one run;
+    /// `GET /api/v1/datasets?format=bids-motion` bundles many sessions).
+    #[command(name = "export-bids")]
+    ExportBids {
+        id: String,
+        /// The folder to create (or an empty one).
+        dir: std::path::PathBuf,
+    },
 }
 
 #[derive(Serialize)]
@@ -54,10 +62,12 @@ struct SessionDetail {
     sync: Vec<crate::catalog::SyncCheckRow>,
 }
 
-/// `recovered_at_start`: what the start of this process recovered (before the command ran).
+/// `recovered_at_start`: what the start of this process recovered (before the command ran);
+/// `config`: the config file (`export-bids` takes its `[dataset]`).
 pub fn run(
     cmd: &SessionsCommand,
     data: &DataDir,
+    config: Option<&std::path::Path>,
     recovered_at_start: Vec<archive::RecoveryReport>,
     out: &Output,
 ) -> anyhow::Result<()> {
@@ -90,10 +100,7 @@ pub fn run(
             out.emit(&detail, || show_text(&detail))
         }
         SessionsCommand::ExportRosbag2 { id, dir } => {
-            let session = catalog.session(id)?;
-            if session.state == SessionState::Recording {
-                anyhow::bail!("session {id} is still recording");
-            }
+            let session = finished(&catalog, id)?;
             let folder = archive::rosbag2::export_folder(&data.resolve(&session.mcap_path), dir)?;
             out.emit(&folder, || {
                 format!(
@@ -104,6 +111,41 @@ pub fn run(
                     if folder.linked { "the session file linked" } else { "the session file copied" },
                     folder.folder.display()
                 )
+            })
+        }
+        SessionsCommand::ExportBids { id, dir } => {
+            let session = finished(&catalog, id)?;
+            let dataset = crate::config::Config::load(config)?.dataset;
+            let task = catalog.scenario_by_name(&session.scenario)?.task;
+            let devices = catalog.session_devices(id)?;
+            let annotations: Vec<(u64, String)> =
+                catalog.annotations(id)?.into_iter().map(|a| (a.time_ns, a.label)).collect();
+            let ses = archive::bids::session_label(&session.labels, session.started_ns);
+            let info = archive::bids::SessionInfo {
+                id: &session.id,
+                subject: &session.subject,
+                scenario: &session.scenario,
+                task_description: &task,
+                devices: &devices,
+                annotations: &annotations,
+                ses: &ses,
+                run: 1,
+                dataset: &dataset,
+            };
+            let file = data.resolve(&session.mcap_path);
+            let folder = archive::bids::export_folder(&file, dir, &info, session.started_ns)?;
+            out.emit(&folder, || {
+                let mut t = format!(
+                    "{}: {} files ({}), sub-{} ses-{ses} run-1\n",
+                    folder.folder.display(),
+                    folder.files.len(),
+                    format_bytes(folder.bytes),
+                    archive::bids::label(&session.subject)
+                );
+                for n in &folder.notes {
+                    t.push_str(&format!("note: {n}\n"));
+                }
+                t
             })
         }
         SessionsCommand::Recover => {
@@ -138,6 +180,15 @@ pub fn run(
             })
         }
     }
+}
+
+/// The session, refused while it records.
+fn finished(catalog: &Catalog, id: &str) -> anyhow::Result<Session> {
+    let session = catalog.session(id)?;
+    if session.state == SessionState::Recording {
+        anyhow::bail!("session {id} is still recording");
+    }
+    Ok(session)
 }
 
 fn parse_label(s: &str) -> Result<(String, String), String> {

@@ -8,13 +8,12 @@
 //! (`format=bids-motion`: `dataset_description.json` and `README` from the config's
 //! `[dataset]`, `participants.tsv`, per subject `sub-*_sessions.tsv`, per session
 //! `sub-*_ses-*_scans.tsv` with each motion file's `acq_time`, and
-//! `sub-*/ses-*/motion/*`; see [`bids`]). A writer thread produces the tar into a bounded channel the
+//! `sub-*/ses-*/motion/*`; the format is [`crate::archive::bids`]). A writer thread produces the tar into a bounded channel the
 //! response body drains; MCAP files are copied from disk in 64 KiB pieces, BIDS files are
 //! spooled to `<data>/exports/spool-*` first (so their checksums can open the archive) and
 //! removed afterwards; a start removes the spools a killed export left ([`spool`]). Nothing
 //! is built whole in memory.
 
-pub mod bids;
 pub mod spool;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -34,6 +33,7 @@ use utoipa::{IntoParams, ToSchema};
 
 use crate::api::common::{session_file, session_query};
 use crate::api::{ApiError, ApiQuery, AppState};
+use crate::archive::bids;
 use crate::catalog::{Calibration, SessionDevice, SessionState, SessionSummary, StreamStats, SyncCheckRow};
 use crate::config::DatasetConfig;
 
@@ -293,9 +293,7 @@ fn write_archive<W: Write>(
 ) -> std::io::Result<()> {
     let mut files: Vec<Value> = Vec::new();
     let mut spooled: Vec<bids::SpooledFile> = Vec::new();
-    // (subject label, BIDS session label) -> its scans rows; (subject, session) -> first start.
-    let mut scans: BTreeMap<(String, String), Vec<bids::ScanRow>> = BTreeMap::new();
-    let mut visits: BTreeMap<(String, String), u64> = BTreeMap::new();
+    let mut tables = bids::Tables::default();
     let mut runs_of: BTreeMap<String, Vec<String>> = BTreeMap::new();
     let mut notes: BTreeMap<String, Vec<String>> = BTreeMap::new();
     let _spool;
@@ -312,15 +310,13 @@ fn write_archive<W: Write>(
             _spool = spool;
             // Items are oldest first: runs count up in recording order within one subject,
             // BIDS session and task.
-            let mut next_run: BTreeMap<(String, String, String), u32> = BTreeMap::new();
             for it in items {
                 let x = &it.summary.session;
                 let task = scenarios.get(&x.scenario).map_or("", |s| s.task.as_str());
                 let ses = bids::session_label(&x.labels, x.started_ns);
                 let sub = bids::label(&x.subject);
-                let counter =
-                    next_run.entry((sub.clone(), ses.clone(), bids::label(&x.scenario))).or_insert(0);
-                *counter += 1;
+                let run = tables.next_run(&x.subject, &ses, &x.scenario);
+                tables.add_participant(&x.subject);
                 let info = bids::SessionInfo {
                     id: &x.id,
                     subject: &x.subject,
@@ -329,7 +325,7 @@ fn write_archive<W: Write>(
                     devices: &it.devices,
                     annotations: &it.annotations,
                     ses: &ses,
-                    run: *counter,
+                    run,
                     dataset,
                 };
                 let converted =
@@ -339,13 +335,8 @@ fn write_archive<W: Write>(
                     notes.insert(x.id.clone(), converted.notes);
                 }
                 if !converted.scans.is_empty() {
-                    runs_of
-                        .entry(x.id.clone())
-                        .or_default()
-                        .push(format!("sub-{sub} ses-{ses} run-{}", *counter));
-                    let first = visits.entry((sub.clone(), ses.clone())).or_insert(u64::MAX);
-                    *first = (*first).min(x.started_ns);
-                    scans.entry((sub, ses)).or_default().extend(converted.scans);
+                    runs_of.entry(x.id.clone()).or_default().push(format!("sub-{sub} ses-{ses} run-{run}"));
+                    tables.add_scans(&x.subject, &ses, x.started_ns, converted.scans);
                 }
                 for f in &made {
                     files.push(
@@ -368,35 +359,11 @@ fn write_archive<W: Write>(
             }
         }
         DatasetFormat::BidsMotion => {
-            append_bytes(&mut b, "dataset_description.json", dataset_description(dataset).as_bytes())?;
+            append_bytes(&mut b, "dataset_description.json", bids::dataset_description(dataset).as_bytes())?;
             append_bytes(&mut b, "README.md", readme(dataset, items, scenarios, &runs_of).as_bytes())?;
-            for ((sub, ses), rows) in &scans {
-                let mut tsv = String::from("filename\tacq_time\tgraspdb_session\n");
-                for r in rows {
-                    tsv.push_str(&format!("{}\t{}\t{}\n", r.filename, r.acq_time, r.graspdb_session));
-                }
-                let stem = format!("sub-{sub}/ses-{ses}/sub-{sub}_ses-{ses}_scans");
-                append_bytes(&mut b, &format!("{stem}.tsv"), tsv.as_bytes())?;
-                append_bytes(&mut b, &format!("{stem}.json"), SCANS_JSON.as_bytes())?;
+            for (name, text) in tables.files() {
+                append_bytes(&mut b, &name, text.as_bytes())?;
             }
-            let mut by_subject: BTreeMap<&str, Vec<(&str, u64)>> = BTreeMap::new();
-            for ((sub, ses), first) in &visits {
-                by_subject.entry(sub).or_default().push((ses, *first));
-            }
-            for (sub, sessions) in by_subject {
-                let mut tsv = String::from("session_id\tacq_time\n");
-                for (ses, first) in sessions {
-                    tsv.push_str(&format!("ses-{ses}\t{}\n", bids::datetime(first)));
-                }
-                append_bytes(&mut b, &format!("sub-{sub}/sub-{sub}_sessions.tsv"), tsv.as_bytes())?;
-            }
-            let mut participants = String::from("participant_id\n");
-            let codes: BTreeSet<String> =
-                items.iter().map(|i| bids::label(&i.summary.session.subject)).collect();
-            for c in codes {
-                participants.push_str(&format!("sub-{c}\n"));
-            }
-            append_bytes(&mut b, "participants.tsv", participants.as_bytes())?;
             append_bytes(&mut b, ".bidsignore", b"manifest.json\nsessions.csv\n")?;
             for f in &spooled {
                 append_file(&mut b, &f.name, &f.path, f.bytes)?;
@@ -405,34 +372,6 @@ fn write_archive<W: Write>(
     }
     let mut out = b.into_inner()?;
     out.flush()
-}
-
-/// The sidecar of every `*_scans.tsv`: its column beyond BIDS's own.
-const SCANS_JSON: &str = r#"{
-  "graspdb_session": {
-    "Description": "The graspdb session (UUID) the file was converted from; manifest.json describes it."
-  }
-}
-"#;
-
-/// `dataset_description.json` from the config's `[dataset]`.
-fn dataset_description(dataset: &DatasetConfig) -> String {
-    let mut d = json!({
-        "Name": dataset.name.clone().unwrap_or_else(|| "graspdb export".into()),
-        "BIDSVersion": "1.10.0",
-        "DatasetType": "raw",
-        "GeneratedBy": [{ "Name": "graspdb", "Version": env!("CARGO_PKG_VERSION") }],
-    });
-    if !dataset.authors.is_empty() {
-        d["Authors"] = json!(dataset.authors);
-    }
-    if let Some(l) = &dataset.license {
-        d["License"] = json!(l);
-    }
-    if let Some(h) = &dataset.how_to_acknowledge {
-        d["HowToAcknowledge"] = json!(h);
-    }
-    serde_json::to_string_pretty(&d).unwrap_or_default()
 }
 
 /// The export's README: the config's description, then what was recorded and how the

@@ -9,17 +9,25 @@
 //! `LATENCY` column and the events' onsets count from it, and every motion file's
 //! `acq_time` in `*_scans.tsv` is that instant, so systems and events align as recorded
 //! (BIDS: the acquisition times of all files of one recording must be identical).
+//!
+//! Around the sessions, [`Tables`] gathers a dataset's runs and writes its top-level files
+//! (`dataset_description.json`, `participants.tsv`, `sub-*_sessions.tsv`, `*_scans.tsv`).
+//! The API streams a dataset of many sessions as a tar (`GET /api/v1/datasets`);
+//! [`export_folder`] writes one session as a dataset folder (`graspdb sessions export-bids`).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use serde::Serialize;
 use serde_json::json;
 use sha2::{Digest, Sha256};
 
-use crate::archive::read::{for_each_message, is_device_tf, station_role, JOINT_STATE_SCHEMA};
+use super::read::{for_each_message, is_device_tf, station_role, JOINT_STATE_SCHEMA};
+use super::ExportError;
 use crate::catalog::SessionDevice;
+use crate::config::DatasetConfig;
 use crate::encoding::{CdrError, JointState, TfMessage};
 
 /// A generated file, spooled on disk.
@@ -46,7 +54,7 @@ pub struct SessionInfo<'a> {
     /// The run's index among the sessions of one subject, BIDS session and task (from 1).
     pub run: u32,
     /// The export's `[dataset]` config (institution).
-    pub dataset: &'a crate::config::DatasetConfig,
+    pub dataset: &'a DatasetConfig,
 }
 
 /// One row of a `*_scans.tsv`: a motion file (relative to its session directory), when its
@@ -213,7 +221,7 @@ fn num(v: f64) -> String {
 /// Converts one session file into spooled files, notes (what was skipped) and the rows of
 /// its motion files in the session's `*_scans.tsv`.
 pub fn convert_session(src: &Path, spool: &Path, info: &SessionInfo<'_>) -> Result<Converted, String> {
-    let read_err = |e: crate::archive::read::ReadError| e.to_string();
+    let read_err = |e: super::read::ReadError| e.to_string();
     // Pass 1: which systems, which points, how many samples, over what time.
     let mut systems: BTreeMap<String, System> = BTreeMap::new();
     let mut notes = Vec::new();
@@ -470,6 +478,164 @@ fn motion_json(sys: &System, rows: u64, info: &SessionInfo<'_>) -> String {
     serde_json::to_string_pretty(&m).unwrap_or_default()
 }
 
+/// The sidecar of every `*_scans.tsv`: its column beyond BIDS's own.
+pub const SCANS_JSON: &str = r#"{
+  "graspdb_session": {
+    "Description": "The graspdb session (UUID) the file was converted from; manifest.json describes it."
+  }
+}
+"#;
+
+/// `dataset_description.json` from the config's `[dataset]`.
+pub fn dataset_description(dataset: &DatasetConfig) -> String {
+    let mut d = json!({
+        "Name": dataset.name.clone().unwrap_or_else(|| "graspdb export".into()),
+        "BIDSVersion": "1.10.0",
+        "DatasetType": "raw",
+        "GeneratedBy": [{ "Name": "graspdb", "Version": env!("CARGO_PKG_VERSION") }],
+    });
+    if !dataset.authors.is_empty() {
+        d["Authors"] = json!(dataset.authors);
+    }
+    if let Some(l) = &dataset.license {
+        d["License"] = json!(l);
+    }
+    if let Some(h) = &dataset.how_to_acknowledge {
+        d["HowToAcknowledge"] = json!(h);
+    }
+    serde_json::to_string_pretty(&d).unwrap_or_default()
+}
+
+/// What a dataset gathers as its sessions are converted, oldest first: the runs of each
+/// subject, BIDS session and task, and the rows of its top-level tables.
+#[derive(Debug, Default)]
+pub struct Tables {
+    next_run: BTreeMap<(String, String, String), u32>,
+    /// (subject label, BIDS session label) -> its scans rows.
+    scans: BTreeMap<(String, String), Vec<ScanRow>>,
+    /// (subject label, BIDS session label) -> the first start of its runs.
+    visits: BTreeMap<(String, String), u64>,
+    participants: BTreeSet<String>,
+}
+
+impl Tables {
+    /// The next run of `subject` in BIDS session `ses` and the task of `scenario` (from 1):
+    /// runs count up in the order they are asked for.
+    pub fn next_run(&mut self, subject: &str, ses: &str, scenario: &str) -> u32 {
+        let counter = self.next_run.entry((label(subject), ses.to_string(), label(scenario))).or_insert(0);
+        *counter += 1;
+        *counter
+    }
+
+    /// A participant of the dataset (whether or not anything of theirs converted).
+    pub fn add_participant(&mut self, subject: &str) {
+        self.participants.insert(label(subject));
+    }
+
+    /// The motion files of a converted run, which started at `started_ns`.
+    pub fn add_scans(&mut self, subject: &str, ses: &str, started_ns: u64, scans: Vec<ScanRow>) {
+        let key = (label(subject), ses.to_string());
+        let first = self.visits.entry(key.clone()).or_insert(u64::MAX);
+        *first = (*first).min(started_ns);
+        self.scans.entry(key).or_default().extend(scans);
+    }
+
+    /// The top-level files but `dataset_description.json`, as (path, text): per BIDS session
+    /// its `*_scans.tsv` and sidecar, per subject its `*_sessions.tsv`, then `participants.tsv`.
+    pub fn files(&self) -> Vec<(String, String)> {
+        let mut files = Vec::new();
+        for ((sub, ses), rows) in &self.scans {
+            let mut tsv = String::from("filename\tacq_time\tgraspdb_session\n");
+            for r in rows {
+                tsv.push_str(&format!("{}\t{}\t{}\n", r.filename, r.acq_time, r.graspdb_session));
+            }
+            let stem = format!("sub-{sub}/ses-{ses}/sub-{sub}_ses-{ses}_scans");
+            files.push((format!("{stem}.tsv"), tsv));
+            files.push((format!("{stem}.json"), SCANS_JSON.to_string()));
+        }
+        let mut by_subject: BTreeMap<&str, Vec<(&str, u64)>> = BTreeMap::new();
+        for ((sub, ses), first) in &self.visits {
+            by_subject.entry(sub).or_default().push((ses, *first));
+        }
+        for (sub, sessions) in by_subject {
+            let mut tsv = String::from("session_id\tacq_time\n");
+            for (ses, first) in sessions {
+                tsv.push_str(&format!("ses-{ses}\t{}\n", datetime(first)));
+            }
+            files.push((format!("sub-{sub}/sub-{sub}_sessions.tsv"), tsv));
+        }
+        let mut participants = String::from("participant_id\n");
+        for c in &self.participants {
+            participants.push_str(&format!("sub-{c}\n"));
+        }
+        files.push(("participants.tsv".to_string(), participants));
+        files
+    }
+}
+
+/// What [`export_folder`] wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct BidsFolder {
+    pub folder: PathBuf,
+    /// Paths inside the folder, in the order written.
+    pub files: Vec<String>,
+    pub bytes: u64,
+    /// What was skipped or damaged.
+    pub notes: Vec<String>,
+}
+
+/// Writes one session (the file `src`, described by `info`, whose run should be 1) as a
+/// BIDS-Motion dataset in `folder`, created; it may exist only as an empty folder. The
+/// session's files are spooled into `folder/.spool` and moved into place.
+pub fn export_folder(
+    src: &Path,
+    folder: &Path,
+    info: &SessionInfo<'_>,
+    started_ns: u64,
+) -> Result<BidsFolder, ExportError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ExportError::Io { path, source }
+    };
+    if !super::empty_folder(folder).map_err(io(folder))? {
+        return Err(ExportError::NotEmpty { path: folder.to_path_buf() });
+    }
+    let spool = folder.join(".spool");
+    std::fs::create_dir(&spool).map_err(io(&spool))?;
+    let converted = convert_session(src, &spool, info)
+        .map_err(|detail| ExportError::Unusable { path: src.to_path_buf(), detail })?;
+    let mut tables = Tables::default();
+    tables.add_participant(info.subject);
+    if !converted.scans.is_empty() {
+        tables.add_scans(info.subject, info.ses, started_ns, converted.scans);
+    }
+    let mut texts = vec![("dataset_description.json".to_string(), dataset_description(info.dataset))];
+    texts.extend(tables.files());
+    let mut out =
+        BidsFolder { folder: folder.to_path_buf(), files: Vec::new(), bytes: 0, notes: converted.notes };
+    let place = |name: &str| -> Result<PathBuf, ExportError> {
+        let path = folder.join(name);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).map_err(io(parent))?;
+        }
+        Ok(path)
+    };
+    for (name, text) in &texts {
+        let path = place(name)?;
+        std::fs::write(&path, text).map_err(io(&path))?;
+        out.files.push(name.clone());
+        out.bytes += text.len() as u64;
+    }
+    for f in &converted.files {
+        let path = place(&f.name)?;
+        std::fs::rename(&f.path, &path).map_err(io(&path))?;
+        out.files.push(f.name.clone());
+        out.bytes += f.bytes;
+    }
+    std::fs::remove_dir(&spool).map_err(io(&spool))?;
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -509,5 +675,32 @@ mod tests {
         labels.insert("bids_session".into(), "visit-2".into());
         assert_eq!(session_label(&labels, day), "visit2");
         assert_eq!(datetime(day + 123_456_789), "2026-12-21T03:23:20.123456Z");
+    }
+
+    #[test]
+    fn tables_count_runs_and_list_each_visit_once() {
+        let mut t = Tables::default();
+        assert_eq!(t.next_run("s-01", "20261221", "mug"), 1);
+        assert_eq!(t.next_run("s01", "20261221", "mug"), 2);
+        assert_eq!(t.next_run("s01", "20261221", "cup"), 1);
+        t.add_participant("s-01");
+        t.add_participant("s02");
+        let row = |f: &str| ScanRow { filename: f.into(), acq_time: "t".into(), graspdb_session: "a".into() };
+        t.add_scans("s01", "20261221", 2_000_000_000, vec![row("motion/x.tsv")]);
+        t.add_scans("s01", "20261221", 1_000_000_000, vec![row("motion/y.tsv")]);
+        let files = t.files();
+        let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "sub-s01/ses-20261221/sub-s01_ses-20261221_scans.tsv",
+                "sub-s01/ses-20261221/sub-s01_ses-20261221_scans.json",
+                "sub-s01/sub-s01_sessions.tsv",
+                "participants.tsv"
+            ]
+        );
+        assert_eq!(files[0].1.lines().count(), 3);
+        assert_eq!(files[2].1, "session_id\tacq_time\nses-20261221\t1970-01-01T00:00:01.000000Z\n");
+        assert_eq!(files[3].1, "participant_id\nsub-s01\nsub-s02\n");
     }
 }
