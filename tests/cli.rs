@@ -108,9 +108,9 @@ fn sessions_list_filters_by_label_and_pages_with_after() {
     assert_eq!(bad.status.code(), Some(2), "{}", String::from_utf8_lossy(&bad.stderr));
 }
 
-/// `sessions export-bids` writes one session as a BIDS-Motion dataset folder: the files the
-/// API's `format=bids-motion` tar holds for it, its own `run-1`; a folder with something in
-/// it is refused.
+/// `sessions export-bids` writes one session as a BIDS-Motion dataset folder, in the layout
+/// of the API's `format=bids-motion` tar (the session is `run-1`); a folder with something
+/// in it is refused.
 #[test]
 fn sessions_export_bids_writes_a_dataset_folder() {
     let dir = tempfile::tempdir().unwrap();
