@@ -8,7 +8,7 @@ use std::io::Cursor;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use graspdb::encoding::{
-    CdrWriter, Header, MessageType, TfMessage, TransformStamped, MESSAGE_ENCODING, SCHEMA_ENCODING,
+    CdrWriter, Header, Message, MessageType, TfMessage, TransformStamped, MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
 use mcap::records::MessageHeader;
 

@@ -65,11 +65,7 @@ async fn next_binary(ws: &mut Ws) -> (u32, u64, Vec<u8>) {
 
 fn encoded(payload: &Payload) -> Vec<u8> {
     let mut w = CdrWriter::new();
-    match payload {
-        Payload::Event(m) => m.encode(&mut w),
-        Payload::CameraInfo(m) => m.encode(&mut w),
-        _ => unreachable!(),
-    }
+    payload.encode(&mut w);
     w.into_bytes()
 }
 

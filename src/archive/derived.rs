@@ -155,6 +155,7 @@ fn write_file(
 mod tests {
     use super::*;
     use crate::archive::read_messages;
+    use crate::encoding::Message;
     use crate::encoding::{CdrWriter, Header, PostureResult};
 
     #[test]

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use crate::catalog::{Catalog, CatalogError, NewSession, SessionState, StreamStats};
 use crate::encoding::{
-    CdrWriter, Header, MessageType, TfMessage, TransformStamped, MESSAGE_ENCODING, SCHEMA_ENCODING,
+    CdrWriter, Header, Message, MessageType, TfMessage, TransformStamped, MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
 use crate::paths::DataDir;
 use crate::recognition::trajectory::{Trajectory, FINGERTIP_ROLES, OBJECT_ROLE, WRIST_ROLE};

@@ -6,10 +6,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Sender, TrySendError};
 
-use crate::encoding::{
-    AcquisitionTruth, CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample,
-    GraspPosterior, HandTruth, JointState, Log, LslSample, MessageType, RawBytes, TfMessage,
-};
+use crate::encoding::MessageType;
 
 /// Index of a stream in the session's stream table.
 pub type StreamId = usize;
@@ -37,24 +34,8 @@ pub struct Sample {
     pub payload: Payload,
 }
 
-#[derive(Debug)]
-pub enum Payload {
-    Tf(TfMessage),
-    Raw(RawBytes),
-    Clock(ClockModel),
-    Event(Event),
-    Joints(JointState),
-    Image(CompressedImage),
-    CameraInfo(CameraInfo),
-    Glove(GloveSample),
-    Force(ForceSample),
-    Gaze(Gaze),
-    GraspPosterior(GraspPosterior),
-    Truth(AcquisitionTruth),
-    HandTruth(HandTruth),
-    Log(Log),
-    Lsl(LslSample),
-}
+/// The messages a sample carries: one variant per message type, made in `encoding::schema`.
+pub use crate::encoding::Payload;
 
 /// Counters a device thread owns; the writer owns messages and bytes.
 #[derive(Debug, Default)]

@@ -27,7 +27,7 @@ use super::streams::{Payload, Sample, StreamCounters, StreamSpec};
 use super::tap::{Tap, TapMessage};
 use crate::catalog::{Catalog, StreamStats};
 use crate::clock::SessionClock;
-use crate::encoding::{rosbag2, CdrWriter, Log, RawBytes, MESSAGE_ENCODING};
+use crate::encoding::{rosbag2, CdrWriter, Log, MESSAGE_ENCODING};
 
 /// Errors of the writer boundary.
 #[derive(Debug, thiserror::Error)]
@@ -235,23 +235,7 @@ impl SessionWriter {
 
     fn write(&mut self, tally: &mut Tally, cdr: &mut CdrWriter, sample: &Sample) -> Result<(), WriterError> {
         cdr.reset();
-        match &sample.payload {
-            Payload::Tf(m) => m.encode(cdr),
-            Payload::Raw(m) => RawBytes::encode_parts(&m.header, m.offset, &m.data, cdr),
-            Payload::Clock(m) => m.encode(cdr),
-            Payload::Event(m) => m.encode(cdr),
-            Payload::Joints(m) => m.encode(cdr),
-            Payload::Image(m) => m.encode(cdr),
-            Payload::CameraInfo(m) => m.encode(cdr),
-            Payload::Glove(m) => m.encode(cdr),
-            Payload::Force(m) => m.encode(cdr),
-            Payload::Gaze(m) => m.encode(cdr),
-            Payload::Lsl(m) => m.encode(cdr),
-            Payload::GraspPosterior(m) => m.encode(cdr),
-            Payload::Truth(m) => m.encode(cdr),
-            Payload::HandTruth(m) => m.encode(cdr),
-            Payload::Log(m) => m.encode(cdr),
-        }
+        sample.payload.encode(cdr);
         let Some(&channel_id) = self.channel_ids.get(sample.stream) else {
             return Ok(());
         };

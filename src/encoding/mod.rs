@@ -12,7 +12,7 @@ pub mod schema;
 
 pub use cdr::{CdrError, CdrReader, CdrWriter};
 pub use msgs::*;
-pub use schema::{MessageType, SCHEMA_ENCODING};
+pub use schema::{Dependencies, MessageType, Payload, SCHEMA_ENCODING};
 
 /// The MCAP message encoding of every graspdb channel.
 pub const MESSAGE_ENCODING: &str = "cdr";

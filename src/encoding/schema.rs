@@ -1,7 +1,14 @@
 //! `ros2msg` schema text for every message type graspdb writes.
 //!
 //! An MCAP `ros2msg` schema is the root type's definition followed by each dependency,
-//! separated by a line of 80 `=` and a `MSG: package/Type` line.
+//! separated by a line of 80 `=` and a `MSG: package/Type` line. The list of types here is
+//! the one place a new message is named: it makes its [`MessageType`] and [`Payload`] variant.
+
+use super::cdr::CdrWriter;
+use super::msgs::{
+    AcquisitionTruth, CameraInfo, ClockModel, CompressedImage, Event, ForceSample, Gaze, GloveSample,
+    GraspPosterior, HandTruth, JointState, Log, LslSample, Message, PostureResult, RawBytes, TfMessage,
+};
 
 /// The MCAP schema encoding of every graspdb channel.
 pub const SCHEMA_ENCODING: &str = "ros2msg";
@@ -15,129 +22,112 @@ const QUATERNION: &str = "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n";
 const TRANSFORM: &str = "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n";
 const TRANSFORM_STAMPED: &str =
     "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n";
-const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
-const JOINT_STATE: &str =
+pub(super) const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
+pub(super) const JOINT_STATE: &str =
     "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n";
-const COMPRESSED_IMAGE: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
-const CAMERA_INFO: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\n\
+pub(super) const COMPRESSED_IMAGE: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
+pub(super) const CAMERA_INFO: &str =
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\n\
 float64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\n\
 sensor_msgs/RegionOfInterest roi\n";
 // `rcl_interfaces/msg/Log` as ROS 2 defines it (what Foxglove's Log panel reads on `/rosout`).
-const LOG: &str = "byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n\
+pub(super) const LOG: &str = "byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n\
 builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\nstring file\nstring function\nuint32 line\n";
 const REGION_OF_INTEREST: &str =
     "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
 
-/// A message type as written to MCAP: its name and full schema text.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MessageType {
-    TfMessage,
-    RawBytes,
-    ClockModel,
-    Event,
-    JointState,
-    CompressedImage,
-    CameraInfo,
-    GloveSample,
-    ForceSample,
-    Gaze,
-    GraspPosterior,
-    PostureResult,
-    AcquisitionTruth,
-    Log,
-    LslSample,
-    HandTruth,
+/// A message's dependencies: (name, definition) of each type it uses, each once.
+pub type Dependencies = &'static [(&'static str, &'static str)];
+
+/// A header's dependencies (every stamped message's).
+pub(super) const HEADER_DEPENDENCIES: Dependencies =
+    &[("std_msgs/Header", HEADER), ("builtin_interfaces/Time", TIME)];
+/// A message stamped by a bare time (`rcl_interfaces/msg/Log`).
+pub(super) const TIME_DEPENDENCIES: Dependencies = &[("builtin_interfaces/Time", TIME)];
+pub(super) const TF_DEPENDENCIES: Dependencies = &[
+    ("geometry_msgs/TransformStamped", TRANSFORM_STAMPED),
+    ("std_msgs/Header", HEADER),
+    ("builtin_interfaces/Time", TIME),
+    ("geometry_msgs/Transform", TRANSFORM),
+    ("geometry_msgs/Vector3", VECTOR3),
+    ("geometry_msgs/Quaternion", QUATERNION),
+];
+pub(super) const CAMERA_INFO_DEPENDENCIES: Dependencies = &[
+    ("std_msgs/Header", HEADER),
+    ("builtin_interfaces/Time", TIME),
+    ("sensor_msgs/RegionOfInterest", REGION_OF_INTEREST),
+];
+
+/// [`MessageType`] and [`Payload`] from one list of `PayloadVariant(MessageStruct)`: the
+/// type's variant is the struct's name, its name and schema come from its [`Message`] impl.
+macro_rules! message_types {
+    ($($payload:ident($ty:ident)),+ $(,)?) => {
+        /// A message type as written to MCAP: its name and full schema text.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum MessageType {
+            $($ty),+
+        }
+
+        impl MessageType {
+            pub const ALL: [MessageType; [$(stringify!($ty)),+].len()] = [$(Self::$ty),+];
+
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Self::$ty => <$ty as Message>::NAME),+
+                }
+            }
+
+            /// The root definition and its dependencies.
+            fn parts(self) -> (&'static str, Dependencies) {
+                match self {
+                    $(Self::$ty => (<$ty as Message>::DEFINITION, <$ty as Message>::DEPENDENCIES)),+
+                }
+            }
+        }
+
+        /// One message of any type graspdb writes, as a device thread hands it to the writer.
+        #[derive(Debug)]
+        pub enum Payload {
+            $($payload($ty)),+
+        }
+
+        impl Payload {
+            /// Appends the message's CDR body to `w`.
+            pub fn encode(&self, w: &mut CdrWriter) {
+                match self {
+                    $(Self::$payload(m) => m.encode(w)),+
+                }
+            }
+
+            pub fn message_type(&self) -> MessageType {
+                match self {
+                    $(Self::$payload(_) => MessageType::$ty),+
+                }
+            }
+        }
+    };
+}
+
+message_types! {
+    Tf(TfMessage),
+    Raw(RawBytes),
+    Clock(ClockModel),
+    Event(Event),
+    Joints(JointState),
+    Image(CompressedImage),
+    CameraInfo(CameraInfo),
+    Glove(GloveSample),
+    Force(ForceSample),
+    Gaze(Gaze),
+    GraspPosterior(GraspPosterior),
+    Posture(PostureResult),
+    Truth(AcquisitionTruth),
+    Log(Log),
+    Lsl(LslSample),
+    HandTruth(HandTruth),
 }
 
 impl MessageType {
-    pub const ALL: [MessageType; 16] = [
-        Self::TfMessage,
-        Self::RawBytes,
-        Self::ClockModel,
-        Self::Event,
-        Self::JointState,
-        Self::CompressedImage,
-        Self::CameraInfo,
-        Self::GloveSample,
-        Self::ForceSample,
-        Self::Gaze,
-        Self::GraspPosterior,
-        Self::PostureResult,
-        Self::AcquisitionTruth,
-        Self::Log,
-        Self::LslSample,
-        Self::HandTruth,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::TfMessage => "tf2_msgs/msg/TFMessage",
-            Self::RawBytes => "graspdb_msgs/msg/RawBytes",
-            Self::ClockModel => "graspdb_msgs/msg/ClockModel",
-            Self::Event => "graspdb_msgs/msg/Event",
-            Self::JointState => "sensor_msgs/msg/JointState",
-            Self::CompressedImage => "sensor_msgs/msg/CompressedImage",
-            Self::CameraInfo => "sensor_msgs/msg/CameraInfo",
-            Self::GloveSample => "graspdb_msgs/msg/GloveSample",
-            Self::ForceSample => "graspdb_msgs/msg/ForceSample",
-            Self::Gaze => "graspdb_msgs/msg/Gaze",
-            Self::GraspPosterior => "graspdb_msgs/msg/GraspPosterior",
-            Self::PostureResult => "graspdb_msgs/msg/PostureResult",
-            Self::AcquisitionTruth => "graspdb_msgs/msg/AcquisitionTruth",
-            Self::Log => "rcl_interfaces/msg/Log",
-            Self::LslSample => "graspdb_msgs/msg/LslSample",
-            Self::HandTruth => "graspdb_msgs/msg/HandTruth",
-        }
-    }
-
-    /// The root definition and its dependencies, dependencies as (name, text).
-    fn parts(self) -> (&'static str, Vec<(&'static str, &'static str)>) {
-        let header = [("std_msgs/Header", HEADER), ("builtin_interfaces/Time", TIME)];
-        match self {
-            Self::TfMessage => (
-                TF_MESSAGE,
-                vec![
-                    ("geometry_msgs/TransformStamped", TRANSFORM_STAMPED),
-                    header[0],
-                    header[1],
-                    ("geometry_msgs/Transform", TRANSFORM),
-                    ("geometry_msgs/Vector3", VECTOR3),
-                    ("geometry_msgs/Quaternion", QUATERNION),
-                ],
-            ),
-            Self::RawBytes => (include_str!("../../schema/graspdb_msgs/msg/RawBytes.msg"), header.to_vec()),
-            Self::ClockModel => {
-                (include_str!("../../schema/graspdb_msgs/msg/ClockModel.msg"), header.to_vec())
-            }
-            Self::Event => (include_str!("../../schema/graspdb_msgs/msg/Event.msg"), header.to_vec()),
-            Self::JointState => (JOINT_STATE, header.to_vec()),
-            Self::CompressedImage => (COMPRESSED_IMAGE, header.to_vec()),
-            Self::CameraInfo => (
-                CAMERA_INFO,
-                vec![header[0], header[1], ("sensor_msgs/RegionOfInterest", REGION_OF_INTEREST)],
-            ),
-            Self::GloveSample => {
-                (include_str!("../../schema/graspdb_msgs/msg/GloveSample.msg"), header.to_vec())
-            }
-            Self::ForceSample => {
-                (include_str!("../../schema/graspdb_msgs/msg/ForceSample.msg"), header.to_vec())
-            }
-            Self::Gaze => (include_str!("../../schema/graspdb_msgs/msg/Gaze.msg"), header.to_vec()),
-            Self::GraspPosterior => {
-                (include_str!("../../schema/graspdb_msgs/msg/GraspPosterior.msg"), header.to_vec())
-            }
-            Self::PostureResult => {
-                (include_str!("../../schema/graspdb_msgs/msg/PostureResult.msg"), header.to_vec())
-            }
-            Self::AcquisitionTruth => {
-                (include_str!("../../schema/graspdb_msgs/msg/AcquisitionTruth.msg"), header.to_vec())
-            }
-            Self::Log => (LOG, vec![header[1]]),
-            Self::LslSample => (include_str!("../../schema/graspdb_msgs/msg/LslSample.msg"), header.to_vec()),
-            Self::HandTruth => (include_str!("../../schema/graspdb_msgs/msg/HandTruth.msg"), header.to_vec()),
-        }
-    }
-
     /// The full `ros2msg` schema text for the MCAP schema record.
     pub fn schema_text(self) -> String {
         let (root, deps) = self.parts();

@@ -21,6 +21,7 @@ use crate::archive::derived::{
 use crate::archive::read::{try_for_each_message, Message, ReadError};
 use crate::catalog::NewDerivedFile;
 use crate::catalog::{Catalog, CatalogError};
+use crate::encoding::Message as _;
 use crate::encoding::{CdrWriter, CompressedImage, Header, MessageType, PostureResult};
 use crate::paths::DataDir;
 use crate::public_data::{images, DatasetError};
