@@ -211,6 +211,19 @@ impl DeviceKind {
         }
     }
 
+    /// The kind's own section checked by its config type; the message leaves out which
+    /// device it is (the caller says).
+    fn validate(&self) -> Result<(), String> {
+        match self {
+            Self::Liberty(c) => c.validate(),
+            Self::Glove5dt(c) => c.validate(),
+            Self::Forceboard(c) => c.validate(),
+            Self::Tobii(c) => c.validate(),
+            Self::Camera(c) => c.validate(),
+            Self::Lsl(c) => c.validate(),
+        }
+    }
+
     /// Where the real device is: a serial port, a V4L path or a network address.
     pub fn address(&self) -> Option<&str> {
         match self {
@@ -536,6 +549,131 @@ impl EmulatorSettings {
     }
 }
 
+/// A device section names exactly one source: its `key` (a port, path or address) or the emulator.
+fn one_source(emulated: bool, has: bool, key: &str) -> Result<(), String> {
+    if emulated == has {
+        Err(format!("set exactly one of `{key}` and `emulated = true`"))
+    } else {
+        Ok(())
+    }
+}
+
+/// A sample or frame rate in (0, max].
+fn rate(hz: f64, max: f64) -> Result<(), String> {
+    if hz > 0.0 && hz <= max {
+        Ok(())
+    } else {
+        Err(format!("rate {hz} out of (0, {max}]"))
+    }
+}
+
+impl GloveConfig {
+    fn validate(&self) -> Result<(), String> {
+        one_source(self.emulated, self.port.is_some(), "port")?;
+        rate(self.rate_hz, 213.0)
+    }
+}
+
+impl ForceConfig {
+    fn validate(&self) -> Result<(), String> {
+        one_source(self.emulated, self.port.is_some(), "port")?;
+        rate(self.rate_hz, 1000.0)?;
+        if !(1..=8).contains(&self.channels.len()) {
+            return Err(format!("1 to 8 force channels, got {}", self.channels.len()));
+        }
+        if let Some(c) =
+            self.channels.iter().find(|c| c.offset_counts.is_some() != c.newtons_per_count.is_some())
+        {
+            return Err(format!("channel {:?}: give both offset_counts and newtons_per_count", c.name));
+        }
+        Ok(())
+    }
+}
+
+impl LslConfig {
+    fn validate(&self) -> Result<(), String> {
+        if self.stream_name.is_none() && self.stream_type.is_none() && self.source_id.is_none() {
+            return Err("give at least one of stream_name, stream_type, source_id".into());
+        }
+        if let Some(f) = &self.channel_format {
+            if crate::lsl::protocol::ChannelFormat::parse(f).is_none() {
+                return Err(format!("channel_format {f:?}"));
+            }
+        }
+        if self.channel_count.is_some_and(|n| n == 0 || n > crate::lsl::protocol::MAX_CHANNELS) {
+            return Err("channel_count out of 1..=4096".into());
+        }
+        if self.time_correction_interval_ms < 100 {
+            return Err("time_correction_interval_ms below 100".into());
+        }
+        Ok(())
+    }
+}
+
+impl TobiiConfig {
+    fn validate(&self) -> Result<(), String> {
+        one_source(self.emulated, self.address.is_some(), "address")?;
+        rate(self.rate_hz, 200.0)
+    }
+}
+
+impl CameraConfig {
+    fn validate(&self) -> Result<(), String> {
+        if self.sync == CameraSync::SideBySide && self.side == CameraSide::Right {
+            if self.path.is_some() {
+                return Err(
+                    "the right view of a side-by-side camera has no `path` (the left one's device delivers both)"
+                        .into(),
+                );
+            }
+        } else {
+            one_source(self.emulated, self.path.is_some(), "path")?;
+        }
+        rate(self.fps, 120.0)?;
+        let period_ms = 1e3 / self.fps;
+        if !(self.exposure_ms > 0.0
+            && self.exposure_ms <= period_ms
+            && (0.0..=1000.0).contains(&self.readout_ms))
+        {
+            return Err(format!(
+                "exposure_ms {} must be in (0, {period_ms:.3}] (the frame period), readout_ms {} in 0..=1000",
+                self.exposure_ms, self.readout_ms
+            ));
+        }
+        if self.width == 0 || self.height == 0 || self.jpeg_quality == 0 || self.jpeg_quality > 100 {
+            return Err("width/height must be > 0, jpeg_quality 1..=100".into());
+        }
+        Ok(())
+    }
+}
+
+impl LibertyConfig {
+    fn validate(&self) -> Result<(), String> {
+        one_source(self.emulated, self.port.is_some(), "port")?;
+        if !(self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
+            return Err(format!("rate_hz {} out of (0, 1000]", self.rate_hz));
+        }
+        if let Some(s) = self.stations.iter().find(|s| !(1..=16).contains(&s.number)) {
+            return Err(format!("station {} out of 1..=16", s.number));
+        }
+        // A role is a tf2 frame name on /tf: no slash (frames are not paths here), no space,
+        // and one per station.
+        let valid_role =
+            |r: &str| !r.is_empty() && r.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if let Some(s) = self.stations.iter().find(|s| !valid_role(&s.role)) {
+            return Err(format!(
+                "station {} role {:?}: use letters, digits, _ and - (it is a tf2 frame name)",
+                s.number, s.role
+            ));
+        }
+        let mut roles = std::collections::BTreeSet::new();
+        if let Some(s) = self.stations.iter().find(|s| !roles.insert(s.role.as_str())) {
+            return Err(format!("role {:?} is used twice", s.role));
+        }
+        Ok(())
+    }
+}
+
 fn default_baud() -> u32 {
     115_200
 }
@@ -593,23 +731,6 @@ impl Config {
         let invalid = |message: String| ConfigError::Invalid { origin: origin.into(), message };
         let mut names = std::collections::BTreeSet::new();
         for d in &self.devices {
-            let one_source = |emulated: bool, has: bool, key: &str| {
-                if emulated == has {
-                    Err(invalid(format!(
-                        "device {:?}: set exactly one of `{key}` and `emulated = true`",
-                        d.name
-                    )))
-                } else {
-                    Ok(())
-                }
-            };
-            let rate = |hz: f64, max: f64| {
-                if hz > 0.0 && hz <= max {
-                    Ok(())
-                } else {
-                    Err(invalid(format!("device {:?}: rate {hz} out of (0, {max}]", d.name)))
-                }
-            };
             let valid_name = !d.name.is_empty()
                 && d.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
             if !valid_name {
@@ -619,121 +740,7 @@ impl Config {
                 return Err(invalid(format!("device name {:?} is used twice", d.name)));
             }
             d.kind.emulator().validate(&format!("device {:?}", d.name)).map_err(invalid)?;
-            match &d.kind {
-                DeviceKind::Glove5dt(g) => {
-                    one_source(g.emulated, g.port.is_some(), "port")?;
-                    rate(g.rate_hz, 213.0)?;
-                }
-                DeviceKind::Forceboard(f) => {
-                    one_source(f.emulated, f.port.is_some(), "port")?;
-                    rate(f.rate_hz, 1000.0)?;
-                    if !(1..=8).contains(&f.channels.len()) {
-                        return Err(invalid(format!(
-                            "device {:?}: 1 to 8 force channels, got {}",
-                            d.name,
-                            f.channels.len()
-                        )));
-                    }
-                    if let Some(c) =
-                        f.channels.iter().find(|c| c.offset_counts.is_some() != c.newtons_per_count.is_some())
-                    {
-                        return Err(invalid(format!(
-                            "device {:?}: channel {:?}: give both offset_counts and newtons_per_count",
-                            d.name, c.name
-                        )));
-                    }
-                }
-                DeviceKind::Lsl(l) => {
-                    if l.stream_name.is_none() && l.stream_type.is_none() && l.source_id.is_none() {
-                        return Err(invalid(format!(
-                            "device {:?}: give at least one of stream_name, stream_type, source_id",
-                            d.name
-                        )));
-                    }
-                    if let Some(f) = &l.channel_format {
-                        if crate::lsl::protocol::ChannelFormat::parse(f).is_none() {
-                            return Err(invalid(format!("device {:?}: channel_format {f:?}", d.name)));
-                        }
-                    }
-                    if l.channel_count.is_some_and(|n| n == 0 || n > crate::lsl::protocol::MAX_CHANNELS) {
-                        return Err(invalid(format!("device {:?}: channel_count out of 1..=4096", d.name)));
-                    }
-                    if l.time_correction_interval_ms < 100 {
-                        return Err(invalid(format!(
-                            "device {:?}: time_correction_interval_ms below 100",
-                            d.name
-                        )));
-                    }
-                }
-                DeviceKind::Tobii(t) => {
-                    one_source(t.emulated, t.address.is_some(), "address")?;
-                    rate(t.rate_hz, 200.0)?;
-                }
-                DeviceKind::Camera(c) => {
-                    if c.sync == CameraSync::SideBySide && c.side == CameraSide::Right {
-                        if c.path.is_some() {
-                            return Err(invalid(format!(
-                                "device {:?}: the right view of a side-by-side camera has no `path` (the left one's device delivers both)",
-                                d.name
-                            )));
-                        }
-                    } else {
-                        one_source(c.emulated, c.path.is_some(), "path")?;
-                    }
-                    rate(c.fps, 120.0)?;
-                    let period_ms = 1e3 / c.fps;
-                    if !(c.exposure_ms > 0.0
-                        && c.exposure_ms <= period_ms
-                        && (0.0..=1000.0).contains(&c.readout_ms))
-                    {
-                        return Err(invalid(format!(
-                            "device {:?}: exposure_ms {} must be in (0, {period_ms:.3}] (the frame period), readout_ms {} in 0..=1000",
-                            d.name, c.exposure_ms, c.readout_ms
-                        )));
-                    }
-                    if c.width == 0 || c.height == 0 || c.jpeg_quality == 0 || c.jpeg_quality > 100 {
-                        return Err(invalid(format!(
-                            "device {:?}: width/height must be > 0, jpeg_quality 1..=100",
-                            d.name
-                        )));
-                    }
-                }
-                DeviceKind::Liberty(l) => {
-                    if l.emulated == l.port.is_some() {
-                        return Err(invalid(format!(
-                            "device {:?}: set exactly one of `port` and `emulated = true`",
-                            d.name
-                        )));
-                    }
-                    if !(l.rate_hz > 0.0 && l.rate_hz <= 1000.0) {
-                        return Err(invalid(format!(
-                            "device {:?}: rate_hz {} out of (0, 1000]",
-                            d.name, l.rate_hz
-                        )));
-                    }
-                    if let Some(s) = l.stations.iter().find(|s| !(1..=16).contains(&s.number)) {
-                        return Err(invalid(format!(
-                            "device {:?}: station {} out of 1..=16",
-                            d.name, s.number
-                        )));
-                    }
-                    // A role is a tf2 frame name on /tf: no slash (frames are not paths
-                    // here), no space, and one per station.
-                    let valid_role = |r: &str| {
-                        !r.is_empty() && r.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-                    };
-                    if let Some(s) = l.stations.iter().find(|s| !valid_role(&s.role)) {
-                        return Err(invalid(format!(
-                            "device {:?}: station {} role {:?}: use letters, digits, _ and - (it is a tf2 frame name)",
-                            d.name, s.number, s.role
-                        )));
-                    }
-                    let mut roles = std::collections::BTreeSet::new();
-                    if let Some(s) = l.stations.iter().find(|s| !roles.insert(s.role.as_str())) {
-                        return Err(invalid(format!("device {:?}: role {:?} is used twice", d.name, s.role)));
-                    }
-                }
-            }
+            d.kind.validate().map_err(|m| invalid(format!("device {:?}: {m}", d.name)))?;
         }
         self.validate_rigs().map_err(invalid)?;
         if let Some(t) =
