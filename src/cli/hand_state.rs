@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::recognition::workflow_error;
+use super::errors::workflow_error;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;

@@ -5,6 +5,7 @@
 mod calibrate;
 mod decode;
 mod devices;
+mod errors;
 mod hand_state;
 mod posture;
 mod recognition;

@@ -26,7 +26,7 @@ use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
-use super::recognition::workflow_error;
+use super::errors::workflow_error;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;

@@ -4,11 +4,11 @@
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
+use super::errors::workflow_error;
 use super::Output;
 use crate::catalog::Catalog;
 use crate::paths::DataDir;
 use crate::workflows::sync::{profile_svg, sync_check, StreamCheck, SyncReport, SyncRequest};
-use crate::workflows::CatalogCause;
 
 #[derive(Debug, Subcommand)]
 pub enum SyncCommand {
@@ -47,10 +47,7 @@ pub fn run(cmd: &SyncCommand, data: &DataDir, out: &Output) -> anyhow::Result<()
         job_id: None,
     };
     // the catalog's own error, so the exit code tells what it was
-    let report = sync_check(data, &catalog, &req).map_err(|e| match e.into_catalog() {
-        Ok(c) => anyhow::Error::from(c),
-        Err(e) => anyhow::Error::from(e),
-    })?;
+    let report = sync_check(data, &catalog, &req).map_err(workflow_error)?;
     if let Some(svg) = &args.svg {
         std::fs::write(svg, profile_svg(&report))
             .with_context(|| format!("cannot write {}", svg.display()))?;

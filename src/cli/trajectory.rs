@@ -8,7 +8,7 @@ use anyhow::{bail, Context};
 use clap::Args;
 use serde_json::json;
 
-use super::recognition::workflow_error;
+use super::errors::workflow_error;
 use super::Output;
 use crate::archive::import::{import_trajectory_csv, ImportRequest};
 use crate::catalog::{Catalog, Session};

@@ -3,6 +3,7 @@
 //! `calibration` / `recognition`, and stores or returns the result. The CLI keeps only
 //! argument parsing and output.
 //!
+//! - `error`: [`CatalogCause`], the one way a workflow error hands back the catalog's own
 //! - `glove`: a subject's glove range calibration on a configured glove
 //! - `model_file`: large models as compact binary files under `models/`, checked against their row
 //! - `projection`: a session's tracker stations drawn into a camera frame through a calibration
@@ -10,9 +11,11 @@
 //!   session and stored with it
 //! - `tracker_camera`: tracker-to-camera calibration from a CSV or a recorded session
 //! - `posture`: hand postures over the camera frames of an archived session; the stored model
-//!   format (`posture::model`), training and evaluation on labelled images (`posture::training`)
+//!   format (`posture::model`), training and evaluation on labelled images (`posture::training`),
+//!   and open/closed hands against the emulated cameras' truth (`posture::hand_state`)
 //! - `trajectory`: reaches of an archived session through a stored trajectory model
 
+mod error;
 pub mod glove;
 pub mod model_file;
 pub mod posture;
@@ -21,11 +24,14 @@ pub mod sync;
 pub mod tracker_camera;
 pub mod trajectory;
 
-use crate::catalog::CatalogError;
+pub use error::CatalogCause;
 
-/// A workflow error that may be the catalog's own: the edges (CLI exit codes 3/4, the API's
-/// 404/409) take it back with [`CatalogCause::into_catalog`] to tell what it was.
-pub trait CatalogCause: Sized {
-    /// The catalog error this is, or `self` when it is another one.
-    fn into_catalog(self) -> Result<CatalogError, Self>;
-}
+error::catalog_cause!(
+    glove::GloveError,
+    posture::PostureWorkflowError,
+    posture::hand_state::HandStateError,
+    projection::ProjectionError,
+    sync::SyncError,
+    tracker_camera::CalibrateError,
+    trajectory::TrajectoryWorkflowError,
+);

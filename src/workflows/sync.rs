@@ -21,7 +21,6 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::projection::{calibration_in_force, CameraGeometry};
-use super::CatalogCause;
 use crate::archive::calibration::{grey, session_marker_params, CameraStream, IMAGE_SCHEMA, INFO_SCHEMA};
 use crate::archive::read::{for_each_message, ReadError, JOINT_STATE_SCHEMA};
 use crate::archive::trajectory::{for_each_tracker_sample, TrajectoryReadError};
@@ -75,15 +74,6 @@ pub enum SyncError {
     Read(#[from] ReadError),
     #[error(transparent)]
     Tracker(#[from] TrajectoryReadError),
-}
-
-impl CatalogCause for SyncError {
-    fn into_catalog(self) -> Result<CatalogError, Self> {
-        match self {
-            SyncError::Catalog(e) => Ok(e),
-            other => Err(other),
-        }
-    }
 }
 
 /// The check of one stream.
@@ -186,23 +176,23 @@ fn read_tracker(path: &Path, station: &str) -> Result<(u64, TrackerSide), SyncEr
     Ok((origin.unwrap_or(0), side))
 }
 
-/// Runs the sync check of `req.session` and stores it when asked.
-pub fn sync_check(data: &DataDir, catalog: &Catalog, req: &SyncRequest) -> Result<SyncReport, SyncError> {
-    let session = catalog.session(&req.session)?;
-    let calibration = match req.calibration {
-        Some(id) => Some(catalog.calibration(id)?),
-        None => calibration_in_force(catalog, &session.id)?,
-    };
-    let geometry = calibration.as_ref().map(CameraGeometry::of).transpose().map_err(SyncError::Input)?;
-    let path = data.resolve(&session.mcap_path);
-    let (origin, tracker) = read_tracker(&path, &req.station)?;
+/// The cameras and gloves of a session file, read in one pass.
+struct CheckedStreams {
+    /// Per camera device: its frames, one marker detection each.
+    cameras: BTreeMap<String, CameraSide>,
+    /// Per glove topic: `(stamp_s, mean flexure)`.
+    gloves: BTreeMap<String, Vec<(f64, f64)>>,
+    /// What of the file could not be read, if anything.
+    damage: Option<String>,
+}
 
-    // frames (one detection each) and glove samples, in one pass
+/// The cameras' frames (one marker detection each) and the gloves' samples, in one pass.
+fn read_cameras_and_gloves(path: &Path, origin: u64) -> Result<CheckedStreams, SyncError> {
     let marker_params = session_marker_params();
     let mut cameras: BTreeMap<String, CameraSide> = BTreeMap::new();
     let mut gloves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     let damage = for_each_message(
-        &path,
+        path,
         |_, schema| schema == IMAGE_SCHEMA || schema == INFO_SCHEMA || schema == JOINT_STATE_SCHEMA,
         |m| {
             if m.schema == JOINT_STATE_SCHEMA {
@@ -241,6 +231,21 @@ pub fn sync_check(data: &DataDir, catalog: &Catalog, req: &SyncRequest) -> Resul
             cam.frames.push((seconds_from(origin, stamp), found));
         },
     )?;
+    Ok(CheckedStreams { cameras, gloves, damage })
+}
+
+/// Runs the sync check of `req.session` and stores it when asked.
+pub fn sync_check(data: &DataDir, catalog: &Catalog, req: &SyncRequest) -> Result<SyncReport, SyncError> {
+    let session = catalog.session(&req.session)?;
+    let calibration = match req.calibration {
+        Some(id) => Some(catalog.calibration(id)?),
+        None => calibration_in_force(catalog, &session.id)?,
+    };
+    let geometry = calibration.as_ref().map(CameraGeometry::of).transpose().map_err(SyncError::Input)?;
+    let path = data.resolve(&session.mcap_path);
+    let (origin, tracker) = read_tracker(&path, &req.station)?;
+
+    let CheckedStreams { cameras, gloves, damage } = read_cameras_and_gloves(&path, origin)?;
 
     let camera_params = LagParams::camera();
     let glove_params = LagParams::glove();

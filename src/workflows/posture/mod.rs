@@ -94,15 +94,6 @@ pub enum PostureWorkflowError {
     Derived(#[from] DerivedError),
 }
 
-impl crate::workflows::CatalogCause for PostureWorkflowError {
-    fn into_catalog(self) -> Result<CatalogError, Self> {
-        match self {
-            Self::Catalog(e) => Ok(e),
-            e => Err(e),
-        }
-    }
-}
-
 type Result<T, E = PostureWorkflowError> = std::result::Result<T, E>;
 
 /// The skin model a recognition with `stored` uses: `id`, else the one it was trained with,

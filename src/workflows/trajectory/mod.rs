@@ -83,15 +83,6 @@ pub enum TrajectoryWorkflowError {
     Json(#[from] serde_json::Error),
 }
 
-impl crate::workflows::CatalogCause for TrajectoryWorkflowError {
-    fn into_catalog(self) -> Result<CatalogError, Self> {
-        match self {
-            Self::Catalog(e) => Ok(e),
-            e => Err(e),
-        }
-    }
-}
-
 type Result<T, E = TrajectoryWorkflowError> = std::result::Result<T, E>;
 
 /// The segmentation used with a model: default parameters, the model's hand point.
