@@ -32,15 +32,16 @@ use crate::catalog::Catalog;
 use crate::paths::DataDir;
 use crate::public_data::images::{self, Foreground};
 use crate::public_data::skin_uci;
-use crate::recognition::keypoints::{self, body, Gallery, KeypointParams};
+use crate::recognition::keypoints::{self, KeypointParams};
 use crate::recognition::posture::classify::TrainingSummary;
 use crate::recognition::posture::draw::{draw_confusion, DrawStyle};
-use crate::recognition::posture::eval::{evaluate_skin, BinaryMetrics};
+use crate::recognition::posture::eval::evaluate_skin;
 use crate::recognition::posture::segment::Segmentation;
-use crate::recognition::posture::skin::{GaussianSkinModel, LabelledPixel};
+use crate::recognition::posture::skin::GaussianSkinModel;
 use crate::recognition::posture::PostureParams;
-use crate::recognition::posture::{idsc, matching, IdscParams, Mask, MatchParams};
 
+use crate::workflows::posture::shapes::{self, IdscRetrievalRequest, KeypointEvalRequest};
+use crate::workflows::posture::skin::{self, SkinPixels};
 use crate::workflows::posture::training;
 use crate::workflows::posture::SKIN_KIND;
 use crate::workflows::posture::{
@@ -379,34 +380,19 @@ pub fn train(a: &TrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> 
 
 pub fn train_skin(a: &SkinTrainArgs, data: &DataDir, out: &Output) -> anyhow::Result<()> {
     let catalog = Catalog::open(&data.catalog())?;
-    let (pixels, source): (Vec<LabelledPixel>, String) = if let Some(p) = &a.pixels {
-        (skin_uci::load(p)?, p.display().to_string())
-    } else if let Some(dir) = &a.masks {
-        (training::skin_pixels_from_masks(dir)?, dir.display().to_string())
-    } else {
-        bail!("give --pixels FILE or --masks DIR");
+    let source = match (&a.pixels, &a.masks) {
+        (Some(p), _) => SkinPixels::Uci(p),
+        (None, Some(dir)) => SkinPixels::Masks(dir),
+        (None, None) => bail!("give --pixels FILE or --masks DIR"),
     };
-    let n_skin = pixels.iter().filter(|p| p.skin).count();
-    let model = GaussianSkinModel::train(&pixels, a.prior)?;
-    let train_fit = BinaryMetrics::from_pairs(pixels.iter().map(|p| {
-        (p.skin, {
-            use crate::recognition::posture::skin::SkinClassifier;
-            model.is_skin(p.rgb)
-        })
-    }));
-    let id = catalog.add_model(
-        SKIN_KIND,
-        &a.name,
-        &serde_json::json!({"prior_skin": a.prior}),
-        &serde_json::to_value(&model)?,
-        &serde_json::json!({"source": source, "pixels": pixels.len(), "skin_pixels": n_skin, "training_fit": train_fit}),
-    )?;
-    let v = serde_json::json!({"model": id, "pixels": pixels.len(), "skin_pixels": n_skin, "training_fit": train_fit});
+    let t = skin::train_skin(&catalog, source, &a.name, a.prior).map_err(workflow_error)?;
+    let (id, train_fit) = (t.model_id, &t.training_fit);
+    let v = serde_json::json!({"model": id, "pixels": t.pixels, "skin_pixels": t.skin_pixels, "training_fit": train_fit});
     out.emit(&v, || {
         format!(
             "skin model {id}: {} pixels ({} skin), training accuracy {:.2} %\n",
-            pixels.len(),
-            n_skin,
+            t.pixels,
+            t.skin_pixels,
             100.0 * train_fit.accuracy
         )
     })
@@ -586,29 +572,19 @@ pub fn eval_skin(a: &SkinEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Res
 }
 
 pub fn eval_idsc(a: &IdscEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Result<()> {
-    let set = images::shape_folder(&a.retrieval)?;
-    if set.classes.len() < 2 {
-        bail!("{}: need at least 2 classes, found {}", a.retrieval.display(), set.classes.len());
-    }
-    let p = IdscParams::default();
-    let t = std::time::Instant::now();
-    let mut descs = Vec::with_capacity(set.files.len());
-    for f in &set.files {
-        let m = images::load_mask(f, a.threshold, a.foreground.into())?;
-        descs.push(idsc::describe(&m, &p).with_context(|| format!("{}: no shape", f.display()))?);
-    }
-    let t_desc = t.elapsed().as_secs_f64();
-    let threads =
-        a.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let mp = MatchParams { mirror: a.mirror, ..MatchParams::default() };
-    let t = std::time::Instant::now();
-    let d = matching::distance_matrix(&descs, &mp, threads)?;
-    let t_match = t.elapsed().as_secs_f64();
-    let k_max = 10.min(set.files.len() - 1);
-    let r = matching::retrieval_report(&d, &set.labels, k_max)?;
+    let req = IdscRetrievalRequest {
+        folder: &a.retrieval,
+        mirror: a.mirror,
+        threshold: a.threshold,
+        foreground: a.foreground.into(),
+        threads: a.threads,
+    };
+    let res = shapes::idsc_retrieval(&req)?;
+    let (r, k_max, threads) = (&res.report, res.k_max, res.threads);
+    let (t_desc, t_match) = (res.descriptor_seconds, res.matching_seconds);
     let v = serde_json::json!({
         "shapes": r.n_shapes,
-        "classes": set.classes.len(),
+        "classes": res.classes,
         "mirror": a.mirror,
         "bullseye": r.bullseye_percent,
         "top_k": r.top_k,
@@ -622,7 +598,7 @@ pub fn eval_idsc(a: &IdscEvalArgs, _data: &DataDir, out: &Output) -> anyhow::Res
             "{} shapes in {} classes (mirror {}): bullseye {:.2} %, 1-NN {:.2} %\ntop-1..{k_max}: {:?} (sum {})\n\
              descriptors {:.2} s, matching {:.2} s on {threads} thread(s)\n",
             r.n_shapes,
-            set.classes.len(),
+            res.classes,
             a.mirror,
             r.bullseye_percent,
             r.nn1_percent,
@@ -638,35 +614,22 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
     if a.train == 0 || a.test == 0 {
         bail!("--train and --test must be positive");
     }
-    let rp = body::RenderParams::default();
-    let split = |v: &[body::BodySample]| -> (Vec<Mask>, Vec<_>) {
-        (v.iter().map(|s| s.mask.clone()).collect(), v.iter().map(|s| s.keypoints).collect())
-    };
-    let train = body::generate(body::PoseFamily::ArmsDown, a.train, a.seed, &rp);
-    let (tm, tt) = split(&train);
     let mut kp = KeypointParams::default();
     kp.idsc.contour.n_points = a.n_points;
     kp.idsc.n_dist = a.n_dist;
     kp.idsc.n_theta = a.n_theta;
     kp.gallery_neighbours = a.neighbours;
     kp.mirror_gallery = a.mirror_gallery;
-    let g = Gallery::build(&tm, &tt, kp)?;
-    let mut reports = Vec::new();
-    for (name, fam, seed) in [
-        ("train_family", body::PoseFamily::ArmsDown, a.seed.wrapping_add(1)),
-        ("held_out_family", body::PoseFamily::ArmsRaised, a.seed.wrapping_add(2)),
-    ] {
-        let test = body::generate(fam, a.test, seed, &rp);
-        let (em, et) = split(&test);
-        reports.push((name, keypoints::evaluate(&g, &em, &et, a.radius)?));
-    }
+    let req =
+        KeypointEvalRequest { radius: a.radius, seed: a.seed, train: a.train, test: a.test, params: kp };
+    let res = shapes::keypoint_eval(&req)?;
     let v = serde_json::json!({
         "radius_px": a.radius,
         "seed": a.seed,
         "train": a.train,
         "test": a.test,
-        "train_family": reports[0].1,
-        "held_out_family": reports[1].1,
+        "train_family": res.train_family,
+        "held_out_family": res.held_out_family,
     });
     out.emit(&v, || {
         let mut s = format!(
@@ -688,7 +651,7 @@ pub fn eval_keypoints(a: &KeypointsEvalArgs, _data: &DataDir, out: &Output) -> a
                 100.0 * v[3]
             )
         };
-        let (r0, r1) = (&reports[0].1, &reports[1].1);
+        let (r0, r1) = (&res.train_family, &res.held_out_family);
         for (title, at_joint) in [
             ("within the radius of the projected truth (contour point nearest the joint)", false),
             ("within the radius of the joint itself", true),

@@ -12,7 +12,8 @@
 //! - `tracker_camera`: tracker-to-camera calibration from a CSV or a recorded session
 //! - `posture`: hand postures over the camera frames of an archived session; the stored model
 //!   format (`posture::model`), training and evaluation on labelled images (`posture::training`),
-//!   and open/closed hands against the emulated cameras' truth (`posture::hand_state`)
+//!   the skin model (`posture::skin`), the IDSC shape benchmarks (`posture::shapes`) and open/closed
+//!   hands against the emulated cameras' truth (`posture::hand_state`)
 //! - `trajectory`: reaches of an archived session through a stored trajectory model
 
 mod error;
@@ -30,6 +31,7 @@ error::catalog_cause!(
     glove::GloveError,
     posture::PostureWorkflowError,
     posture::hand_state::HandStateError,
+    posture::skin::SkinTrainError,
     projection::ProjectionError,
     sync::SyncError,
     tracker_camera::CalibrateError,

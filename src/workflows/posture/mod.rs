@@ -5,6 +5,8 @@
 
 pub mod hand_state;
 pub mod model;
+pub mod shapes;
+pub mod skin;
 pub mod training;
 
 pub use model::{InputMode, ModelFormatError, StoredPostureModel};
