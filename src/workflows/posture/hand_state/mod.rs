@@ -5,9 +5,9 @@
 //! Each session is read in three streaming passes: (1) the hand truth, the cameras'
 //! `camera_info` (which view is the right one) and the glove; (2) up to
 //! [`BackgroundParams::max_frames`] frames per camera spread over the session, for its
-//! background ([`scene::BackgroundBuilder`]), each with the box its hand may cover left out;
-//! (3) every N-th frame: the hand mask (differs from the background and skin-like), the region
-//! where the hand is ([`scene::guided_region`]), and its shape through a posture model with the
+//! background ([`BackgroundBuilder`]), each with the box its hand may cover left out; (3) every
+//! N-th frame: the hand mask (differs from the background and skin-like), the region where the
+//! hand is ([`guided_region`]), and its shape through a posture model with the
 //! classes `open` / `closed` (IDSC features, one SVM, the existing posture model and store).
 //!
 //! Where the hand is comes from the tracker when the session had a tracker_camera calibration
@@ -21,6 +21,9 @@
 //! the truth's box), `session` (the three passes over a session file and [`SessionScene`] for
 //! recognition), `training`, `evaluation` (with the overlays), `scoring` (scores, the glove's
 //! agreement, a recognition against the truth) and `timeline` (the SVG plot).
+//!
+//! [`BackgroundBuilder`]: crate::recognition::posture::scene::BackgroundBuilder
+//! [`guided_region`]: crate::recognition::posture::scene::guided_region
 
 mod evaluation;
 mod guide;
