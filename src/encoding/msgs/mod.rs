@@ -1,24 +1,25 @@
 //! The messages graspdb writes, as plain structs with CDR encode and decode, one room per
 //! family: `header` (time and header), `tf`, `recording` (raw bytes, clocks, truth, events,
-//! log), `sensors` (the devices' messages) and `results` (recognition output).
+//! log), `camera` (images, calibration, hand truth), `sensors` (the other devices' messages) and
+//! `results` (recognition output).
 //!
 //! Each type implements [`Message`]: its ROS name, its `ros2msg` definition and dependencies,
 //! and its CDR body. A new type is its `.msg` (for the project's own), its struct and
 //! `Message` impl here, and one line in `encoding::schema`'s list, which makes its
 //! [`MessageType`](super::MessageType) and its [`Payload`](super::Payload) variant.
 
+mod camera;
 mod header;
 mod recording;
 mod results;
 mod sensors;
 mod tf;
 
+pub use camera::{CameraInfo, CompressedImage, HandTruth};
 pub use header::{Header, Time};
 pub use recording::{AcquisitionTruth, ClockModel, Event, Log, RawBytes, LOG_ERROR, LOG_INFO, LOG_WARN};
 pub use results::{GraspPosterior, PostureResult};
-pub use sensors::{
-    CameraInfo, CompressedImage, ForceSample, Gaze, GloveSample, HandTruth, JointState, LslSample,
-};
+pub use sensors::{ForceSample, Gaze, GloveSample, JointState, LslSample};
 pub use tf::{TfMessage, TransformStamped};
 
 use super::cdr::{CdrError, CdrReader, CdrWriter};
@@ -75,4 +76,20 @@ pub(super) fn string_seq(w: &mut CdrWriter, v: &[String]) {
 pub(super) fn read_string_seq(r: &mut CdrReader<'_>) -> Result<Vec<String>, CdrError> {
     let n = r.sequence_len()?;
     (0..n).map(|_| r.string()).collect()
+}
+
+/// Encodes `msg`, decodes it back equal, and refuses every truncation of its bytes.
+#[cfg(test)]
+fn assert_round_trip<T: PartialEq + std::fmt::Debug>(
+    msg: &T,
+    enc: impl Fn(&T, &mut CdrWriter),
+    dec: impl Fn(&[u8]) -> Result<T, CdrError>,
+) {
+    let mut w = CdrWriter::new();
+    enc(msg, &mut w);
+    let bytes = w.into_bytes();
+    assert_eq!(&dec(&bytes).unwrap(), msg);
+    for cut in 0..bytes.len() {
+        assert!(dec(&bytes[..cut]).is_err(), "cut at {cut}");
+    }
 }
