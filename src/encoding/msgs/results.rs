@@ -109,6 +109,7 @@ impl PostureResult {
 
 #[cfg(test)]
 mod tests {
+    use super::super::assert_round_trip as round_trip;
     use super::*;
 
     #[test]
@@ -122,13 +123,7 @@ mod tests {
             decision: "top".into(),
             decision_part: 3,
         };
-        let mut w = CdrWriter::new();
-        m.encode(&mut w);
-        let bytes = w.into_bytes();
-        assert_eq!(GraspPosterior::decode(&bytes).ok(), Some(m));
-        for cut in 0..bytes.len() {
-            assert!(GraspPosterior::decode(&bytes[..cut]).is_err(), "cut at {cut}");
-        }
+        round_trip(&m, GraspPosterior::encode, GraspPosterior::decode);
     }
 
     #[test]
@@ -145,12 +140,6 @@ mod tests {
             probabilities: vec![0.8, 0.2],
             error: String::new(),
         };
-        let mut w = CdrWriter::new();
-        m.encode(&mut w);
-        let bytes = w.into_bytes();
-        assert_eq!(PostureResult::decode(&bytes).ok(), Some(m));
-        for cut in 0..bytes.len() {
-            assert!(PostureResult::decode(&bytes[..cut]).is_err(), "cut at {cut}");
-        }
+        round_trip(&m, PostureResult::encode, PostureResult::decode);
     }
 }
