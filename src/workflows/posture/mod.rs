@@ -5,6 +5,8 @@
 
 pub mod hand_state;
 pub mod model;
+pub mod shapes;
+pub mod skin;
 pub mod training;
 
 pub use model::{InputMode, ModelFormatError, StoredPostureModel};
@@ -21,6 +23,7 @@ use crate::archive::derived::{
 use crate::archive::read::{try_for_each_message, Message, ReadError};
 use crate::catalog::NewDerivedFile;
 use crate::catalog::{Catalog, CatalogError};
+use crate::encoding::Message as _;
 use crate::encoding::{CdrWriter, CompressedImage, Header, MessageType, PostureResult};
 use crate::paths::DataDir;
 use crate::public_data::{images, DatasetError};
@@ -91,15 +94,6 @@ pub enum PostureWorkflowError {
     Overlay(#[from] DatasetError),
     #[error(transparent)]
     Derived(#[from] DerivedError),
-}
-
-impl crate::workflows::CatalogCause for PostureWorkflowError {
-    fn into_catalog(self) -> Result<CatalogError, Self> {
-        match self {
-            Self::Catalog(e) => Ok(e),
-            e => Err(e),
-        }
-    }
 }
 
 type Result<T, E = PostureWorkflowError> = std::result::Result<T, E>;
