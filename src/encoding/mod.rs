@@ -6,13 +6,15 @@
 //! live in `schema/graspdb_msgs/msg/` and are embedded here at compile time.
 
 pub mod cdr;
+pub mod definitions;
 pub mod msgs;
 pub mod rosbag2;
 pub mod schema;
 
 pub use cdr::{CdrError, CdrReader, CdrWriter};
+pub use definitions::Dependencies;
 pub use msgs::*;
-pub use schema::{Dependencies, MessageType, Payload, SCHEMA_ENCODING};
+pub use schema::{MessageType, Payload, SCHEMA_ENCODING};
 
 /// The MCAP message encoding of every graspdb channel.
 pub const MESSAGE_ENCODING: &str = "cdr";

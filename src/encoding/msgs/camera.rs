@@ -3,7 +3,7 @@
 
 use super::{f64_seq, read_f64_array, read_f64_seq, Header, Message};
 use crate::encoding::cdr::{CdrError, CdrReader, CdrWriter};
-use crate::encoding::schema::{
+use crate::encoding::definitions::{
     Dependencies, CAMERA_INFO, CAMERA_INFO_DEPENDENCIES, COMPRESSED_IMAGE, HEADER_DEPENDENCIES,
 };
 

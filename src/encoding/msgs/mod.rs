@@ -23,7 +23,7 @@ pub use sensors::{ForceSample, Gaze, GloveSample, JointState, LslSample};
 pub use tf::{TfMessage, TransformStamped};
 
 use super::cdr::{CdrError, CdrReader, CdrWriter};
-use super::schema::Dependencies;
+use super::definitions::Dependencies;
 
 /// One message type graspdb writes: its ROS name, its `ros2msg` schema and its CDR body.
 pub trait Message {

@@ -3,7 +3,7 @@
 
 use super::{Header, Message, Time};
 use crate::encoding::cdr::{CdrError, CdrReader, CdrWriter};
-use crate::encoding::schema::{Dependencies, HEADER_DEPENDENCIES, LOG, TIME_DEPENDENCIES};
+use crate::encoding::definitions::{Dependencies, HEADER_DEPENDENCIES, LOG, TIME_DEPENDENCIES};
 
 /// `graspdb_msgs/msg/RawBytes`.
 #[derive(Debug, Clone, PartialEq, Default)]

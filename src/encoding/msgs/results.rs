@@ -3,7 +3,7 @@
 
 use super::{f64_seq, read_f64_seq, read_string_seq, string_seq, Header, Message};
 use crate::encoding::cdr::{CdrError, CdrReader, CdrWriter};
-use crate::encoding::schema::{Dependencies, HEADER_DEPENDENCIES};
+use crate::encoding::definitions::{Dependencies, HEADER_DEPENDENCIES};
 
 /// `graspdb_msgs/msg/GraspPosterior`: the live grasp posterior after one part of a reach.
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -5,7 +5,7 @@ use super::{
     f64_seq, read_f64_array, read_f64_seq, read_string_seq, read_u8_array, string_seq, Header, Message,
 };
 use crate::encoding::cdr::{CdrError, CdrReader, CdrWriter};
-use crate::encoding::schema::{Dependencies, HEADER_DEPENDENCIES, JOINT_STATE};
+use crate::encoding::definitions::{Dependencies, HEADER_DEPENDENCIES, JOINT_STATE};
 
 /// `sensor_msgs/msg/JointState`.
 #[derive(Debug, Clone, PartialEq, Default)]

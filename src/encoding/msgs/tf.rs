@@ -2,7 +2,7 @@
 
 use super::{Header, Message};
 use crate::encoding::cdr::{CdrError, CdrReader, CdrWriter};
-use crate::encoding::schema::{Dependencies, TF_DEPENDENCIES, TF_MESSAGE};
+use crate::encoding::definitions::{Dependencies, TF_DEPENDENCIES, TF_MESSAGE};
 
 /// One `geometry_msgs/TransformStamped`: the pose of `child_frame_id` in `header.frame_id`.
 #[derive(Debug, Clone, PartialEq, Default)]
