@@ -24,7 +24,7 @@ use serde::Serialize;
 use serde_json::json;
 use sha2::{Digest, Sha256};
 
-use super::read::{for_each_message, is_device_tf, station_role, JOINT_STATE_SCHEMA};
+use super::read::{for_each_message, is_device_tf, station_role, Message, JOINT_STATE_SCHEMA};
 use super::ExportError;
 use crate::catalog::SessionDevice;
 use crate::config::DatasetConfig;
@@ -218,11 +218,9 @@ fn num(v: f64) -> String {
     }
 }
 
-/// Converts one session file into spooled files, notes (what was skipped) and the rows of
-/// its motion files in the session's `*_scans.tsv`.
-pub fn convert_session(src: &Path, spool: &Path, info: &SessionInfo<'_>) -> Result<Converted, String> {
-    let read_err = |e: super::read::ReadError| e.to_string();
-    // Pass 1: which systems, which points, how many samples, over what time.
+/// The first pass over a session: its systems (tracker, glove), their points, how many
+/// samples over what time; and a note when the file was read up to damage.
+fn survey(src: &Path, info: &SessionInfo<'_>) -> Result<(BTreeMap<String, System>, Vec<String>), String> {
     let mut systems: BTreeMap<String, System> = BTreeMap::new();
     let mut notes = Vec::new();
     let damage = for_each_message(src, wanted, |m| {
@@ -256,10 +254,47 @@ pub fn convert_session(src: &Path, spool: &Path, info: &SessionInfo<'_>) -> Resu
         sys.first_ns.get_or_insert(m.publish_time_ns);
         sys.last_ns = Some(m.publish_time_ns);
     })
-    .map_err(read_err)?;
+    .map_err(|e| e.to_string())?;
     if let Some(d) = damage {
         notes.push(format!("file read up to damage: {d}"));
     }
+    Ok((systems, notes))
+}
+
+/// One sample of a system as a `motion.tsv` line: its time from the run's origin, then each
+/// point's values (`n/a` where the sample lacks it).
+fn motion_row(sys: &System, m: &Message<'_>, origin: u64) -> String {
+    let mut row = vec![format!("{:.6}", m.publish_time_ns.saturating_sub(origin) as f64 / 1e9)];
+    if sys.joints {
+        let j = decode_joints(m.data).ok();
+        for p in &sys.points {
+            let v =
+                j.as_ref().and_then(|j| j.name.iter().position(|n| n == p).and_then(|i| j.position.get(i)));
+            row.push(v.map_or_else(|| "n/a".into(), |v| num(*v)));
+        }
+    } else {
+        let tf = TfMessage::decode(m.data).ok();
+        for p in &sys.points {
+            match tf.as_ref().and_then(|tf| {
+                tf.transforms.iter().find(|t| station_role(&t.header.frame_id, &t.child_frame_id) == p)
+            }) {
+                Some(t) => {
+                    row.extend(t.translation_m.iter().map(|v| num(*v)));
+                    row.extend(t.rotation_xyzw.iter().map(|v| num(*v)));
+                }
+                None => row.extend(std::iter::repeat_n("n/a".to_string(), 7)),
+            }
+        }
+    }
+    row.join("\t") + "\n"
+}
+
+/// Converts one session file into spooled files, notes (what was skipped) and the rows of
+/// its motion files in the session's `*_scans.tsv`.
+pub fn convert_session(src: &Path, spool: &Path, info: &SessionInfo<'_>) -> Result<Converted, String> {
+    let read_err = |e: super::read::ReadError| e.to_string();
+    // Pass 1: which systems, which points, how many samples, over what time.
+    let (mut systems, mut notes) = survey(src, info)?;
     systems.retain(|topic, s| {
         let keep = s.samples > 0 && !s.points.is_empty();
         if !keep {
@@ -298,32 +333,7 @@ pub fn convert_session(src: &Path, spool: &Path, info: &SessionInfo<'_>) -> Resu
             let (Some(sys), Some((w, _, rows))) = (systems.get(&key), writers.get_mut(&key)) else {
                 return;
             };
-            let mut row = vec![format!("{:.6}", m.publish_time_ns.saturating_sub(origin) as f64 / 1e9)];
-            if sys.joints {
-                let j = decode_joints(m.data).ok();
-                for p in &sys.points {
-                    let v = j
-                        .as_ref()
-                        .and_then(|j| j.name.iter().position(|n| n == p).and_then(|i| j.position.get(i)));
-                    row.push(v.map_or_else(|| "n/a".into(), |v| num(*v)));
-                }
-            } else {
-                let tf = TfMessage::decode(m.data).ok();
-                for p in &sys.points {
-                    match tf.as_ref().and_then(|tf| {
-                        tf.transforms
-                            .iter()
-                            .find(|t| station_role(&t.header.frame_id, &t.child_frame_id) == p)
-                    }) {
-                        Some(t) => {
-                            row.extend(t.translation_m.iter().map(|v| num(*v)));
-                            row.extend(t.rotation_xyzw.iter().map(|v| num(*v)));
-                        }
-                        None => row.extend(std::iter::repeat_n("n/a".to_string(), 7)),
-                    }
-                }
-            }
-            let line = row.join("\t") + "\n";
+            let line = motion_row(sys, m, origin);
             if let Err(e) = w.write_all(line.as_bytes()) {
                 write_error = Some(format!("spool: {e}"));
             }

@@ -158,6 +158,50 @@ impl CameraGeometry {
     }
 }
 
+/// Finds the marker in `img` and draws it (a cross), then each station as a coloured ring
+/// with its role; returns where the marker was found.
+fn draw_marker_and_stations(img: &mut RgbPixels, stations: &[ProjectedStation]) -> Option<[f64; 2]> {
+    let grey: Vec<u8> = img
+        .data
+        .chunks_exact(3)
+        .map(|c| ((u16::from(c[0]) * 77 + u16::from(c[1]) * 150 + u16::from(c[2]) * 29) >> 8) as u8)
+        .collect();
+    let detected = GrayImage::new(img.width, img.height, &grey)
+        .ok()
+        .and_then(|g| detect_marker(&g, &MarkerParams::default()).ok())
+        .map(|d| [d.u, d.v]);
+    if let Some([u, v]) = detected {
+        draw_polygon(img, &[[u - 12.0, v], [u + 12.0, v]], [0, 0, 0]);
+        draw_polygon(img, &[[u, v - 12.0], [u, v + 12.0]], [0, 0, 0]);
+    }
+    let roles = firmware_host::motion::ROLES;
+    for s in stations {
+        let Some([u, v]) = s.pixel else { continue };
+        let colour =
+            roles.iter().position(|r| *r == s.role).map_or(STATION_COLOURS[6], |k| STATION_COLOURS[k]);
+        for radius in [7.0, 8.0] {
+            let ring: Vec<[f64; 2]> = (0..32)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / 32.0;
+                    [u + radius * a.cos(), v + radius * a.sin()]
+                })
+                .collect();
+            draw_polygon(img, &ring, colour);
+        }
+        if u >= 0.0 && v >= 0.0 {
+            draw_text(
+                img,
+                u as usize + 10,
+                (v as usize).saturating_sub(3),
+                &s.role.to_uppercase(),
+                colour,
+                1,
+            );
+        }
+    }
+    detected
+}
+
 /// Draws the stations of `req.session` into a frame of its camera and writes the PNG.
 pub fn project(
     data: &DataDir,
@@ -216,45 +260,7 @@ pub fn project(
         let pixel = pinhole.project(&in_cam).ok().map(|uv| [uv.x, uv.y]);
         stations.push(ProjectedStation { role: role.clone(), tracker_m: p, pixel });
     }
-    // The detected marker first (white cross), then each station as a coloured ring + label.
-    let grey: Vec<u8> = img
-        .data
-        .chunks_exact(3)
-        .map(|c| ((u16::from(c[0]) * 77 + u16::from(c[1]) * 150 + u16::from(c[2]) * 29) >> 8) as u8)
-        .collect();
-    let detected = GrayImage::new(img.width, img.height, &grey)
-        .ok()
-        .and_then(|g| detect_marker(&g, &MarkerParams::default()).ok())
-        .map(|d| [d.u, d.v]);
-    if let Some([u, v]) = detected {
-        draw_polygon(&mut img, &[[u - 12.0, v], [u + 12.0, v]], [0, 0, 0]);
-        draw_polygon(&mut img, &[[u, v - 12.0], [u, v + 12.0]], [0, 0, 0]);
-    }
-    let roles = firmware_host::motion::ROLES;
-    for s in &stations {
-        let Some([u, v]) = s.pixel else { continue };
-        let colour =
-            roles.iter().position(|r| *r == s.role).map_or(STATION_COLOURS[6], |k| STATION_COLOURS[k]);
-        for radius in [7.0, 8.0] {
-            let ring: Vec<[f64; 2]> = (0..32)
-                .map(|k| {
-                    let a = k as f64 * std::f64::consts::TAU / 32.0;
-                    [u + radius * a.cos(), v + radius * a.sin()]
-                })
-                .collect();
-            draw_polygon(&mut img, &ring, colour);
-        }
-        if u >= 0.0 && v >= 0.0 {
-            draw_text(
-                &mut img,
-                u as usize + 10,
-                (v as usize).saturating_sub(3),
-                &s.role.to_uppercase(),
-                colour,
-                1,
-            );
-        }
-    }
+    let detected = draw_marker_and_stations(&mut img, &stations);
     let legend = format!(
         "CALIBRATION {}  {}  T {:.2} S",
         calibration.id,

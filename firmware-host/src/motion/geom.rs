@@ -1,52 +1,13 @@
 //! Small vector and quaternion helpers (f64, quaternions as `[w, x, y, z]`).
 
-/// A 3-vector.
-pub type Vec3 = [f64; 3];
+// The vector helpers are calibration's (the camera model's), written once.
+pub use calibration::vec3::{add, cross, dot, norm, normalize, scale, sub, Vec3};
+
 /// A unit quaternion `[w, x, y, z]`.
 pub type Quat = [f64; 4];
 
 /// Identity rotation.
 pub const QUAT_IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
-
-/// `a + b`.
-pub fn add(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-/// `a - b`.
-pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-/// `a * k`.
-pub fn scale(a: Vec3, k: f64) -> Vec3 {
-    [a[0] * k, a[1] * k, a[2] * k]
-}
-
-/// Cross product.
-pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-/// Dot product.
-pub fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// Euclidean norm.
-pub fn norm(a: Vec3) -> f64 {
-    dot(a, a).sqrt()
-}
-
-/// Unit vector along `a` (zero stays zero).
-pub fn normalize(a: Vec3) -> Vec3 {
-    let n = norm(a);
-    if n > 0.0 {
-        scale(a, 1.0 / n)
-    } else {
-        a
-    }
-}
 
 /// Hamilton product `a * b` (apply `b` first, then `a`).
 pub fn quat_mul(a: Quat, b: Quat) -> Quat {

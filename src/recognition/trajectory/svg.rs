@@ -196,106 +196,8 @@ pub fn trajectory_svg(f: &TrajectoryFeatures, title: &str) -> String {
     for (panel, (name, ys, ylabel)) in
         [("top view", &lateral, "left →"), ("side view", &vertical, "up →")].into_iter().enumerate()
     {
-        let x0 = margin + panel as f64 * (pw + margin);
-        let y0 = margin;
-        let ymin = ys.iter().copied().fold(-0.1, f64::min) - 0.05;
-        let ymax = ys.iter().copied().fold(0.1, f64::max) + 0.05;
-        let xmin = f.path.iter().map(|p| p.q[0]).fold(-0.05, f64::min) - 0.02;
-        let xmax = f.path.iter().map(|p| p.q[0]).fold(1.05, f64::max) + 0.02;
-        let sx = |x: f64| x0 + (x - xmin) / (xmax - xmin) * pw;
-        let sy = |y: f64| y0 + ph - (y - ymin) / (ymax - ymin) * ph;
-        let _ = writeln!(
-            out,
-            r##"<rect x="{x0:.1}" y="{y0:.1}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>"##
-        );
-        let _ =
-            writeln!(out, r#"<text x="{:.1}" y="{:.1}" font-size="12">{name}</text>"#, x0 + 4.0, y0 - 6.0);
-        let _ = writeln!(
-            out,
-            r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#bbb" stroke-dasharray="4 3"/>"##,
-            sx(0.0),
-            sy(0.0),
-            sx(1.0),
-            sy(0.0)
-        );
-        for w in 0..f.path.len().saturating_sub(1) {
-            let (a, b) = (&f.path[w], &f.path[w + 1]);
-            let _ = writeln!(
-                out,
-                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="2.2"/>"#,
-                sx(a.q[0]),
-                sy(ys[w]),
-                sx(b.q[0]),
-                sy(ys[w + 1]),
-                PALETTE[b.part % PALETTE.len()]
-            );
-        }
-        let mut last_part = usize::MAX;
-        for (i, p) in f.path.iter().enumerate().skip(1) {
-            if p.part != last_part {
-                last_part = p.part;
-                let (cx, cy) = (sx(f.path[i - 1].q[0]), sy(ys[i - 1]));
-                let _ = writeln!(
-                    out,
-                    r#"<circle cx="{cx:.1}" cy="{cy:.1}" r="4" fill="white" stroke="{}" stroke-width="1.5"/>"#,
-                    PALETTE[p.part % PALETTE.len()]
-                );
-                let _ = writeln!(
-                    out,
-                    r#"<text x="{:.1}" y="{:.1}" font-size="10" fill="{}">{}</text>"#,
-                    cx + 4.0,
-                    cy - 6.0,
-                    PALETTE[p.part % PALETTE.len()],
-                    p.part + 1
-                );
-            }
-        }
-        let _ = writeln!(
-            out,
-            r#"<circle cx="{:.1}" cy="{:.1}" r="5" fill="black"/><text x="{:.1}" y="{:.1}" font-size="10">start</text>"#,
-            sx(0.0),
-            sy(0.0),
-            sx(0.0) + 6.0,
-            sy(0.0) + 14.0
-        );
-        let _ = writeln!(
-            out,
-            r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#c00"/><text x="{:.1}" y="{:.1}" font-size="10">object</text>"##,
-            sx(1.0) - 5.0,
-            sy(0.0) - 5.0,
-            sx(1.0) - 20.0,
-            sy(0.0) + 18.0
-        );
-        for (v, anchor) in [(xmin, "start"), (xmax, "end")] {
-            let _ = writeln!(
-                out,
-                r#"<text x="{:.1}" y="{:.1}" font-size="10" text-anchor="{anchor}">{v:.2}</text>"#,
-                sx(v),
-                y0 + ph + 14.0
-            );
-        }
-        for v in [ymin, ymax] {
-            let _ = writeln!(
-                out,
-                r#"<text x="{:.1}" y="{:.1}" font-size="10" text-anchor="end">{v:.2}</text>"#,
-                x0 - 3.0,
-                sy(v) + 4.0
-            );
-        }
-        let _ = writeln!(
-            out,
-            r#"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle">forward (towards the object) →</text>"#,
-            x0 + pw / 2.0,
-            y0 + ph + 28.0
-        );
-        let _ = writeln!(
-            out,
-            r#"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle" transform="rotate(-90 {:.1} {:.1})">{ylabel}</text>"#,
-            x0 - 30.0,
-            y0 + ph / 2.0,
-            x0 - 30.0,
-            y0 + ph / 2.0
-        );
+        let origin = (margin + panel as f64 * (pw + margin), margin);
+        view_panel(&mut out, f, ys, (name, ylabel), origin, (pw, ph));
     }
     let _ = writeln!(
         out,
@@ -305,6 +207,114 @@ pub fn trajectory_svg(f: &TrajectoryFeatures, title: &str) -> String {
     );
     out.push_str("</svg>\n");
     out
+}
+
+/// One view of [`trajectory_svg`]: the path forward against `ys`, at `origin`, `size` wide and high.
+fn view_panel(
+    out: &mut String,
+    f: &TrajectoryFeatures,
+    ys: &[f64],
+    (name, ylabel): (&str, &str),
+    (x0, y0): (f64, f64),
+    (pw, ph): (f64, f64),
+) {
+    let ymin = ys.iter().copied().fold(-0.1, f64::min) - 0.05;
+    let ymax = ys.iter().copied().fold(0.1, f64::max) + 0.05;
+    let xmin = f.path.iter().map(|p| p.q[0]).fold(-0.05, f64::min) - 0.02;
+    let xmax = f.path.iter().map(|p| p.q[0]).fold(1.05, f64::max) + 0.02;
+    let sx = |x: f64| x0 + (x - xmin) / (xmax - xmin) * pw;
+    let sy = |y: f64| y0 + ph - (y - ymin) / (ymax - ymin) * ph;
+    let _ = writeln!(
+        out,
+        r##"<rect x="{x0:.1}" y="{y0:.1}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>"##
+    );
+    let _ = writeln!(out, r#"<text x="{:.1}" y="{:.1}" font-size="12">{name}</text>"#, x0 + 4.0, y0 - 6.0);
+    let _ = writeln!(
+        out,
+        r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#bbb" stroke-dasharray="4 3"/>"##,
+        sx(0.0),
+        sy(0.0),
+        sx(1.0),
+        sy(0.0)
+    );
+    for w in 0..f.path.len().saturating_sub(1) {
+        let (a, b) = (&f.path[w], &f.path[w + 1]);
+        let _ = writeln!(
+            out,
+            r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="2.2"/>"#,
+            sx(a.q[0]),
+            sy(ys[w]),
+            sx(b.q[0]),
+            sy(ys[w + 1]),
+            PALETTE[b.part % PALETTE.len()]
+        );
+    }
+    let mut last_part = usize::MAX;
+    for (i, p) in f.path.iter().enumerate().skip(1) {
+        if p.part != last_part {
+            last_part = p.part;
+            let (cx, cy) = (sx(f.path[i - 1].q[0]), sy(ys[i - 1]));
+            let _ = writeln!(
+                out,
+                r#"<circle cx="{cx:.1}" cy="{cy:.1}" r="4" fill="white" stroke="{}" stroke-width="1.5"/>"#,
+                PALETTE[p.part % PALETTE.len()]
+            );
+            let _ = writeln!(
+                out,
+                r#"<text x="{:.1}" y="{:.1}" font-size="10" fill="{}">{}</text>"#,
+                cx + 4.0,
+                cy - 6.0,
+                PALETTE[p.part % PALETTE.len()],
+                p.part + 1
+            );
+        }
+    }
+    let _ = writeln!(
+        out,
+        r#"<circle cx="{:.1}" cy="{:.1}" r="5" fill="black"/><text x="{:.1}" y="{:.1}" font-size="10">start</text>"#,
+        sx(0.0),
+        sy(0.0),
+        sx(0.0) + 6.0,
+        sy(0.0) + 14.0
+    );
+    let _ = writeln!(
+        out,
+        r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#c00"/><text x="{:.1}" y="{:.1}" font-size="10">object</text>"##,
+        sx(1.0) - 5.0,
+        sy(0.0) - 5.0,
+        sx(1.0) - 20.0,
+        sy(0.0) + 18.0
+    );
+    for (v, anchor) in [(xmin, "start"), (xmax, "end")] {
+        let _ = writeln!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" font-size="10" text-anchor="{anchor}">{v:.2}</text>"#,
+            sx(v),
+            y0 + ph + 14.0
+        );
+    }
+    for v in [ymin, ymax] {
+        let _ = writeln!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" font-size="10" text-anchor="end">{v:.2}</text>"#,
+            x0 - 3.0,
+            sy(v) + 4.0
+        );
+    }
+    let _ = writeln!(
+        out,
+        r#"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle">forward (towards the object) →</text>"#,
+        x0 + pw / 2.0,
+        y0 + ph + 28.0
+    );
+    let _ = writeln!(
+        out,
+        r#"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle" transform="rotate(-90 {:.1} {:.1})">{ylabel}</text>"#,
+        x0 - 30.0,
+        y0 + ph / 2.0,
+        x0 - 30.0,
+        y0 + ph / 2.0
+    );
 }
 
 /// Posterior of each class after each part (part 0 = prior) with the decision threshold.
