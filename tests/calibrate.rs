@@ -165,7 +165,7 @@ fn degenerate_input_is_a_clear_error_and_stores_nothing() {
 /// the marker where the calibration says.
 #[test]
 fn a_recorded_wand_session_recovers_the_emulators_transform() {
-    use firmware_host::camera::model::default_camera_from_tracker;
+    use firmware_host::camera::pinhole::default_camera_from_tracker;
     let dir = tempfile::tempdir().unwrap();
     let rec = common::record_wand(dir.path(), None, 18, 24);
     let session = rec["session"].as_str().unwrap().to_string();

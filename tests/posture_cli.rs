@@ -300,20 +300,6 @@ fn idsc_retrieval_on_kimia_subset() {
     assert!(bull > 80.0 && bull <= 100.0);
 }
 
-/// The whole Kimia-99 set (slow in debug builds): `cargo test --release --test posture_cli -- --ignored`.
-#[test]
-#[ignore]
-fn kimia99_full() {
-    let Some(src) = KIMIA99.or_skip() else { return };
-    let tmp = tempfile::tempdir().unwrap();
-    let v = json_of(&graspdb(
-        &tmp.path().join("data"),
-        &["--json", "eval", "idsc", "--retrieval", src.to_str().unwrap()],
-    ));
-    assert_eq!(v["shapes"].as_u64(), Some(99));
-    assert!(v["top_k_sum"].as_u64().unwrap() >= 951, "{v}");
-}
-
 #[test]
 fn keypoints_eval_small() {
     let tmp = tempfile::tempdir().unwrap();

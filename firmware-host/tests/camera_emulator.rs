@@ -9,7 +9,7 @@ use firmware_host::camera::emulator::{
     EmulatedCamera, EmulatedCameraConfig, EmulatedStereo, FrameTruth, SceneRenderer,
 };
 use firmware_host::camera::frame::load_image_folder;
-use firmware_host::camera::model::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
+use firmware_host::camera::pinhole::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
 use firmware_host::camera::{Frame, PixelFormat};
 use firmware_host::motion::{MotionConfig, MotionModel};
 use std::time::{Duration, Instant};

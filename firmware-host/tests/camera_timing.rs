@@ -5,7 +5,7 @@
 mod common;
 
 use firmware_host::camera::emulator::{EmulatedCamera, EmulatedCameraConfig, EmulatedStereo};
-use firmware_host::camera::model::StereoRig;
+use firmware_host::camera::pinhole::StereoRig;
 use std::time::{Duration, Instant};
 
 /// Config for the threaded (real-time) tests.

@@ -29,7 +29,7 @@ pub const TRACKER_FRAME: &str = "tracker";
 
 /// Errors of an import.
 #[derive(Debug, thiserror::Error)]
-pub enum ImportError {
+pub enum TrajectoryImportError {
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
     #[error("{path} line {line}: {message}")]
@@ -71,9 +71,10 @@ fn known_role(r: &str) -> bool {
 }
 
 /// Parses trajectory CSV text (see the module docs); `path` only names the file in errors.
-pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, ImportError> {
+pub fn parse_csv(text: &str, path: &str) -> Result<TrajectoryCsv, TrajectoryImportError> {
     use crate::input::excerpt;
-    let err = |line: usize, message: String| ImportError::Csv { path: path.to_string(), line, message };
+    let err =
+        |line: usize, message: String| TrajectoryImportError::Csv { path: path.to_string(), line, message };
     let mut lines = crate::input::strip_bom(text)
         .lines()
         .enumerate()
@@ -267,30 +268,33 @@ pub struct ImportReport {
 }
 
 /// Reads the CSV and writes the session (MCAP + catalog rows, state complete).
-pub fn import_trajectory_csv(data: &DataDir, req: &ImportRequest<'_>) -> Result<ImportReport, ImportError> {
-    crate::labels::check(&req.labels).map_err(|e| ImportError::Invalid(e.to_string()))?;
+pub fn import_trajectory_csv(
+    data: &DataDir,
+    req: &ImportRequest<'_>,
+) -> Result<ImportReport, TrajectoryImportError> {
+    crate::labels::check(&req.labels).map_err(|e| TrajectoryImportError::Invalid(e.to_string()))?;
     let src = req.file.display().to_string();
     let io = |path: &Path| {
         let p = path.display().to_string();
-        move |source| ImportError::Io { path: p, source }
+        move |source| TrajectoryImportError::Io { path: p, source }
     };
     let text = crate::input::read_text_file(req.file, MAX_CSV_BYTES)
-        .map_err(|e| ImportError::Invalid(e.to_string()))?;
+        .map_err(|e| TrajectoryImportError::Invalid(e.to_string()))?;
     let source_sha256 = super::sha256_file(req.file).map_err(io(req.file))?;
     let csv = parse_csv(&text, &src)?;
     if !csv.positions.contains_key(OBJECT_ROLE) && req.object.is_none() {
-        return Err(ImportError::Invalid(format!(
+        return Err(TrajectoryImportError::Invalid(format!(
             "{src}: no object position: add object_x/_y/_z columns or give --object x,y,z"
         )));
     }
     if !csv.positions.keys().any(|r| r != OBJECT_ROLE) {
-        return Err(ImportError::Invalid(format!(
+        return Err(TrajectoryImportError::Invalid(format!(
             "{src}: no hand role (thumb, index, middle, ring, little, wrist)"
         )));
     }
     if let Some(o) = req.object {
         if !o.iter().all(|v| v.is_finite()) {
-            return Err(ImportError::Invalid("--object must be finite".into()));
+            return Err(TrajectoryImportError::Invalid("--object must be finite".into()));
         }
     }
     let catalog = Catalog::open(&data.catalog())?;
@@ -365,10 +369,11 @@ fn write_mcap(
     started_ns: u64,
     session_meta: &BTreeMap<String, String>,
     device_meta: &BTreeMap<String, String>,
-) -> Result<StreamStats, ImportError> {
+) -> Result<StreamStats, TrajectoryImportError> {
     let shown = path.display().to_string();
-    let mcap_err = |source| ImportError::Mcap { path: shown.clone(), source };
-    let file = File::create_new(path).map_err(|source| ImportError::Io { path: shown.clone(), source })?;
+    let mcap_err = |source| TrajectoryImportError::Mcap { path: shown.clone(), source };
+    let file =
+        File::create_new(path).map_err(|source| TrajectoryImportError::Io { path: shown.clone(), source })?;
     let mut writer = crate::encoding::mcap_write_options()
         .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(mcap_err)?;
@@ -425,8 +430,8 @@ fn write_mcap(
     writer.finish().map_err(mcap_err)?;
     let mut inner = writer.into_inner();
     use std::io::Write;
-    inner.flush().map_err(|source| ImportError::Io { path: shown.clone(), source })?;
-    inner.get_ref().sync_all().map_err(|source| ImportError::Io { path: shown.clone(), source })?;
+    inner.flush().map_err(|source| TrajectoryImportError::Io { path: shown.clone(), source })?;
+    inner.get_ref().sync_all().map_err(|source| TrajectoryImportError::Io { path: shown.clone(), source })?;
     Ok(stats)
 }
 
@@ -437,20 +442,20 @@ mod tests {
     #[test]
     fn csv_errors_name_the_line() {
         let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,1,x,0\n", "f.csv").err();
-        assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+        assert!(matches!(e, Some(TrajectoryImportError::Csv { line: 3, .. })), "{e:?}");
         let e = parse_csv("t_s,index_x,index_y\n0,0,0\n", "f.csv").err();
-        assert!(matches!(e, Some(ImportError::Csv { line: 1, .. })), "{e:?}");
+        assert!(matches!(e, Some(TrajectoryImportError::Csv { line: 1, .. })), "{e:?}");
         let e = parse_csv("t_s,foot_x,foot_y,foot_z\n", "f.csv").err();
-        assert!(matches!(e, Some(ImportError::Csv { line: 1, .. })), "{e:?}");
+        assert!(matches!(e, Some(TrajectoryImportError::Csv { line: 1, .. })), "{e:?}");
         let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0,1,1,1\n", "f.csv").err();
-        assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+        assert!(matches!(e, Some(TrajectoryImportError::Csv { line: 3, .. })), "{e:?}");
         let e = parse_csv("t_s,index_x,index_y,index_z\n0,0,0,0\n0.1,1,1\n", "f.csv").err();
-        assert!(matches!(e, Some(ImportError::Csv { line: 3, .. })), "{e:?}");
+        assert!(matches!(e, Some(TrajectoryImportError::Csv { line: 3, .. })), "{e:?}");
     }
 
     fn csv_message(text: &str) -> (usize, String) {
         match parse_csv(text, "f.csv") {
-            Err(ImportError::Csv { line, message, .. }) => (line, message),
+            Err(TrajectoryImportError::Csv { line, message, .. }) => (line, message),
             other => panic!("expected a CSV error, got {other:?}"),
         }
     }

@@ -13,7 +13,7 @@ use crate::serde_mat::mat3_from_rows;
 
 /// Errors while importing a calibration file.
 #[derive(Debug, Clone, PartialEq, Error)]
-pub enum ImportError {
+pub enum CameraFileError {
     #[error("YAML syntax error: {0}")]
     Yaml(String),
     #[error("the YAML document is {bytes} bytes; camera files are at most {max} bytes")]
@@ -66,28 +66,28 @@ pub const MAX_YAML_NODES: usize = 10_000;
 /// the scan holds one event at a time, so neither aliases ("billion laughs") nor deep
 /// nesting nor a flood of values can make the loader allocate more than the text's size.
 /// `first_line` is the file's line number of the body's first line (errors name file lines).
-fn check_bounds(body: &str, first_line: usize) -> Result<(), ImportError> {
+fn check_bounds(body: &str, first_line: usize) -> Result<(), CameraFileError> {
     if body.len() > MAX_YAML_BYTES {
-        return Err(ImportError::TooLarge { bytes: body.len(), max: MAX_YAML_BYTES });
+        return Err(CameraFileError::TooLarge { bytes: body.len(), max: MAX_YAML_BYTES });
     }
     let mut parser = Parser::new_from_str(body);
     let (mut depth, mut nodes, mut documents) = (0usize, 0usize, 0usize);
     loop {
-        let (event, mark) = parser.next_token().map_err(|e| ImportError::Yaml(e.to_string()))?;
+        let (event, mark) = parser.next_token().map_err(|e| CameraFileError::Yaml(e.to_string()))?;
         let line = mark.line() + first_line - 1;
         match event {
             Event::StreamEnd => return Ok(()),
-            Event::Alias(_) => return Err(ImportError::Alias { line }),
+            Event::Alias(_) => return Err(CameraFileError::Alias { line }),
             Event::DocumentStart => {
                 documents += 1;
                 if documents > 1 {
-                    return Err(ImportError::SeveralDocuments { line });
+                    return Err(CameraFileError::SeveralDocuments { line });
                 }
             }
             Event::SequenceStart(..) | Event::MappingStart(..) => {
                 depth += 1;
                 if depth > MAX_YAML_DEPTH {
-                    return Err(ImportError::TooDeep { max: MAX_YAML_DEPTH, line });
+                    return Err(CameraFileError::TooDeep { max: MAX_YAML_DEPTH, line });
                 }
                 nodes += 1;
             }
@@ -96,12 +96,12 @@ fn check_bounds(body: &str, first_line: usize) -> Result<(), ImportError> {
             Event::Nothing | Event::StreamStart | Event::DocumentEnd => {}
         }
         if nodes > MAX_YAML_NODES {
-            return Err(ImportError::TooManyNodes { max: MAX_YAML_NODES, line });
+            return Err(CameraFileError::TooManyNodes { max: MAX_YAML_NODES, line });
         }
     }
 }
 
-fn load(text: &str) -> Result<Yaml, ImportError> {
+fn load(text: &str) -> Result<Yaml, CameraFileError> {
     let text = crate::text::strip_bom(text);
     // OpenCV writes a non-standard `%YAML:1.0` directive that YAML parsers reject.
     let (body, first_line) = match text.trim_start().strip_prefix("%YAML") {
@@ -113,10 +113,10 @@ fn load(text: &str) -> Result<Yaml, ImportError> {
         None => (text, 1),
     };
     check_bounds(body, first_line)?;
-    let docs = YamlLoader::load_from_str(body).map_err(|e| ImportError::Yaml(e.to_string()))?;
+    let docs = YamlLoader::load_from_str(body).map_err(|e| CameraFileError::Yaml(e.to_string()))?;
     match docs.into_iter().next() {
         Some(doc @ Yaml::Hash(_)) => Ok(doc),
-        _ => Err(ImportError::NotAMapping),
+        _ => Err(CameraFileError::NotAMapping),
     }
 }
 
@@ -133,11 +133,11 @@ fn lookup<'a>(doc: &'a Yaml, keys: &[&'static str]) -> Option<(&'static str, &'a
     })
 }
 
-fn require<'a>(doc: &'a Yaml, keys: &[&'static str]) -> Result<(&'static str, &'a Yaml), ImportError> {
-    lookup(doc, keys).ok_or_else(|| ImportError::MissingKey(keys.join("` or `")))
+fn require<'a>(doc: &'a Yaml, keys: &[&'static str]) -> Result<(&'static str, &'a Yaml), CameraFileError> {
+    lookup(doc, keys).ok_or_else(|| CameraFileError::MissingKey(keys.join("` or `")))
 }
 
-fn number(y: &Yaml, key: &str) -> Result<f64, ImportError> {
+fn number(y: &Yaml, key: &str) -> Result<f64, CameraFileError> {
     let v = match y {
         Yaml::Integer(i) => Some(*i as f64),
         Yaml::Real(s) | Yaml::String(s) => match s.trim() {
@@ -148,26 +148,26 @@ fn number(y: &Yaml, key: &str) -> Result<f64, ImportError> {
         },
         _ => None,
     };
-    v.ok_or_else(|| ImportError::BadValue {
+    v.ok_or_else(|| CameraFileError::BadValue {
         key: key.to_string(),
         reason: format!("expected a number, got {}", shown(y)),
     })
 }
 
-fn finite_number(y: &Yaml, key: &str) -> Result<f64, ImportError> {
+fn finite_number(y: &Yaml, key: &str) -> Result<f64, CameraFileError> {
     let v = number(y, key)?;
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(ImportError::BadValue { key: key.to_string(), reason: format!("non-finite value {v}") })
+        Err(CameraFileError::BadValue { key: key.to_string(), reason: format!("non-finite value {v}") })
     }
 }
 
-fn size(doc: &Yaml, keys: &[&'static str]) -> Result<u32, ImportError> {
+fn size(doc: &Yaml, keys: &[&'static str]) -> Result<u32, CameraFileError> {
     let (key, y) = require(doc, keys)?;
     let v = number(y, key)?;
     if v.fract() != 0.0 || !(1.0..=1e6).contains(&v) {
-        return Err(ImportError::BadValue {
+        return Err(CameraFileError::BadValue {
             key: key.into(),
             reason: format!("image size {v} is not a positive integer"),
         });
@@ -176,8 +176,8 @@ fn size(doc: &Yaml, keys: &[&'static str]) -> Result<u32, ImportError> {
 }
 
 /// A matrix given as an OpenCV/ROS mapping `{rows, cols, data}` or as a plain sequence (1×N).
-fn matrix(y: &Yaml, key: &str) -> Result<Matrix, ImportError> {
-    let bad = |reason: String| ImportError::BadValue { key: key.to_string(), reason };
+fn matrix(y: &Yaml, key: &str) -> Result<Matrix, CameraFileError> {
+    let bad = |reason: String| CameraFileError::BadValue { key: key.to_string(), reason };
     let (rows, cols, data) = match y {
         Yaml::Array(items) => (1, items.len(), items.as_slice()),
         Yaml::Hash(_) => {
@@ -186,7 +186,7 @@ fn matrix(y: &Yaml, key: &str) -> Result<Matrix, ImportError> {
                 Yaml::BadValue => return Err(bad("matrix has no `data`".into())),
                 other => return Err(bad(format!("`data` must be a sequence, got {}", shown(other)))),
             };
-            let dim = |name: &str| -> Result<usize, ImportError> {
+            let dim = |name: &str| -> Result<usize, CameraFileError> {
                 match &y[name] {
                     Yaml::Integer(i) if *i >= 0 => Ok(*i as usize),
                     Yaml::BadValue => Err(bad(format!("matrix has no `{name}`"))),
@@ -211,11 +211,11 @@ fn shaped(
     keys: &[&'static str],
     rows: usize,
     cols: usize,
-) -> Result<Option<Matrix>, ImportError> {
+) -> Result<Option<Matrix>, CameraFileError> {
     let Some((key, y)) = lookup(doc, keys) else { return Ok(None) };
     let m = matrix(y, key)?;
     if m.rows != rows || m.cols != cols {
-        return Err(ImportError::BadValue {
+        return Err(CameraFileError::BadValue {
             key: key.into(),
             reason: format!("expected a {rows}×{cols} matrix, got {}×{}", m.rows, m.cols),
         });
@@ -228,8 +228,8 @@ fn required_shaped(
     keys: &[&'static str],
     rows: usize,
     cols: usize,
-) -> Result<Matrix, ImportError> {
-    shaped(doc, keys, rows, cols)?.ok_or_else(|| ImportError::MissingKey(keys.join("` or `")))
+) -> Result<Matrix, CameraFileError> {
+    shaped(doc, keys, rows, cols)?.ok_or_else(|| CameraFileError::MissingKey(keys.join("` or `")))
 }
 
 fn rows3(m: &Matrix) -> [[f64; 3]; 3] {
@@ -259,23 +259,23 @@ fn camera_from(
     k_key: &str,
     d: Option<&Matrix>,
     d_key: &str,
-) -> Result<PinholeCamera, ImportError> {
+) -> Result<PinholeCamera, CameraFileError> {
     let lower = [k.at(1, 0), k.at(2, 0), k.at(2, 1)];
     if lower.iter().any(|v| *v != 0.0) || (k.at(2, 2) - 1.0).abs() > 1e-9 {
-        return Err(ImportError::BadValue {
+        return Err(CameraFileError::BadValue {
             key: k_key.into(),
             reason: format!("not a camera matrix (expected [fx s cx; 0 fy cy; 0 0 1]), got {:?}", k.data),
         });
     }
     let distortion = match d {
         Some(d) if d.rows != 1 && d.cols != 1 => {
-            return Err(ImportError::BadValue {
+            return Err(CameraFileError::BadValue {
                 key: d_key.into(),
                 reason: format!("distortion must be a vector, got {}×{}", d.rows, d.cols),
             })
         }
         Some(d) => Distortion::from_slice(&d.data)
-            .map_err(|e| ImportError::BadValue { key: d_key.into(), reason: e.to_string() })?,
+            .map_err(|e| CameraFileError::BadValue { key: d_key.into(), reason: e.to_string() })?,
         None => Distortion::none(),
     };
     let mut cam = PinholeCamera::new(width, height, k.at(0, 0), k.at(1, 1), k.at(0, 2), k.at(1, 2));
@@ -289,7 +289,7 @@ fn opencv_camera(
     doc: &Yaml,
     kkeys: &[&'static str],
     dkeys: &[&'static str],
-) -> Result<PinholeCamera, ImportError> {
+) -> Result<PinholeCamera, CameraFileError> {
     let width = size(doc, &["image_width", "imageWidth"])?;
     let height = size(doc, &["image_height", "imageHeight"])?;
     let k = required_shaped(doc, kkeys, 3, 3)?;
@@ -306,7 +306,7 @@ fn opencv_camera(
 
 /// One camera from an OpenCV `FileStorage` YAML: `image_width`, `image_height`,
 /// `camera_matrix` (or `K`), `distortion_coefficients` (or `D`, optional).
-pub fn parse_opencv_camera(text: &str) -> Result<PinholeCamera, ImportError> {
+pub fn parse_opencv_camera(text: &str) -> Result<PinholeCamera, CameraFileError> {
     let doc = load(text)?;
     opencv_camera(&doc, &["camera_matrix", "K"], &["distortion_coefficients", "D"])
 }
@@ -315,7 +315,7 @@ pub fn parse_opencv_camera(text: &str) -> Result<PinholeCamera, ImportError> {
 /// R T` (also `M1`/`M2` for K), `image_width`, `image_height`; optional `R1 R2 P1 P2` are kept as
 /// the cameras' rectification/projection. `R` may be a 3×3 matrix or a 3-vector (Rodrigues).
 /// `T` is taken as metres; use [`StereoRig::with_translation_scale`] for files in millimetres.
-pub fn parse_opencv_stereo(text: &str) -> Result<StereoRig, ImportError> {
+pub fn parse_opencv_stereo(text: &str) -> Result<StereoRig, CameraFileError> {
     let doc = load(text)?;
     let mut left = opencv_camera(&doc, &["K1", "M1"], &["D1"])?;
     let mut right = opencv_camera(&doc, &["K2", "M2"], &["D2"])?;
@@ -325,7 +325,7 @@ pub fn parse_opencv_stereo(text: &str) -> Result<StereoRig, ImportError> {
         (3, 3) => mat3_from_rows(&rows3(&rm)),
         (3, 1) | (1, 3) => exp_so3(&Vector3::new(rm.data[0], rm.data[1], rm.data[2])),
         (r, c) => {
-            return Err(ImportError::BadValue {
+            return Err(CameraFileError::BadValue {
                 key: "R".into(),
                 reason: format!("expected 3×3 (or a 3-vector), got {r}×{c}"),
             })
@@ -334,7 +334,7 @@ pub fn parse_opencv_stereo(text: &str) -> Result<StereoRig, ImportError> {
     let (tkey, ty) = require(&doc, &["T"])?;
     let tm = matrix(ty, tkey)?;
     if tm.data.len() != 3 || (tm.rows != 1 && tm.cols != 1) {
-        return Err(ImportError::BadValue {
+        return Err(CameraFileError::BadValue {
             key: "T".into(),
             reason: format!("expected a 3-vector, got {}×{}", tm.rows, tm.cols),
         });
@@ -359,7 +359,7 @@ pub fn parse_opencv_stereo(text: &str) -> Result<StereoRig, ImportError> {
 /// One camera from a ROS `camera_info` YAML (`image_width`, `image_height`, `camera_matrix`,
 /// `distortion_model`, `distortion_coefficients`, optional `rectification_matrix`,
 /// `projection_matrix`).
-pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
+pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, CameraFileError> {
     let doc = load(text)?;
     let width = size(&doc, &["image_width"])?;
     let height = size(&doc, &["image_height"])?;
@@ -368,7 +368,7 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
         Yaml::String(s) => s.clone(),
         Yaml::BadValue | Yaml::Null => String::new(),
         other => {
-            return Err(ImportError::BadValue {
+            return Err(CameraFileError::BadValue {
                 key: "distortion_model".into(),
                 reason: format!("expected a string, got {}", shown(other)),
             })
@@ -382,7 +382,7 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
     match model.as_str() {
         "plumb_bob" | "rational_polynomial" => {}
         "" if d_all_zero => {}
-        _ => return Err(ImportError::UnsupportedModel(crate::text::excerpt(&model))),
+        _ => return Err(CameraFileError::UnsupportedModel(crate::text::excerpt(&model))),
     }
     let mut cam = camera_from(width, height, &k, "camera_matrix", d.as_ref(), "distortion_coefficients")?;
     cam.rectification = shaped(&doc, &["rectification_matrix"], 3, 3)?.map(|m| rows3(&m));
@@ -393,27 +393,30 @@ pub fn parse_ros_camera_info(text: &str) -> Result<PinholeCamera, ImportError> {
 /// A stereo pair from the two ROS `camera_info` YAMLs of a calibrated stereo camera. The extrinsics
 /// are recovered from the rectification matrices and the projection matrices' last column
 /// (`P = K'[I | b]`, so `R = R2ᵀ R1`, `T = R2ᵀ (b2 − b1)`).
-pub fn parse_ros_stereo(left_text: &str, right_text: &str) -> Result<StereoRig, ImportError> {
+pub fn parse_ros_stereo(left_text: &str, right_text: &str) -> Result<StereoRig, CameraFileError> {
     stereo_from_rectified(parse_ros_camera_info(left_text)?, parse_ros_camera_info(right_text)?)
 }
 
 /// A stereo pair from two cameras that carry their rectification `R` and projection `P`
 /// (as ROS `CameraInfo` does, e.g. the ones recorded in a session): `R = R2ᵀ R1`,
 /// `T = R2ᵀ (b2 − b1)` with `P = K'[I | b]`.
-pub fn stereo_from_rectified(left: PinholeCamera, right: PinholeCamera) -> Result<StereoRig, ImportError> {
-    let need = |c: &PinholeCamera, which: &str| -> Result<RectProj, ImportError> {
+pub fn stereo_from_rectified(
+    left: PinholeCamera,
+    right: PinholeCamera,
+) -> Result<StereoRig, CameraFileError> {
+    let need = |c: &PinholeCamera, which: &str| -> Result<RectProj, CameraFileError> {
         match (c.rectification, c.projection) {
             (Some(r), Some(p)) => Ok((r, p)),
-            _ => Err(ImportError::MissingKey(format!(
+            _ => Err(CameraFileError::MissingKey(format!(
                 "rectification_matrix and projection_matrix ({which} camera)"
             ))),
         }
     };
     let (r1, p1) = need(&left, "left")?;
     let (r2, p2) = need(&right, "right")?;
-    let offset = |p: &[[f64; 4]; 3], which: &str| -> Result<Vector3<f64>, ImportError> {
+    let offset = |p: &[[f64; 4]; 3], which: &str| -> Result<Vector3<f64>, CameraFileError> {
         if p[0][0] <= 0.0 || p[1][1] <= 0.0 {
-            return Err(ImportError::BadValue {
+            return Err(CameraFileError::BadValue {
                 key: format!("projection_matrix ({which})"),
                 reason: "focal lengths must be positive".into(),
             });
@@ -505,37 +508,37 @@ mod tests {
     fn aliases_are_refused_before_anything_is_built() {
         // A single harmless alias is refused too: camera files never use them.
         let one = OPENCV_MONO.replace("image_height: 480", "h: &h 480\nimage_height: *h");
-        assert_eq!(parse_opencv_camera(&one), Err(ImportError::Alias { line: 7 }));
+        assert_eq!(parse_opencv_camera(&one), Err(CameraFileError::Alias { line: 7 }));
         let bomb = alias_bomb();
         assert!(bomb.len() < 512, "{}", bomb.len());
         for e in [parse_opencv_stereo(&bomb).unwrap_err(), parse_opencv_camera(&bomb).unwrap_err()] {
-            assert_eq!(e, ImportError::Alias { line: 5 }, "{e}");
+            assert_eq!(e, CameraFileError::Alias { line: 5 }, "{e}");
             assert!(e.to_string().contains("aliases are not accepted"), "{e}");
         }
-        assert!(matches!(parse_ros_camera_info(&alias_bomb()), Err(ImportError::Alias { .. })));
+        assert!(matches!(parse_ros_camera_info(&alias_bomb()), Err(CameraFileError::Alias { .. })));
     }
 
     #[test]
     fn size_depth_and_node_bombs_are_refused() {
         let big = format!("{OPENCV_MONO}\n# {}\n", "x".repeat(MAX_YAML_BYTES));
-        assert!(matches!(parse_opencv_camera(&big), Err(ImportError::TooLarge { .. })));
+        assert!(matches!(parse_opencv_camera(&big), Err(CameraFileError::TooLarge { .. })));
         // Block nesting is counted on the event stream; flow nesting (`[[[…`) also meets the
         // scanner's own limit of 255 levels, whichever comes first.
         let deep: String = (0..100).map(|i| format!("{}k{i}:\n", " ".repeat(i))).collect();
         let e = parse_opencv_camera(&deep).unwrap_err();
-        assert_eq!(e, ImportError::TooDeep { max: MAX_YAML_DEPTH, line: MAX_YAML_DEPTH + 1 }, "{e}");
+        assert_eq!(e, CameraFileError::TooDeep { max: MAX_YAML_DEPTH, line: MAX_YAML_DEPTH + 1 }, "{e}");
         let flow = format!("a: {}{}\n", "[".repeat(100_000), "]".repeat(100_000));
         let e = parse_opencv_camera(&flow).unwrap_err();
         assert!(
-            matches!(&e, ImportError::TooDeep { .. })
-                || matches!(&e, ImportError::Yaml(m) if m.contains("recursion limit")),
+            matches!(&e, CameraFileError::TooDeep { .. })
+                || matches!(&e, CameraFileError::Yaml(m) if m.contains("recursion limit")),
             "{e}"
         );
         let flat = format!("a: [{}]\n", vec!["1"; MAX_YAML_NODES + 1].join(","));
         assert!(flat.len() < MAX_YAML_BYTES);
-        assert!(matches!(parse_opencv_camera(&flat), Err(ImportError::TooManyNodes { .. })));
+        assert!(matches!(parse_opencv_camera(&flat), Err(CameraFileError::TooManyNodes { .. })));
         let two = format!("{OPENCV_MONO}\n---\na: 1\n");
-        assert!(matches!(parse_opencv_camera(&two), Err(ImportError::SeveralDocuments { .. })));
+        assert!(matches!(parse_opencv_camera(&two), Err(CameraFileError::SeveralDocuments { .. })));
         // The real files are well inside the bounds.
         for f in [OPENCV_MONO, OPENCV_STEREO, ROS_LEFT, ROS_RIGHT] {
             assert!(f.len() < MAX_YAML_BYTES / 16);
@@ -557,16 +560,16 @@ mod tests {
         let e = parse_opencv_camera("%YAML:1.0\nimage_width: 640\nimage_height: 480\nK: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n  data: [1, 2, 3]\n").unwrap_err();
         assert!(e.to_string().contains("3 × 3 but data has 3 values"), "{e}");
         let e = parse_opencv_camera("a: [1, 2").unwrap_err();
-        assert!(matches!(e, ImportError::Yaml(_)), "{e}");
+        assert!(matches!(e, CameraFileError::Yaml(_)), "{e}");
         let e = parse_opencv_camera("- 1\n- 2\n").unwrap_err();
-        assert_eq!(e, ImportError::NotAMapping);
+        assert_eq!(e, CameraFileError::NotAMapping);
         let fisheye = ROS_LEFT.replace("plumb_bob", "equidistant");
         assert_eq!(
             parse_ros_camera_info(&fisheye).unwrap_err(),
-            ImportError::UnsupportedModel("equidistant".into())
+            CameraFileError::UnsupportedModel("equidistant".into())
         );
         let neg = OPENCV_MONO.replace("7.0231000000000000e+02", "-7.0231000000000000e+02");
-        assert!(matches!(parse_opencv_camera(&neg), Err(ImportError::Camera(_))));
+        assert!(matches!(parse_opencv_camera(&neg), Err(CameraFileError::Camera(_))));
         let no_rect = ROS_RIGHT.replace("rectification_matrix", "rectification_matrix_x");
         let e = parse_ros_stereo(ROS_LEFT, &no_rect).unwrap_err();
         assert!(e.to_string().contains("right camera"), "{e}");

@@ -46,7 +46,7 @@ pub use camera::{
 };
 pub use import::{
     parse_opencv_camera, parse_opencv_stereo, parse_ros_camera_info, parse_ros_stereo, stereo_from_rectified,
-    ImportError,
+    CameraFileError,
 };
 pub use marker::{
     detect_marker, detect_stereo_marker, GrayImage, MarkerDetection, MarkerError, MarkerParams, NotFound,

@@ -34,7 +34,7 @@ use crossbeam_channel::{Receiver, Sender, TrySendError};
 use firmware_host::camera::emulator::{
     EmulatedCamera, EmulatedCameraConfig, FrameTiming, FrameTruth, HandView, RigLayout,
 };
-use firmware_host::camera::model::default_camera_from_tracker;
+use firmware_host::camera::pinhole::default_camera_from_tracker;
 use firmware_host::camera::{
     stereo_camera_info, CameraInfo as CamInfo, Frame, PixelFormat, StereoRig, TimestampRef,
 };

@@ -1,5 +1,6 @@
 //! CPU time per thread of this process, from `/proc/self/task/*/stat`, grouped into the
-//! recorder's own threads and the emulators' (so a benchmark can report the recorder alone).
+//! recorder's own threads, the live wing's (what watches the session: stages, LSL outlets, the
+//! Foxglove server) and everything else (the emulators), so a benchmark can report each.
 
 use std::collections::BTreeMap;
 
@@ -29,23 +30,36 @@ pub fn is_recorder_thread(name: &str) -> bool {
     name.starts_with("dev-") || name == "writer" || name == "graspdb" || name == "main"
 }
 
-/// Recorder and emulator CPU seconds so far.
+/// True for the threads of what watches a session (`live/`): stages (`live-<name>`), the LSL
+/// outlets (`lsl-outlets` and the outlet's `lsl-service`, `lsl-discovery`, `lsl-feed`), the
+/// Foxglove server's per-session thread (not an LSL inlet device's `lsl-tc-*`).
+pub fn is_live_thread(name: &str) -> bool {
+    name.starts_with("live-")
+        || ["lsl-outlets", "lsl-service", "lsl-discovery", "lsl-feed", "foxglove"].contains(&name)
+}
+
+/// Recorder, live-wing and emulator CPU seconds so far.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct CpuSplit {
     pub recorder_secs: f64,
+    /// The live wing's threads (see [`is_live_thread`]).
+    pub live_secs: f64,
+    /// Everything else: the emulators on this machine (and the checkpointer).
     pub emulator_secs: f64,
     pub threads: BTreeMap<String, f64>,
 }
 
 pub fn split() -> CpuSplit {
     let threads = thread_cpu_secs();
-    let (mut recorder_secs, mut emulator_secs) = (0.0, 0.0);
+    let (mut recorder_secs, mut live_secs, mut emulator_secs) = (0.0, 0.0, 0.0);
     for (name, secs) in &threads {
         if is_recorder_thread(name) {
             recorder_secs += secs;
+        } else if is_live_thread(name) {
+            live_secs += secs;
         } else {
             emulator_secs += secs;
         }
     }
-    CpuSplit { recorder_secs, emulator_secs, threads }
+    CpuSplit { recorder_secs, live_secs, emulator_secs, threads }
 }

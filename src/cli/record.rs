@@ -102,9 +102,11 @@ pub fn run(args: &RecordArgs, cli: &Cli, data: &DataDir, out: &Output) -> anyhow
         s.push_str(&streams_table(&report.streams));
         let secs = report.duration_secs.max(1e-9);
         s.push_str(&format!(
-            "cpu      recorder {:.2} s ({:.1} % of one core), emulators {:.2} s ({:.1} %)\n",
+            "cpu      recorder {:.2} s ({:.1} % of one core), live {:.2} s ({:.1} %), emulators {:.2} s ({:.1} %)\n",
             report.cpu.recorder_secs,
             100.0 * report.cpu.recorder_secs / secs,
+            report.cpu.live_secs,
+            100.0 * report.cpu.live_secs / secs,
             report.cpu.emulator_secs,
             100.0 * report.cpu.emulator_secs / secs
         ));

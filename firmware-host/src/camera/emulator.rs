@@ -46,7 +46,7 @@
 
 use super::frame::{encode_jpeg_rgb, rgb_to_yuyv, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
 use super::hand::{draw_hand, HandPose, FLEXED_ABOVE};
-use super::model::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
+use super::pinhole::{default_camera_from_tracker, Isometry, Pinhole, StereoRig};
 use super::render::{copy_with_noise, fill_disc, fill_rounded_hull, synthetic_background, NoiseRng};
 use super::TimestampRef;
 use super::{

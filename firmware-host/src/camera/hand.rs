@@ -23,7 +23,7 @@
 //! `hand_scale`; they follow adult hand anthropometry roughly (middle finger 9.4 cm,
 //! palm 8.5 cm long and 7 cm wide), which is all a silhouette needs.
 
-use super::model::{Isometry, Pinhole};
+use super::pinhole::{Isometry, Pinhole};
 use crate::motion::geom::{add, cross, normalize, quat_axis_angle, rotate, scale, sub, Quat, Vec3};
 use crate::motion::{StationPose, FINGERTIPS};
 
@@ -466,7 +466,7 @@ fn fill_hull(img: &mut [u8], width: usize, height: usize, hull: &[[f64; 2]], rou
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::model::default_camera_from_tracker;
+    use crate::camera::pinhole::default_camera_from_tracker;
     use crate::motion::geom::norm;
     use crate::motion::{MotionConfig, MotionModel};
 

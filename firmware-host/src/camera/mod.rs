@@ -18,7 +18,7 @@
 //!
 //! ```no_run
 //! use firmware_host::camera::emulator::{EmulatedCameraConfig, EmulatedStereo};
-//! use firmware_host::camera::model::StereoRig;
+//! use firmware_host::camera::pinhole::StereoRig;
 //! use std::time::Duration;
 //!
 //! # fn main() -> std::io::Result<()> {
@@ -34,14 +34,14 @@
 pub mod emulator;
 pub mod frame;
 pub mod hand;
-pub mod model;
+pub mod pinhole;
 mod render;
 #[cfg(feature = "v4l")]
 pub mod v4l;
 
 pub(crate) use crate::emu::Worker;
 pub use frame::{encode_jpeg_rgb, rgb_to_yuyv, yuyv_to_rgb, Frame, PixelFormat, DEFAULT_JPEG_QUALITY};
-pub use model::{camera_info, stereo_camera_info, CameraInfo, Isometry, Pinhole, StereoRig};
+pub use pinhole::{camera_info, stereo_camera_info, CameraInfo, Isometry, Pinhole, StereoRig};
 
 use std::io;
 use std::path::{Path, PathBuf};
