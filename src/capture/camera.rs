@@ -136,6 +136,19 @@ impl RigLinks {
     }
 }
 
+/// Counts the right views the rig's left camera could not hand over (this device fell behind)
+/// as drops of the image stream, beyond the `counted` so far; returns the new count.
+fn count_lost_views(ctx: &DeviceContext, out: &Out, dropped: &AtomicU64, counted: u64) -> u64 {
+    let lost = dropped.load(Ordering::Relaxed);
+    if lost > counted {
+        if let Some(c) = ctx.tx.counters(out.image) {
+            c.drops.fetch_add(lost - counted, Ordering::Relaxed);
+        }
+        tracing::error!(device = %ctx.name, "{} right views lost: this device fell behind its rig's left camera", lost - counted);
+    }
+    lost.max(counted)
+}
+
 /// Where frames come from.
 enum Source {
     Emulated(EmulatedCamera),
@@ -573,24 +586,12 @@ impl CameraDevice {
         let mut last_map = None;
         let mut counted = 0;
         while !ctx.stopped() {
-            let lost = dropped.load(Ordering::Relaxed);
-            if lost > counted {
-                if let Some(c) = ctx.tx.counters(out.image) {
-                    c.drops.fetch_add(lost - counted, Ordering::Relaxed);
-                }
-                tracing::error!(device = %ctx.name, "{} right views lost: this device fell behind its rig's left camera", lost - counted);
-                counted = lost;
-            }
+            counted = count_lost_views(ctx, out, dropped, counted);
             let Ok(view) = from_left.recv_timeout(Duration::from_millis(100)) else {
                 out.gaps.on_idle(ctx.clock.now_ns());
                 continue;
             };
-            if let Some(map) = &view.refit {
-                ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
-                last_map = Some(*map);
-            }
-            let hand = view.hand.as_ref();
-            self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)?;
+            self.write_right(ctx, out, view, &mut last_map)?;
         }
         // The left camera may stamp a pair after this loop saw the stop: its right view is in
         // the channel or on its way, and the channel closes when the left's thread ends. Both
@@ -598,15 +599,27 @@ impl CameraDevice {
         // of the stop; the deadline only guards against a left that hangs).
         let deadline = std::time::Instant::now() + Duration::from_secs(2);
         while let Ok(view) = from_left.recv_deadline(deadline) {
-            if let Some(map) = &view.refit {
-                ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
-                last_map = Some(*map);
-            }
-            let hand = view.hand.as_ref();
-            self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)?;
+            self.write_right(ctx, out, view, &mut last_map)?;
         }
+        count_lost_views(ctx, out, dropped, counted);
         out.report.final_clock = last_map.map(|m| (CLOCK_SOURCE.to_string(), m));
         Ok(())
+    }
+
+    /// A right view from the rig's left camera: its clock refit, if any, then the view.
+    fn write_right(
+        &self,
+        ctx: &mut DeviceContext,
+        out: &mut Out,
+        view: RightView,
+        last_map: &mut Option<ClockMap>,
+    ) -> Result<(), WriterGone> {
+        if let Some(map) = &view.refit {
+            ctx.send_clock(out.clock, CLOCK_SOURCE, map, view.received_ns)?;
+            *last_map = Some(*map);
+        }
+        let hand = view.hand.as_ref();
+        self.write(ctx, out, view.frame, view.stamp_ns, view.received_ns, view.acquired, hand)
     }
 
     /// One view: the JPEG on `image`, its `camera_info`, what it shows of the hand, and its truth.

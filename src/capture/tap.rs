@@ -159,7 +159,7 @@ impl SkipCounter {
         }
     }
 
-    /// What was counted so far on the stream.
+    /// Drops counted so far on the stream: skipped inputs and decisions a full queue refused.
     pub fn total(&self) -> u64 {
         self.stream.and_then(|s| self.counters.get(s)).map_or(0, |c| c.drops.load(Ordering::Relaxed))
     }

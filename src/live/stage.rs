@@ -141,7 +141,7 @@ impl<I: Send> Tap for StageTap<I> {
         }
         let total = self.skips.total();
         if total > 0 {
-            tracing::warn!(stage = %self.name, skipped = total, "live stage skipped inputs in this session");
+            tracing::warn!(stage = %self.name, drops = total, "live stage: inputs skipped or decisions dropped in this session");
         }
     }
 }
